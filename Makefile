@@ -17,7 +17,7 @@ $(STAMP): requirements.txt
 	$(PYTHON_BOOT) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip==26.3
 	$(PY) -m pip install --quiet -r requirements.txt
-	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e isp_core
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation --config-settings editable_mode=compat -e isp_core
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -41,8 +41,10 @@ typecheck: venv
 unit: venv
 	$(VENV)/bin/pytest tests/core
 
+# pytest exits 5 when it collected no test: that is a failure here, said plainly.
 test: build lint typecheck
-	$(VENV)/bin/pytest tests
+	@$(VENV)/bin/pytest tests; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; fi; exit $$rc
 
 bench: build
 	$(PY) bench/run_all.py

@@ -1,0 +1,158 @@
+"""Speed of the three-node graph (prints figures, asserts nothing).
+
+1. Baseline: a bare ring of three rclpy processes (A -> B -> C -> A, one
+   sensor_msgs/Imu per hop, EventsExecutor + spin_once, reliable QoS): round trips
+   per wall second = the best lock-step rate any three-process graph reaches here.
+2. Lock-step: ``isp-graph`` on a scenario; simulated seconds per wall second while
+   running, and its ratio to the ring.
+3. Real time: ``isp-graph --mode realtime`` for ``--rt-duration`` seconds at 1 kHz:
+   command latency median / p99 (from the plant's diagnostics), share of samples
+   whose command arrived before the next sample was due, CPU per node.
+
+    python bench/bench_graph.py [--duration 5] [--rt-duration 60] [--scenario ...]
+
+Needs the workspace built (``make build``). Each part runs in its own ROS domain.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+RING_NODE = r"""
+import sys, time, rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, DurabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Imu
+from rclpy.experimental import EventsExecutor
+
+idx, n_nodes, n_trips = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+node = Node(f"ring{idx}")
+qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+pub = node.create_publisher(Imu, f"ring/hop{(idx + 1) % n_nodes}", qos)
+state = {"count": 0, "t0": None, "done": False}
+
+def on_msg(msg):
+    if idx == 0:
+        state["count"] += 1
+        if state["count"] == 100:
+            state["t0"] = time.perf_counter()
+        if state["count"] >= n_trips + 100:
+            dt = time.perf_counter() - state["t0"]
+            print(f"{n_trips / dt:.1f}", flush=True)
+            state["done"] = True
+            return
+    pub.publish(msg)
+
+sub = node.create_subscription(Imu, f"ring/hop{idx}", on_msg, qos)
+ex = EventsExecutor()
+ex.add_node(node)
+started = False
+deadline = time.monotonic() + 120
+while not state["done"] and time.monotonic() < deadline:
+    ex.spin_once(timeout_sec=0.01)
+    if idx == 0 and not started and pub.get_subscription_count() and sub.get_publisher_count():
+        # every hop matched: the others start forwarding as soon as they are matched too
+        time.sleep(1.0)
+        started = True
+        pub.publish(Imu())
+    if idx != 0 and time.monotonic() > deadline - 1:
+        break
+"""
+
+
+def _domain(offset: int) -> str:
+    return str(1 + (os.getpid() + offset) % 100)
+
+
+def ring_rate(n_trips: int = 3000) -> float:
+    """Round trips per second of a bare 3-process rclpy ring."""
+    env = dict(os.environ, ROS_DOMAIN_ID=_domain(0), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    with tempfile.TemporaryDirectory() as tmp:
+        script = Path(tmp) / "ring.py"
+        script.write_text(RING_NODE)
+        others = [
+            subprocess.Popen([sys.executable, str(script), str(i), "3", str(n_trips)], env=env)
+            for i in (1, 2)
+        ]
+        try:
+            out = subprocess.run(
+                [sys.executable, str(script), "0", "3", str(n_trips)],
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=180,
+            )
+        finally:
+            for p in others:
+                p.terminate()
+                p.wait(timeout=10)
+    try:
+        return float(out.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        print(out.stderr, file=sys.stderr)
+        return float("nan")
+
+
+def graph(mode: str, scenario: Path, duration: float, out: Path, offset: int) -> object:
+    sys.path.insert(0, str(REPO / "isp_bringup"))
+    from isp_bringup.graph import run_graph
+
+    os.environ["ROS_DOMAIN_ID"] = _domain(offset)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return run_graph(scenario, mode=mode, duration_s=duration, log_dir=out)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario", type=Path, default=REPO / "config/scenarios/case1.yaml")
+    ap.add_argument("--duration", type=float, default=5.0, help="lock-step simulated [s]")
+    ap.add_argument("--rt-duration", type=float, default=60.0, help="real-time run [s]")
+    ap.add_argument("--skip-realtime", action="store_true")
+    args = ap.parse_args()
+    out = Path(tempfile.mkdtemp(prefix="bench_graph_"))
+
+    ring = ring_rate()
+    print(f"bare 3-process rclpy ring: {ring:.0f} round trips/s = {ring / 1000:.2f}x real time at 1 kHz")
+
+    run = graph("lockstep", args.scenario, args.duration, out / "lockstep", 10)
+    speed = run.recording.sim_speed()  # type: ignore[attr-defined]
+    print(
+        f"lock-step graph: {speed:.2f} simulated s per wall s ({run.message}); "  # type: ignore[attr-defined]
+        f"ratio to the ring: {speed / (ring / 1000):.2f}"
+    )
+    print("  CPU s per process:", {k: round(v, 2) for k, v in run.cpu_s.items()})  # type: ignore[attr-defined]
+
+    if not args.skip_realtime:
+        run = graph("realtime", args.scenario, args.rt_duration, out / "realtime", 20)
+        diag = _plant_diagnostics(run)
+        print(f"real time {args.rt_duration:g} s: {run.message}")  # type: ignore[attr-defined]
+        for key in ("latency_median_ms", "latency_p99_ms", "on_time_share", "samples"):
+            print(f"  {key}: {diag.get(key, 'n/a')}")
+        wall = run.wall_s  # type: ignore[attr-defined]
+        print(
+            "  CPU share per process over the run:",
+            {k: f"{v / wall:.0%}" for k, v in run.cpu_s.items()},  # type: ignore[attr-defined]
+        )
+    print(f"(logs in {out})")
+    return 0
+
+
+def _plant_diagnostics(run: object) -> dict[str, object]:
+    """Latency figures the recorder computed from the command stamps (see graph.py)."""
+    rt = getattr(run, "realtime_stats", None)
+    return dict(rt) if rt else {}
+
+
+if __name__ == "__main__":
+    sys.exit(main())

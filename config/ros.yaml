@@ -1,0 +1,38 @@
+# ROS-only settings of the node graph (ROS 2 params file). Physics, sensors and
+# controller numbers live in the other files; nothing here changes the simulation
+# result, only how the nodes exchange it. Shared settings are under /** so that each
+# value lives once (all three nodes must agree on them); node-only ones under the
+# node's own section.
+/**:
+  ros__parameters:
+    # Lock-step: the plant publishes /clock and advances one control period only when
+    # it holds the command of the current sample; every node uses sim time.
+    # The launcher's --mode realtime sets use_sim_time false and time_mode realtime.
+    use_sim_time: true
+    ros:
+      # "lockstep" (deterministic, equal to the offline simulation) or "realtime".
+      time_mode: "lockstep"
+      # A peer that stops answering mid-run ends the wait with an error after this
+      # wall time [s]. Before the run starts, nodes wait for their peers indefinitely.
+      peer_timeout_s: 5.0
+      # Control steps the swing table publishes ahead of /clock (off the critical path).
+      lockstep_window_steps: 50
+      qos:
+        # gyro, encoder, torque command [messages]
+        sensor_depth: 10
+        # base motion and reference; must exceed lockstep_window_steps + 2
+        stream_depth: 100
+        # ground truth and controller signals, for recorders that may lag [messages]
+        record_depth: 2000
+      # /diagnostics period on the wall (steady) clock [s]
+      diagnostics_period_s: 1.0
+      # Plant and swing table start only once a recorder announced that it matched all
+      # the topics it records (isp-graph sets it, so that no sample is lost).
+      wait_for_recorder: false
+
+isp_plant:
+  ros__parameters:
+    ros:
+      # Real-time mode: torque goes to zero when no command arrived for this long
+      # (steady clock) [ms]. Ten control periods.
+      watchdog_ms: 10.0

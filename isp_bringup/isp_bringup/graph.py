@@ -1,0 +1,659 @@
+"""isp-graph: run one scenario on the three-node ROS 2 graph and print its metrics.
+
+    isp-graph --scenario config/scenarios/case1.yaml [--mode lockstep|realtime]
+              [--controller bsmc_nn] [--duration 5] [--out runs/graph]
+
+Starts ``isp_plant``, ``isp_controller`` and ``isp_swing_table`` as separate
+processes (each in its own process group) with ``--ros-args --params-file`` for
+every default parameter file plus the scenario overlay, records the ground truth,
+torque commands and controller signals from their topics, stops the nodes cleanly
+when the plant published its last sample, and prints the metrics table computed
+from the recording (``isp_core.metrics``). Ctrl-C stops everything: SIGINT, then
+SIGTERM, then SIGKILL to each process group, with bounded waits.
+
+Executables are found as ``ros2 run`` finds them: ``AMENT_PREFIX_PATH`` ->
+``share/ament_index/resource_index/packages/<pkg>`` -> ``<prefix>/lib/<pkg>/<exe>``.
+Without ``AMENT_PREFIX_PATH`` the repository's ``ros2_ws/install`` is used and the
+children get the environment sourcing its ``setup.bash`` would give.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+__all__ = [
+    "NODES",
+    "GraphRun",
+    "Recording",
+    "find_executable",
+    "main",
+    "node_command",
+    "run_graph",
+    "stop_process",
+    "workspace_env",
+]
+
+#: (package, executable, node name) of the three nodes.
+NODES: tuple[tuple[str, str, str], ...] = (
+    ("isp_plant_node", "isp_plant", "isp_plant"),
+    ("isp_controller_node", "isp_controller", "isp_controller"),
+    ("isp_swing_table_node", "isp_swing_table", "isp_swing_table"),
+)
+
+REPO_ROOT = Path(__file__).resolve().parents[1]  # isp_bringup/ -> repository (source tree)
+
+
+def _repo_install() -> Path:
+    """The workspace install dir: next to the source tree (symlink installs resolve here)."""
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        cand = parent / "ros2_ws" / "install"
+        if cand.is_dir():
+            return cand
+    return REPO_ROOT / "ros2_ws" / "install"
+
+
+# ----------------------------------------------------------------------------- environment
+def _apply_dsv(env: dict[str, str], prefix: Path, dsv: Path, seen: set[Path]) -> None:
+    """Apply one colcon ``.dsv`` file (what ``setup.bash`` sources) to ``env``."""
+    if dsv in seen or not dsv.is_file():
+        return
+    seen.add(dsv)
+    for line in dsv.read_text(encoding="utf-8").splitlines():
+        parts = line.strip().split(";")
+        if len(parts) < 2:
+            continue
+        kind, rest = parts[0], parts[1:]
+        if kind == "source":
+            target = Path(rest[0])
+            target = target if target.is_absolute() else prefix / target
+            if target.suffix == ".dsv":
+                _apply_dsv(env, prefix, target.resolve(), seen)
+        elif kind in ("prepend-non-duplicate", "prepend-non-duplicate-if-exists"):
+            name = rest[0]
+            values = [v for v in rest[1:] if v != ""] or [""]
+            for value in values:
+                path = Path(value) if os.path.isabs(value) else prefix / value if value else prefix
+                if kind.endswith("if-exists") and not path.exists():
+                    continue
+                current = [p for p in env.get(name, "").split(os.pathsep) if p]
+                if str(path) not in current:
+                    env[name] = os.pathsep.join([str(path), *current])
+        elif kind == "set" and len(rest) >= 2:
+            env[rest[0]] = rest[1]
+
+
+def workspace_env(install: Path, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Environment after sourcing ``install/setup.bash`` (colcon isolated layout).
+
+    Applies each package's ``share/<pkg>/package.dsv`` (AMENT_PREFIX_PATH, PYTHONPATH
+    and the develop-mode PYTHONPATH of ``--symlink-install``).
+    """
+    env = dict(os.environ if base is None else base)
+    seen: set[Path] = set()
+    pkgs = sorted(p for p in install.iterdir() if (p / "share" / p.name / "package.dsv").is_file())
+    for pkg in pkgs:
+        _apply_dsv(env, pkg, pkg / "share" / pkg.name / "package.dsv", seen)
+    return env
+
+
+def find_executable(package: str, executable: str, env: Mapping[str, str]) -> Path:
+    """Path of ``executable`` of ``package``, looked up as ``ros2 run`` does.
+
+    Raises
+    ------
+    FileNotFoundError
+        With the prefixes searched and a hint to build the workspace.
+    """
+    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    for prefix in prefixes:
+        marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / package
+        if marker.is_file():
+            exe = Path(prefix) / "lib" / package / executable
+            if exe.is_file() and os.access(exe, os.X_OK):
+                return exe
+            raise FileNotFoundError(f"package '{package}' in {prefix} has no executable {exe}")
+    raise FileNotFoundError(
+        f"package '{package}' not found in AMENT_PREFIX_PATH ({', '.join(prefixes) or 'empty'}); "
+        "build the workspace first: cd ros2_ws && colcon build --symlink-install"
+    )
+
+
+def node_command(
+    exe: Path, params_files: Sequence[Path], log_level: str | None = None
+) -> list[str]:
+    """Command line of one node: ``exe --ros-args --params-file f1 --params-file f2 ...``."""
+    cmd = [str(exe), "--ros-args"]
+    for f in params_files:
+        cmd += ["--params-file", str(f)]
+    if log_level:
+        cmd += ["--log-level", log_level]
+    return cmd
+
+
+def write_overrides(path: Path, per_node: Mapping[str, Mapping[str, Any]]) -> Path:
+    """Write launcher overrides as a params file, one section per node.
+
+    A params file rather than ``-p``: with several ``--params-file``, rcl lets the
+    files win over ``-p``, and a node's own section wins over ``/**`` whatever the
+    file order; so the overrides go into each node's own section of the last file.
+    """
+    import yaml
+
+    doc: dict[str, Any] = {}
+    for node, values in per_node.items():
+        tree: dict[str, Any] = {}
+        for name, value in values.items():
+            parts = name.split(".")
+            cur = tree
+            for part in parts[:-1]:
+                cur = cur.setdefault(part, {})
+            cur[parts[-1]] = value
+        doc[node] = {"ros__parameters": tree}
+    path.write_text(yaml.safe_dump(doc, sort_keys=True), encoding="utf-8")
+    return path
+
+
+def _yaml_value(text: str) -> Any:
+    """A ``-p`` style value as YAML would read it (``2`` int, ``2.0`` float, ``true`` bool)."""
+    import yaml
+
+    return yaml.safe_load(text)
+
+
+def stop_process(proc: subprocess.Popen[Any], grace_s: float = 3.0, term_s: float = 2.0) -> int:
+    """Stop a child and its process group: SIGINT, then SIGTERM, then SIGKILL.
+
+    Returns the exit code (negative: killed by that signal).
+    """
+    for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, term_s), (signal.SIGKILL, 2.0)):
+        if proc.poll() is not None:
+            break
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            proc.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            continue
+    code = proc.wait(timeout=5.0)
+    # the group may hold grandchildren: make sure nothing is left
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    return code
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time [s] of a running process (Linux /proc), NaN if unknown."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        ticks = os.sysconf("SC_CLK_TCK")
+        return (int(fields[11]) + int(fields[12])) / ticks
+    except (OSError, ValueError, IndexError):
+        return float("nan")
+
+
+# ----------------------------------------------------------------------------- recording
+@dataclass
+class Recording:
+    """What crossed the topics, indexed by sample ``k``."""
+
+    n_steps: int
+    truth: dict[int, tuple[float, dict[str, np.ndarray]]] = field(default_factory=dict)
+    command: dict[int, np.ndarray] = field(default_factory=dict)
+    signals: dict[int, tuple[float, dict[str, np.ndarray]]] = field(default_factory=dict)
+    truth_wall: dict[int, float] = field(default_factory=dict)  # arrival [s, monotonic]
+    reference: dict[int, np.ndarray] = field(default_factory=dict)  # angle (2,)
+    base_rate: dict[int, np.ndarray] = field(default_factory=dict)  # omega_B (3,)
+    gyro_k: list[int] = field(default_factory=list)  # stamps of the sensor samples seen
+    encoder_k: list[int] = field(default_factory=list)
+
+    def sim_speed(self) -> float:
+        """Simulated seconds per wall second between the first and last truth sample."""
+        ks = sorted(self.truth_wall)
+        if len(ks) < 2:
+            return float("nan")
+        wall = self.truth_wall[ks[-1]] - self.truth_wall[ks[0]]
+        sim = self.truth[ks[-1]][0] - self.truth[ks[0]][0]
+        return sim / wall if wall > 0 else float("nan")
+
+    @property
+    def complete(self) -> bool:
+        """The plant's last sample (k = n_steps) arrived."""
+        return self.n_steps in self.truth
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Dense arrays over the truth samples received: ``t_s`` (K,), quantities (K, 2)."""
+        ks = sorted(self.truth)
+        out: dict[str, np.ndarray] = {"k": np.array(ks, dtype=np.int64)}
+        out["t_s"] = np.array([self.truth[k][0] for k in ks])
+        if ks:
+            for name in self.truth[ks[0]][1]:
+                out[name] = np.array([self.truth[k][1][name] for k in ks])
+        kc = sorted(self.command)
+        out["command_k"] = np.array(kc, dtype=np.int64)
+        out["command_nm"] = np.array([self.command[k] for k in kc]).reshape(-1, 2)
+        kr = sorted(self.reference)
+        out["reference_k"] = np.array(kr, dtype=np.int64)
+        out["reference_rad"] = np.array([self.reference[k] for k in kr]).reshape(-1, 2)
+        kb = sorted(self.base_rate)
+        out["base_k"] = np.array(kb, dtype=np.int64)
+        out["base_rate_rad_s"] = np.array([self.base_rate[k] for k in kb]).reshape(-1, 3)
+        out["gyro_k"] = np.array(self.gyro_k, dtype=np.int64)
+        out["encoder_k"] = np.array(self.encoder_k, dtype=np.int64)
+        ksig = sorted(self.signals)
+        out["signals_k"] = np.array(ksig, dtype=np.int64)
+        if ksig:
+            for name in self.signals[ksig[0]][1]:
+                out["signal_" + name] = np.array([self.signals[k][1][name] for k in ksig])
+        return out
+
+
+def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> Any:
+    from isp_core.kinematics import JOINT_NAMES
+    from isp_ros_common import topics
+    from isp_ros_common.convert import joint_vector, ns_of, read_multiarray, read_reference
+    from isp_ros_common.qos import reliable_qos
+    from rclpy.node import Node
+    from sensor_msgs.msg import Imu, JointState
+    from std_msgs.msg import Empty, Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    node = Node("isp_graph_recorder", namespace=topics.DEFAULT_NAMESPACE or None)
+
+    def on_truth(msg: Float64MultiArray) -> None:
+        t_s, rows = read_multiarray(msg)
+        k = int(round(t_s * 1e9 / dt_ns))
+        rec.truth[k] = (t_s, rows)
+        rec.truth_wall[k] = time.monotonic()
+
+    def on_signals(msg: Float64MultiArray) -> None:
+        t_s, rows = read_multiarray(msg)
+        rec.signals[int(round(t_s * 1e9 / dt_ns))] = (t_s, rows)
+
+    def on_command(msg: JointState) -> None:
+        effort = joint_vector(msg, "effort", JOINT_NAMES)
+        if effort is not None:
+            rec.command[ns_of(msg.header.stamp) // dt_ns] = effort.reshape(2)
+
+    def on_reference(msg: JointTrajectory) -> None:
+        parsed = read_reference(msg, JOINT_NAMES)
+        if parsed is not None:
+            rec.reference[ns_of(msg.header.stamp) // dt_ns] = parsed[0].reshape(2)
+
+    def on_base(msg: Imu) -> None:
+        w = msg.angular_velocity
+        rec.base_rate[ns_of(msg.header.stamp) // dt_ns] = np.array([w.x, w.y, w.z])
+
+    def on_gyro(msg: Imu) -> None:
+        rec.gyro_k.append(ns_of(msg.header.stamp) // dt_ns)
+
+    def on_encoder(msg: JointState) -> None:
+        rec.encoder_k.append(ns_of(msg.header.stamp) // dt_ns)
+
+    qos = reliable_qos(depth)
+    # What the metrics need; the sensor stamps and controller signals only on request
+    # (each subscription costs CPU the two-core graph is short of).
+    subs = [
+        node.create_subscription(JointTrajectory, topics.REFERENCE, on_reference, qos),
+        node.create_subscription(Imu, topics.BASE_IMU, on_base, qos),
+        node.create_subscription(Float64MultiArray, topics.TRUTH, on_truth, qos),
+        node.create_subscription(JointState, topics.TORQUE_COMMAND, on_command, qos),
+    ]
+    if record_all:
+        subs += [
+            node.create_subscription(Imu, topics.GYRO, on_gyro, qos),
+            node.create_subscription(JointState, topics.ENCODER, on_encoder, qos),
+            node.create_subscription(
+                Float64MultiArray, topics.CONTROLLER_SIGNALS, on_signals, qos
+            ),
+        ]
+    ready: list[Any] = []
+
+    def check_ready() -> None:
+        # Announce readiness (a publisher the plant waits for) only once every
+        # subscription matched its publisher: samples sent before would be lost.
+        if not ready and all(sub.get_publisher_count() > 0 for sub in subs):
+            ready.append(node.create_publisher(Empty, topics.RECORDER_READY, 1))
+
+    node.check_ready = check_ready  # type: ignore[attr-defined]
+    return node
+
+
+# ----------------------------------------------------------------------------- run
+@dataclass
+class GraphRun:
+    """Outcome of :func:`run_graph`."""
+
+    ok: bool
+    message: str
+    exit_codes: dict[str, int]
+    recording: Recording
+    wall_s: float
+    log_dir: Path
+    params: dict[str, Any]
+    cpu_s: dict[str, float] = field(default_factory=dict)
+
+
+def _scenario_params(files: Sequence[Path], scenario: Path | None) -> dict[str, Any]:
+    """Merged parameters of all three nodes (for run length, limits and metrics)."""
+    from isp_core.config import load_node_params
+
+    merged: dict[str, Any] = {}
+    for _, _, name in reversed(NODES):
+        merged.update(load_node_params(name, files, [scenario] if scenario else []))
+    return merged
+
+
+def run_graph(
+    scenario: Path | None,
+    *,
+    mode: str = "lockstep",
+    controller: str | None = None,
+    duration_s: float | None = None,
+    log_dir: Path,
+    extra_params: Mapping[str, str] | None = None,
+    timeout_s: float | None = None,
+    log_level: str | None = None,
+    echo: IO[str] | None = None,
+    record_all: bool = False,
+) -> GraphRun:
+    """Start the graph, record until the plant's last sample, stop it.
+
+    Parameters
+    ----------
+    scenario : path or None
+        Scenario overlay (params file) applied after the defaults.
+    mode : {"lockstep", "realtime"}
+    controller : str, optional
+        Controller ``type`` override.
+    duration_s : float, optional
+        Overrides ``scenario.duration_s`` on every node.
+    log_dir : path
+        Where each node's output goes (``<node>.log``).
+    extra_params : mapping, optional
+        More ``-p name:=value`` for every node.
+    timeout_s : float, optional
+        Wall-time limit of the whole run (default from the duration and mode).
+    log_level : str, optional
+        ROS log level of the nodes.
+    echo : text stream, optional
+        Progress lines go there.
+    record_all : bool
+        Also record gyro / encoder stamps and the controller signals.
+    """
+    import rclpy
+    from isp_core.config import default_files
+    from isp_ros_common.convert import dt_ns_of
+    from isp_ros_common.spin import make_executor
+    from rclpy.signals import SignalHandlerOptions
+
+    if mode not in ("lockstep", "realtime"):
+        raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
+    if "AMENT_PREFIX_PATH" not in os.environ:
+        os.environ.update(workspace_env(_repo_install()))
+        for entry in reversed(os.environ.get("PYTHONPATH", "").split(os.pathsep)):
+            if entry and entry not in sys.path:
+                sys.path.insert(1, entry)
+    env = dict(os.environ)
+    files = default_files()
+    params = _scenario_params(files, scenario)
+    if duration_s is not None:
+        params["scenario.duration_s"] = float(duration_s)
+    rate = float(params["timing.control_rate_hz"])
+    dt_ns = dt_ns_of(rate)
+    n_steps = int(round(float(params["scenario.duration_s"]) * rate))
+    overrides: dict[str, Any] = {
+        "ros.time_mode": mode,
+        "use_sim_time": mode == "lockstep",
+    }
+    if duration_s is not None:
+        overrides["scenario.duration_s"] = float(duration_s)
+    extras = {k: _yaml_value(v) for k, v in (extra_params or {}).items()}
+    overrides.update(extras)
+    params.update(extras)
+    # Plant and swing table start only once this recorder matched, so no sample is missed.
+    overrides["ros.wait_for_recorder"] = True
+    per_node: dict[str, dict[str, Any]] = {name: dict(overrides) for _, _, name in NODES}
+    if controller:
+        per_node["isp_controller"]["type"] = controller
+    log_dir.mkdir(parents=True, exist_ok=True)
+    over_file = write_overrides(log_dir / "launch_overrides.yaml", per_node)
+    all_files = [*files, *([scenario] if scenario else []), over_file]
+    if timeout_s is None:
+        sim = float(params["scenario.duration_s"])
+        timeout_s = 60.0 + (10.0 * sim if mode == "lockstep" else 2.0 * sim)
+
+    rec = Recording(n_steps=n_steps)
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    interrupted = {"sig": None}
+
+    def _on_signal(signum: int, _frame: object) -> None:
+        interrupted["sig"] = signum
+
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    procs: dict[str, subprocess.Popen[Any]] = {}
+    logs: list[IO[bytes]] = []
+    codes: dict[str, int] = {}
+    ok, message = False, ""
+    t0 = time.monotonic()
+    node = None
+    executor = None
+    try:
+        node = _make_recorder(rec, dt_ns, int(params["ros.qos.record_depth"]), record_all)
+        executor = make_executor()
+        executor.add_node(node)
+        for pkg, exe_name, name in NODES:
+            exe = find_executable(pkg, exe_name, env)
+            cmd = node_command(exe, all_files, log_level)
+            log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in finally
+            logs.append(log)
+            procs[name] = subprocess.Popen(
+                cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+            )
+        if echo:
+            print(
+                f"isp-graph: {mode}, {n_steps} steps, nodes started (logs in {log_dir})",
+                file=echo,
+                flush=True,
+            )
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            node.check_ready()
+            if rec.complete:
+                ok, message = True, "run complete"
+                break
+            if interrupted["sig"] is not None:
+                message = "interrupted"
+                break
+            dead = {n: p.poll() for n, p in procs.items() if p.poll() is not None}
+            if dead:
+                name, code = next(iter(dead.items()))
+                message = f"{name} exited early with code {code} (see {log_dir / (name + '.log')})"
+                break
+            if time.monotonic() - t0 > timeout_s:
+                message = f"timed out after {timeout_s:g} s at sample {max(rec.truth, default=-1)}"
+                break
+        # the last signals / commands may still be in flight: drain briefly
+        t_drain = time.monotonic() + 0.5
+        while ok and time.monotonic() < t_drain and len(rec.command) < n_steps:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        cpu = {name: cpu_seconds(proc.pid) for name, proc in procs.items()}
+        for name, proc in procs.items():
+            codes[name] = stop_process(proc)
+        for log in logs:
+            log.close()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if ok and bad:
+        ok, message = False, f"run complete but nodes exited with {bad}"
+    params.update({"ros.time_mode": mode})
+    if controller:
+        params["type"] = controller
+    cpu["recorder"] = time.process_time()
+    return GraphRun(ok, message, codes, rec, time.monotonic() - t0, log_dir, params, cpu)
+
+
+# ----------------------------------------------------------------------------- metrics
+def run_metrics(run: GraphRun) -> dict[str, Any]:
+    """Per-axis ``isp_core.metrics.Metrics`` of a recorded run, from the topic data.
+
+    LOS angle / rate and applied torque come from the ground truth, the commanded
+    torque from ``torque_command``, the reference from ``reference`` and the base
+    rate from ``base/imu`` (all on the truth sample grid ``k = 0 .. n_steps``).
+    """
+    from isp_core.metrics import compute_metrics
+
+    arr = run.recording.arrays()
+    ks = arr["k"]
+    if len(ks) < 2:
+        raise ValueError("fewer than two ground-truth samples recorded")
+    p = run.params
+
+    def on_grid(keys: np.ndarray, values: np.ndarray) -> np.ndarray | None:
+        lookup = {int(k): i for i, k in enumerate(keys)}
+        if not all(int(k) in lookup for k in ks):
+            return None
+        return values[[lookup[int(k)] for k in ks]]
+
+    # the command of sample k acts over [t_k, t_k+1): align it with truth sample k
+    cmd_keys, cmd = arr["command_k"], arr["command_nm"]
+    last = {int(k): i for i, k in enumerate(cmd_keys)}
+    cmd_grid = np.array([cmd[last[int(k)]] if int(k) in last else cmd[-1] for k in ks])
+    ref = on_grid(arr["reference_k"], arr["reference_rad"])
+    if ref is None:
+        raise ValueError("reference samples missing from the recording")
+    base = on_grid(arr["base_k"], arr["base_rate_rad_s"])
+    kind = str(p.get("profile.type", ""))
+    freq = p.get(f"profile.{kind}.frequency_hz")
+    axis = {"x": 0, "y": 1, "z": 2}.get(str(p.get("profile.axis", "")), None)
+    # the metrics window starts after the 1 s transient (docs/METRICS.md); a run shorter
+    # than 2 s (a quick check) uses its second half
+    duration = float(arr["t_s"][-1] - arr["t_s"][0])
+    transient = min(1.0, 0.5 * duration)
+    out = {}
+    for j, name in enumerate(("elevation", "azimuth")):
+        out[name] = compute_metrics(
+            arr["t_s"],
+            arr["los_rad"][:, j],
+            ref[:, j],
+            arr["los_rate_rad_s"][:, j],
+            torque_cmd_nm=cmd_grid[:, j],
+            torque_applied_nm=arr["torque_applied_nm"][:, j],
+            torque_limit_nm=float(p["motor.torque_limit_nm"]),
+            base_rate_rad_s=None if base is None or axis is None else base[:, axis],
+            transient_s=transient,
+            disturbance_hz=None if freq is None else float(freq),
+        )
+    return out
+
+
+def metrics_table(run: GraphRun) -> str:
+    """The metrics table of the recording (isp_core.metrics.format_table)."""
+    from isp_core.metrics import format_table
+
+    ctrl = str(run.params.get("type", "controller"))
+    named = {f"{ctrl} {axis}": m for axis, m in run_metrics(run).items()}
+    return format_table(named, style="text")
+
+
+def _summary(run: GraphRun) -> str:
+    rec = run.recording
+    sim_s = rec.n_steps / float(run.params["timing.control_rate_hz"])
+    return (
+        f"{run.message}: {len(rec.truth)}/{rec.n_steps + 1} truth samples, "
+        f"{len(rec.command)} commands, {run.wall_s:.1f} s wall for {sim_s:g} s simulated "
+        f"({rec.sim_speed():.2f}x real time while running); "
+        f"exit codes {run.exit_codes}; CPU s "
+        + ", ".join(f"{n} {c:.1f}" for n, c in run.cpu_s.items())
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point (``isp-graph``)."""
+    ap = argparse.ArgumentParser(prog="isp-graph", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario", type=Path, help="scenario overlay (params file)")
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--controller", help="controller type (smc, bsmc, bsmc_nn, pid, adrc)")
+    ap.add_argument("--duration", type=float, help="override scenario.duration_s [s]")
+    ap.add_argument("--out", type=Path, help="directory for node logs and the recording (npz)")
+    ap.add_argument("--timeout", type=float, help="wall-time limit of the run [s]")
+    ap.add_argument("--log-level", help="ROS log level of the nodes (debug, info, warn, ...)")
+    ap.add_argument(
+        "--record-all", action="store_true",
+        help="also record gyro/encoder stamps and the controller signals",
+    )
+    ap.add_argument(
+        "-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+        help="extra parameter for every node (repeatable)",
+    )
+    args = ap.parse_args(argv)
+    if args.scenario is not None and not args.scenario.is_file():
+        ap.error(f"scenario file not found: {args.scenario}")
+    extra: dict[str, str] = {}
+    for item in args.param:
+        name, sep, value = item.partition(":=")
+        if not sep:
+            ap.error(f"-p expects NAME:=VALUE, got {item!r}")
+        extra[name] = value
+    out = args.out or Path("runs") / time.strftime("graph-%Y%m%d-%H%M%S")
+    from isp_core.config import ConfigError
+
+    try:
+        run = run_graph(
+            args.scenario.resolve() if args.scenario else None,
+            mode=args.mode,
+            controller=args.controller,
+            duration_s=args.duration,
+            log_dir=out,
+            extra_params=extra,
+            timeout_s=args.timeout,
+            log_level=args.log_level,
+            echo=sys.stdout,
+            record_all=args.record_all,
+        )
+    except (ConfigError, FileNotFoundError, ValueError) as exc:
+        print(f"isp-graph: error: {exc}", file=sys.stderr)
+        return 2
+    np.savez(out / "recording.npz", **run.recording.arrays())
+    print(_summary(run))
+    if run.message == "interrupted":
+        return 130
+    if not run.ok:
+        for name in run.exit_codes:
+            log = out / f"{name}.log"
+            if log.is_file():
+                tail = log.read_text(errors="replace").splitlines()[-8:]
+                print(f"--- {name} (last lines) ---", *tail, sep="\n", file=sys.stderr)
+        return 1
+    try:
+        print(metrics_table(run))
+    except (ImportError, ValueError) as exc:
+        print(f"isp-graph: no metrics table: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,26 @@
+"""ament_python setup of isp_bringup: the isp-graph launcher: starts the three nodes, runs a scenario, prints its metrics."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "isp_bringup"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="ISP emulation maintainers",
+    maintainer_email="isp-maintainers@example.com",
+    description="ISP emulation: the isp-graph launcher: starts the three nodes, runs a scenario, prints its metrics.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "isp-graph = isp_bringup.graph:main",
+        ],
+    },
+)

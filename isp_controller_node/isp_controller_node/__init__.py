@@ -1,0 +1,1 @@
+"""isp_controller_node package."""

@@ -1,0 +1,310 @@
+"""Controller protocol, result object and the shared input checks.
+
+Every controller sees only what the real one sees (``docs/CONTROLLERS.md``):
+the gyro (inner-gimbal inertial rate ``omega_P`` in P, ``(N, 3)``, every step),
+the encoder (joint angles ``[theta_p, theta_a]``, ``(N, 2)``, every 8th step,
+``None`` otherwise) and the reference (angle, rate, acceleration per axis,
+``(N, 2)`` each). Axis order: index 0 = elevation, index 1 = azimuth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .estimator import JointEstimator, nominal_dynamics
+
+if TYPE_CHECKING:
+    from .gains import ControllerParams
+
+__all__ = [
+    "SIGNAL_NAMES",
+    "ControlOutput",
+    "Controller",
+    "ControllerBase",
+    "Reference",
+    "check_finite",
+    "check_shape",
+    "switching",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Keys of :attr:`ControlOutput.signals`, every value ``(N, 2)`` (zeros where a
+#: controller has no such quantity):
+#:
+#: ``z1``: angle tracking error ``x1_hat - x_d`` [rad];
+#: ``z2``: rate error w.r.t. the virtual control, ``x2 - alpha1`` [rad/s];
+#: ``s``: sliding variable (BSMC/BSMC-NN Eq. 35, SMC ``c e + e_dot``) [rad/s];
+#: ``zeta``: anti-windup auxiliary state (Eq. 37) [rad/s];
+#: ``nn_weight_norm``: Euclidean norm of the RBF weights ``||W_hat||`` [rad/s^2];
+#: ``eps_hat``: adaptive approximation-error estimate (Eq. 49) [rad/s^2];
+#: ``disturbance_est``: lumped disturbance estimate (NN output + eps_hat, ESO z3,
+#: PID integrator in acceleration units) [rad/s^2];
+#: ``los_est_rad``: estimated LOS angles ``[x1_hat, x3_hat]`` [rad];
+#: ``los_rate_est_rad_s``: LOS-axis inertial rates ``[x2, x4] = [omega_Px, omega_Az]``
+#: [rad/s];
+#: ``b_nominal``: nominal input gain ``[b1, b2]`` [rad/s^2 per N m].
+SIGNAL_NAMES: tuple[str, ...] = (
+    "z1",
+    "z2",
+    "s",
+    "zeta",
+    "nn_weight_norm",
+    "eps_hat",
+    "disturbance_est",
+    "los_est_rad",
+    "los_rate_est_rad_s",
+    "b_nominal",
+)
+
+
+@runtime_checkable
+class Reference(Protocol):
+    """Reference sample at one instant (what ``isp_core.trajectory`` returns).
+
+    Attributes
+    ----------
+    angle_rad, rate_rad_s, accel_rad_s2 : ndarray, shape (N, 2)
+        Desired LOS angle ``x_d`` [rad], its rate [rad/s] and acceleration
+        [rad/s^2] per axis ``[elevation, azimuth]``.
+    """
+
+    @property
+    def angle_rad(self) -> FloatArray: ...
+
+    @property
+    def rate_rad_s(self) -> FloatArray: ...
+
+    @property
+    def accel_rad_s2(self) -> FloatArray: ...
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One control step's result.
+
+    Attributes
+    ----------
+    torque_cmd_nm : ndarray, shape (N, 2)
+        The designed law ``T_c`` before saturation [N m].
+    torque_sat_nm : ndarray, shape (N, 2)
+        ``T_u``: ``T_c`` clipped to ``+-motor.torque_limit_nm`` (Eq. 28), what is sent.
+    signals : dict of str to ndarray (N, 2)
+        Internal quantities for logging, keys :data:`SIGNAL_NAMES`.
+    """
+
+    torque_cmd_nm: FloatArray
+    torque_sat_nm: FloatArray
+    signals: dict[str, FloatArray]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the simulation loop and the controller node call."""
+
+    @property
+    def n_batch(self) -> int: ...
+
+    def reset(self, initial_los_rad: FloatArray, initial_joint_angles_rad: FloatArray) -> None:
+        """Forget all state; the LOS estimate starts at ``initial_los_rad`` (N, 2)."""
+        ...
+
+    def step(
+        self,
+        t_s: float,
+        gyro_rad_s: FloatArray,
+        encoder_rad: FloatArray | None,
+        reference: Reference,
+    ) -> ControlOutput:
+        """Compute the torque for time ``t_s`` from the sensor samples at ``t_s``."""
+        ...
+
+    def set_gains(self, flat_params: Mapping[str, Any]) -> None:
+        """Validate a full parameter set and adopt it; unchanged on refusal."""
+        ...
+
+
+def check_shape(arr: Any, n: int, width: int, name: str) -> FloatArray:
+    """``arr`` as a float64 ``(n, width)`` array, or ValueError naming it."""
+    is_f64 = type(arr) is np.ndarray and arr.dtype == np.float64
+    out = arr if is_f64 else np.asarray(arr, np.float64)
+    if out.shape != (n, width):
+        raise ValueError(f"{name}: expected shape ({n}, {width}), got {out.shape}")
+    return out
+
+
+def check_finite(arr: FloatArray, name: str) -> None:
+    """ValueError if ``arr`` holds NaN or Inf (a controller never emits NaN)."""
+    # sum() of a small array is one C call; NaN/Inf anywhere make it non-finite.
+    if not math.isfinite(float(np.add.reduce(arr, None))) and not np.isfinite(arr).all():
+        raise ValueError(f"{name}: contains NaN or Inf: {arr!r}")
+
+
+class ControllerBase:
+    """Shared machinery: input checks, estimator, nominal model, saturation, gains.
+
+    Subclasses implement :meth:`_reset_state`, :meth:`_control` and
+    :meth:`_apply_gains`. Internal integrators are advanced at the start of step
+    ``k`` over ``[t_{k-1}, t_k]`` with the quantities of step ``k-1`` (the torque
+    ``T_u`` applied over that interval), then the law is evaluated at ``t_k``.
+    """
+
+    #: ``type`` value of the subclass.
+    kind: str = ""
+
+    def __init__(self, params: ControllerParams, n_batch: int) -> None:
+        if not isinstance(n_batch, int) or n_batch < 1:
+            raise ValueError(f"n_batch must be a positive integer, got {n_batch!r}")
+        self._n = n_batch
+        self.params = params
+        self._est = JointEstimator(n_batch, params.extrapolate_joints)
+        self._zeros = np.zeros((n_batch, 2))
+        self._zeros.flags.writeable = False
+        self._lim = float(params.torque_limit_nm)
+        self._reset_state()
+
+    @property
+    def n_batch(self) -> int:
+        """Batch size N."""
+        return self._n
+
+    def reset(self, initial_los_rad: FloatArray, initial_joint_angles_rad: FloatArray) -> None:
+        """Forget all state; start the LOS estimate at ``initial_los_rad``.
+
+        Parameters
+        ----------
+        initial_los_rad : ndarray, shape (N, 2)
+            Known initial LOS angles ``[x1(0), x3(0)]`` [rad] (``scenario.initial_los_rad``).
+        initial_joint_angles_rad : ndarray, shape (N, 2)
+            Joint angles used until the first encoder sample [rad].
+        """
+        los = check_shape(initial_los_rad, self._n, 2, "initial_los_rad")
+        q0 = check_shape(initial_joint_angles_rad, self._n, 2, "initial_joint_angles_rad")
+        check_finite(los, "initial_los_rad")
+        check_finite(q0, "initial_joint_angles_rad")
+        self._est.reset(los, q0)
+        self._reset_state()
+
+    def step(
+        self,
+        t_s: float,
+        gyro_rad_s: FloatArray,
+        encoder_rad: FloatArray | None,
+        reference: Reference,
+    ) -> ControlOutput:
+        """One control step at ``t_s`` (see the class docstring and DESIGN.md).
+
+        Parameters
+        ----------
+        t_s : float
+            Sample time [s], strictly increasing between calls.
+        gyro_rad_s : ndarray, shape (N, 3)
+            ``omega_P`` in P [rad/s].
+        encoder_rad : ndarray, shape (N, 2) or None
+            ``[theta_p, theta_a]`` [rad] on encoder steps, else None.
+        reference : Reference
+            Desired LOS angle/rate/acceleration, each (N, 2).
+
+        Returns
+        -------
+        ControlOutput
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, NaN/Inf in an input, or non-increasing time.
+        """
+        n = self._n
+        gyro = check_shape(gyro_rad_s, n, 3, "gyro_rad_s")
+        enc = None if encoder_rad is None else check_shape(encoder_rad, n, 2, "encoder_rad")
+        xd = check_shape(reference.angle_rad, n, 2, "reference.angle_rad")
+        xd_d = check_shape(reference.rate_rad_s, n, 2, "reference.rate_rad_s")
+        xd_dd = check_shape(reference.accel_rad_s2, n, 2, "reference.accel_rad_s2")
+        add = np.add.reduce  # the ufunc directly: .sum() costs a Python-level wrapper
+        total = float(add(gyro, None) + add(xd, None) + add(xd_d, None) + add(xd_dd, None))
+        if enc is not None:
+            total += float(add(enc, None))
+        if not math.isfinite(total):
+            # Some input is NaN/Inf (or the sum overflowed): name the culprit.
+            check_finite(gyro, "gyro_rad_s")
+            if enc is not None:
+                check_finite(enc, "encoder_rad")
+            check_finite(xd, "reference.angle_rad")
+            check_finite(xd_d, "reference.rate_rad_s")
+            check_finite(xd_dd, "reference.accel_rad_s2")
+        if not math.isfinite(t_s):
+            raise ValueError(f"t_s must be finite, got {t_s!r}")
+        dt = self._est.update(float(t_s), gyro, enc)
+        t_c, sig = self._control(dt, gyro, xd, xd_d, xd_dd)
+        if not math.isfinite(float(np.add.reduce(t_c, None))):
+            # Guard: finite inputs and validated gains should never get here.
+            raise ValueError(f"{self.kind}: non-finite torque from finite inputs: {t_c!r}")
+        t_u = np.minimum(np.maximum(t_c, -self._lim), self._lim)
+        self._after(t_c, t_u)
+        signals = dict.fromkeys(SIGNAL_NAMES, self._zeros)
+        signals["los_est_rad"] = self._est.los_rad.copy()
+        signals["los_rate_est_rad_s"] = self._est.los_rate_rad_s.copy()
+        signals.update(sig)
+        return ControlOutput(torque_cmd_nm=t_c, torque_sat_nm=t_u, signals=signals)
+
+    def set_gains(self, flat_params: Mapping[str, Any]) -> None:
+        """Validate a full parameter set and adopt its gains; unchanged on refusal.
+
+        Raises
+        ------
+        ConfigError
+            Violated stability/sanity condition, or a change to a read-only parameter
+            (``type``, ``bsmc_nn.n_neurons``).
+        """
+        from ..config import ConfigError
+        from .gains import PARAM_SPECS, ControllerParams
+
+        new = ControllerParams.from_params(flat_params, check_stability=False)
+        if new.type != self.kind:
+            raise ConfigError(f"type: read-only, cannot change '{self.kind}' to '{new.type}'")
+        for spec in PARAM_SPECS:
+            if spec.read_only and new.values[spec.name] != self.params.values[spec.name]:
+                raise ConfigError(f"{spec.name}: read-only on a running controller")
+        ControllerParams.from_params(flat_params, check_stability=True)
+        self.params = new
+        self._lim = float(new.torque_limit_nm)
+        self._est.extrapolate = new.extrapolate_joints
+        self._apply_gains()
+
+    # -- subclass hooks -------------------------------------------------------------
+    def _reset_state(self) -> None:
+        raise NotImplementedError
+
+    def _apply_gains(self) -> None:
+        """Adopt ``self.params`` (already validated) without losing learned state."""
+
+    def _control(
+        self,
+        dt: float,
+        gyro: FloatArray,
+        xd: FloatArray,
+        xd_d: FloatArray,
+        xd_dd: FloatArray,
+    ) -> tuple[FloatArray, dict[str, FloatArray]]:
+        raise NotImplementedError
+
+    def _after(self, t_c: FloatArray, t_u: FloatArray) -> None:
+        """Remember what the next step's integrator update needs."""
+
+    def _nominal(self, gyro: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return nominal_dynamics(
+            self.params.nominal, gyro, self._est.joint_rad, self._est.joint_rate_rad_s
+        )
+
+
+def switching(s: FloatArray, kind: str, boundary_layer: float) -> FloatArray:
+    """``sgn(s)`` (``kind="sign"``, with sgn(0) = 0) or ``sat(s / Phi)`` (``"saturation"``)."""
+    if kind == "sign":
+        return np.sign(s)
+    return np.clip(s / boundary_layer, -1.0, 1.0)

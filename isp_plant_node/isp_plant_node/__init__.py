@@ -1,0 +1,1 @@
+"""isp_plant_node package."""

@@ -1,0 +1,442 @@
+"""isp_plant: the gimbal plant of isp_core behind the interface a real driver offers.
+
+Per control sample ``k`` (stamp ``k * dt``) it publishes, in this order:
+
+1. ``joint_states`` (sensor_msgs/JointState, encoder positions) on encoder steps;
+2. ``gyro`` (sensor_msgs/Imu, inner-gimbal rate in ``elevation_link``);
+3. ``/clock`` = ``t_k``;
+4. ``truth`` (std_msgs/Float64MultiArray, ground truth, layout in convert.TRUTH_LAYOUT).
+
+It applies the ``torque_command`` (sensor_msgs/JointState effort) stamped with the
+sample it was computed from; a NaN/Inf/wrong-size command is refused and the last
+safe torque is kept (a diagnostic counts it). Base motion comes from ``base/imu``.
+
+Lock-step (``ros.time_mode: lockstep``): the plant advances ``t_k -> t_{k+1}`` only
+when it holds the command of sample ``k`` and the base samples ``k`` and ``k+1``,
+exactly the offline order of docs/DESIGN.md. Real time: a steady-clock tick every
+``dt`` integrates with the command held (the newest received), and a watchdog sets
+the torque to zero when commands stop for ``ros.watchdog_ms``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from isp_core import plant as core_plant
+from isp_core import sensors
+from isp_core.config import ParamSpec
+from isp_core.disturbances import BaseSample
+from isp_core.kinematics import JOINT_NAMES, joint_angles_for_los
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
+
+from isp_ros_common import topics
+from isp_ros_common.convert import (
+    TRUTH_LAYOUT,
+    ClockWriter,
+    GyroWriter,
+    JointStateWriter,
+    MultiArrayWriter,
+    joint_vector,
+    ns_of,
+    read_base_imu,
+)
+from isp_ros_common.diagnostics import ERROR, OK, WARN, LatencyStats, RateMeter, Status
+from isp_ros_common.node_base import IspNode
+from isp_ros_common.qos import clock_qos, reliable_qos
+from isp_ros_common.spin import run_node
+
+__all__ = ["PLANT_ROS_SPECS", "SCENARIO_SPECS", "PlantCore", "PlantNode", "main"]
+
+PLANT_ROS_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "ros.watchdog_ms",
+        "double",
+        "real-time mode: torque is set to zero when no command arrived for this long [ms]",
+        min_value=0.1,
+        max_value=60000.0,
+    ),
+)
+
+SCENARIO_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("scenario.name", "string", "scenario name (for logs)", read_only=True),
+    ParamSpec(
+        "scenario.seed",
+        "integer",
+        "master seed of sensor noise and seeded profiles [-]",
+        min_value=0,
+        max_value=2**31 - 1,
+        read_only=True,
+    ),
+    ParamSpec(
+        "scenario.initial_los_rad",
+        "double_array",
+        "initial LOS angles in G [rad], [elevation, azimuth]",
+        length=2,
+        read_only=True,
+    ),
+)
+
+
+class PlantCore:
+    """The plant side of one control step, with the core calls of the offline loop.
+
+    ``reset(base_0)`` -> ``sample(k)`` -> ``advance(cmd, base_k, base_k1)`` -> ...
+    (docs/DESIGN.md "Time and the control step", steps 1 and 3).
+    """
+
+    def __init__(self, flat: dict[str, Any], dt_s: float, encoder_every: int) -> None:
+        self.params = core_plant.PlantParams.from_params(flat)
+        self.plant = core_plant.GimbalPlant(self.params, 1)
+        seed = int(flat["scenario.seed"])
+        self.gyro = sensors.RateGyro(sensors.GyroParams.from_params(flat), 1, dt_s, seed)
+        self.encoder = sensors.Encoder(sensors.EncoderParams.from_params(flat), 1, seed)
+        self.initial_los = np.asarray(flat["scenario.initial_los_rad"], dtype=np.float64).reshape(
+            1, 2
+        )
+        self.encoder_every = encoder_every
+        self.torque_limit_nm = float(self.params.motor.torque_limit_nm)
+
+    def reset(self, base_0: BaseSample) -> None:
+        q0 = joint_angles_for_los(base_0.quat_gb_xyzw, self.initial_los)
+        self.plant.reset(q0, None, base_0)
+
+    def sample(self, k: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Gyro (1, 3) and, on encoder steps, encoder (1, 2) readings at ``t_k``."""
+        truth = self.plant.truth
+        enc = self.encoder.sample(truth.joint_angles_rad) if k % self.encoder_every == 0 else None
+        gyro = self.gyro.sample(truth.omega_p_rad_s)
+        return gyro, enc
+
+    def advance(self, cmd: np.ndarray, base_k: BaseSample, base_k1: BaseSample) -> None:
+        self.plant.step(cmd, base_k, base_k1)
+
+
+class PlantNode(IspNode):
+    """The plant node (see module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__(
+            "isp_plant",
+            tuple(core_plant.PARAM_SPECS)
+            + tuple(sensors.PARAM_SPECS)
+            + SCENARIO_SPECS
+            + PLANT_ROS_SPECS,
+        )
+        self.core = PlantCore(self.core_flat, self.dt_s, self.encoder_every)
+        self.watchdog_s = float(self.flat["ros.watchdog_ms"]) * 1e-3
+        sq = reliable_qos(self.sensor_depth)
+        self._gyro_pub = self.create_publisher(Imu, topics.GYRO, sq)
+        self._enc_pub = self.create_publisher(JointState, topics.ENCODER, sq)
+        # /clock is created once the plant's own inputs have matched (see _peers_ready):
+        # the swing table waits for it, so no base sample is lost to discovery.
+        self._clock_pub: Any = None
+        self._truth_pub = self.create_publisher(
+            Float64MultiArray, topics.TRUTH, reliable_qos(self.record_depth)
+        )
+        self._cmd_sub = self.create_subscription(
+            JointState, topics.TORQUE_COMMAND, self._on_command, sq
+        )
+        self._base_sub = self.create_subscription(
+            Imu, topics.BASE_IMU, self._on_base, reliable_qos(self.stream_depth)
+        )
+        self._gyro_w = GyroWriter(self.core.gyro.angular_velocity_variance())
+        self._enc_w = JointStateWriter(JOINT_NAMES, "position", frame_id="")
+        self._clock_w = ClockWriter()
+        self._truth_w = MultiArrayWriter(TRUTH_LAYOUT, JOINT_NAMES)
+
+        self.base: dict[int, BaseSample] = {}
+        self.commands: dict[int, np.ndarray] = {}
+        self.k = 0
+        self.phase = "waiting"  # waiting -> running -> finished
+        self.sample_sent = False
+        self.safe_torque = np.zeros((1, 2))
+        # statistics
+        self.gyro_rate = RateMeter()
+        self.enc_rate = RateMeter()
+        self.sim_rate = RateMeter()
+        self.refused = 0
+        self.last_refusal = ""
+        self.commands_rx = 0
+        self.saturated_steps = 0
+        self.latency = LatencyStats()
+        self.on_time = 0
+        self.late = 0
+        self.missed = 0  # real time: no new command at all for a period
+        self.watchdog_trips = 0
+        self.base_late = 0
+        self._last_base: BaseSample | None = None
+        self.watchdog_active = False
+        self._pub_wall: dict[int, float] = {}  # real time: samples not yet answered
+        self._late_wall: dict[int, float] = {}  # ... and those answered after their deadline
+        self._last_cmd_wall = 0.0
+        self._t0_wall = 0.0
+        self._latest_cmd_k = -1
+        self.start_diagnostics()
+        self.get_logger().info(
+            f"isp_plant ready ({self.flat['ros.time_mode']}, {self.n_steps} steps of "
+            f"{self.dt_s * 1e3:g} ms, scenario '{self.flat['scenario.name']}')"
+        )
+
+    # ------------------------------------------------------------------ inputs
+    def _on_base(self, msg: Imu) -> None:
+        try:
+            k = ns_of(msg.header.stamp) // self.dt_ns
+        except ValueError:
+            return
+        parsed = read_base_imu(msg)
+        if parsed is None:
+            self.get_logger().error(f"base motion sample {k} is not finite: ignored")
+            return
+        q, w, f = parsed
+        self.base[k] = BaseSample(self.t_s(k), q, w, f)
+        if self.lockstep:
+            self._advance_lockstep()
+
+    def _on_command(self, msg: JointState) -> None:
+        now = time.monotonic()
+        t_ns = ns_of(msg.header.stamp)
+        k, rem = divmod(t_ns, self.dt_ns)
+        if rem or k < 0:
+            self._refuse(f"stamp {t_ns} ns names no sample (period {self.dt_ns} ns)")
+            return
+        torque = joint_vector(msg, "effort", JOINT_NAMES)
+        self.commands_rx += 1
+        if torque is None:
+            self._refuse(
+                f"command for sample {k} refused (need finite efforts for {list(JOINT_NAMES)}, "
+                f"got names {list(msg.name)} efforts {list(msg.effort)}); keeping last safe torque"
+            )
+            torque = self.safe_torque
+        else:
+            self.safe_torque = torque
+        self._last_cmd_wall = now
+        if self.lockstep:
+            self.commands[k] = torque
+            self._advance_lockstep()
+            return
+        # real time: latency against the publication of the sample it answers
+        sent = self._pub_wall.pop(k, None)
+        if sent is not None:
+            self.latency.add(now - sent)
+            self.on_time += 1
+        else:
+            sent = self._late_wall.pop(k, None)
+            if sent is not None:  # arrived after the next sample was due
+                self.latency.add(now - sent)
+                self.late += 1
+        if k > self._latest_cmd_k:
+            self._latest_cmd_k = k
+            self.commands[0] = torque  # the held command
+
+    def _refuse(self, why: str) -> None:
+        self.refused += 1
+        self.last_refusal = why
+        self.get_logger().warning(why, throttle_duration_sec=1.0)
+
+    # ------------------------------------------------------------------ stepping
+    def _peers_ready(self) -> bool:
+        """All peers present and matched on both ends (a late reader would lose samples)."""
+        missing = []
+        if self._clock_pub is None and self._base_sub.get_publisher_count() > 0:
+            self._clock_pub = self.create_publisher(Clock, topics.CLOCK, clock_qos())
+        if self._gyro_pub.get_subscription_count() == 0:
+            missing.append("a gyro subscriber (isp_controller)")
+        if self._enc_pub.get_subscription_count() == 0:
+            missing.append("an encoder subscriber (isp_controller)")
+        if self._cmd_sub.get_publisher_count() == 0:
+            missing.append("a torque command publisher (isp_controller)")
+        if self.wait_for_recorder and (
+            self._truth_pub.get_subscription_count() == 0 or not self.recorder_ready()
+        ):
+            missing.append("the recorder (ros.wait_for_recorder)")
+        if self._clock_pub is None or self._clock_pub.get_subscription_count() == 0:
+            missing.append("a /clock subscriber (isp_swing_table)")
+        if 0 not in self.base or 1 not in self.base:
+            missing.append("base motion samples 0 and 1 (isp_swing_table)")
+        if missing:
+            self.wait_note("peers", "waiting for " + ", ".join(missing))
+            return False
+        return True
+
+    def _resolved(self, name: str) -> str:
+        return self.resolve_topic_name(name)
+
+    def _start(self) -> None:
+        self._last_base = self.base[0]
+        self.core.reset(self.base[0])
+        self.phase = "running"
+        self.k = 0
+        self._t0_wall = time.monotonic()
+        self._last_cmd_wall = self._t0_wall
+        self.get_logger().info("peers present: running")
+        self.progressed()
+        self._publish_sample()
+
+    def _publish_sample(self) -> None:
+        k = self.k
+        t_ns = self.t_ns(k)
+        gyro, enc = self.core.sample(k)
+        if enc is not None:
+            self._enc_pub.publish(self._enc_w.fill(t_ns, enc))
+            self.enc_rate.tick()
+        self._gyro_pub.publish(self._gyro_w.fill(t_ns, gyro))
+        if not self.lockstep:
+            self._pub_wall[k] = time.monotonic()
+        self.gyro_rate.tick()
+        self._clock_pub.publish(self._clock_w.fill(t_ns))
+        tr = self.core.plant.truth
+        self._truth_pub.publish(
+            self._truth_w.fill(
+                self.t_s(k),
+                (
+                    tr.los_angles_rad,
+                    tr.los_rates_rad_s,
+                    tr.joint_angles_rad,
+                    tr.joint_rates_rad_s,
+                    tr.applied_torque_nm,
+                    tr.friction_torque_nm,
+                ),
+            )
+        )
+        if k > 0 and bool(np.any(tr.saturated)):
+            self.saturated_steps += 1
+        self.sample_sent = True
+        if k >= self.n_steps:
+            self.phase = "finished"
+            self.get_logger().info(f"run finished at t = {self.t_s(k):g} s ({k} steps)")
+
+    def _step(self, torque: np.ndarray, base_k: BaseSample, base_k1: BaseSample) -> None:
+        self.core.advance(torque, base_k, base_k1)
+        self.base.pop(self.k, None)
+        self.k += 1
+        self.sim_rate.tick()
+        self.sample_sent = False
+
+    def _advance_lockstep(self) -> None:
+        if self.phase == "waiting":
+            if not self._peers_ready():
+                return
+            self._start()
+        while self.phase == "running":
+            k = self.k
+            torque = self.commands.get(k)
+            base_k1 = self.base.get(k + 1)
+            if torque is None or base_k1 is None:
+                return
+            del self.commands[k]
+            self._step(torque, self.base[k], base_k1)
+            self.progressed()
+            self._publish_sample()
+
+    def _tick_realtime(self, now: float) -> float:
+        """Advance one period if it is due on the steady clock; seconds to the next.
+
+        One period per call: between two calls the executor takes the commands and
+        base samples that arrived (a late plant catches up without starving them).
+        """
+        if self.phase == "running":
+            due = self._t0_wall + (self.k + 1) * self.dt_s
+            if now < due:
+                return due - now
+            k = self.k
+            sent = self._pub_wall.pop(k, None)
+            if sent is not None:
+                self.missed += 1  # no command for sample k before the next was due
+                self._late_wall[k] = sent
+                if len(self._late_wall) > 1000:
+                    self._late_wall.pop(min(self._late_wall))
+            if now - self._last_cmd_wall > self.watchdog_s:
+                if not self.watchdog_active:
+                    self.watchdog_trips += 1
+                    self.get_logger().warning(
+                        f"watchdog: no command for {self.watchdog_s * 1e3:g} ms, torque -> 0"
+                    )
+                self.watchdog_active = True
+                torque = np.zeros((1, 2))
+            else:
+                if self.watchdog_active:
+                    self.get_logger().info("watchdog: commands back, torque applied again")
+                self.watchdog_active = False
+                torque = self.commands.get(0, np.zeros((1, 2)))
+            base_k = self.base.get(k, self._last_base)
+            base_k1 = self.base.get(k + 1)
+            if base_k1 is None:
+                # the swing table is late: hold the newest base sample we have
+                self.base_late += 1
+                base_k1 = base_k
+            self._last_base = base_k1
+            self._step(torque, base_k, base_k1)
+            self.progressed()
+            self._publish_sample()
+            return 0.0
+        return 0.05
+
+    def service(self, now_s: float) -> float:
+        if self.phase == "waiting":
+            if self._peers_ready():
+                if self.lockstep:
+                    self._advance_lockstep()
+                else:
+                    self._start()
+            return 0.01
+        if self.phase == "finished":
+            return 0.05
+        if self.lockstep:
+            k = self.k
+            if k not in self.commands:
+                self.check_peer(now_s, f"the torque command for sample {k} (t = {self.t_s(k):g} s)")
+            elif k + 1 not in self.base:
+                self.check_peer(now_s, f"base motion sample {k + 1} from isp_swing_table")
+            return 0.05
+        return self._tick_realtime(now_s)
+
+    # ------------------------------------------------------------------ diagnostics
+    def status(self) -> Status:
+        level, msg = OK, self.phase
+        if self.phase == "waiting":
+            level, msg = WARN, "waiting for peers"
+        if self.watchdog_active:
+            level, msg = ERROR, "watchdog tripped: no torque commands, torque held at zero"
+        elif self.refused:
+            level = WARN
+        steps = max(self.k, 1)
+        med, worst = self.latency.summary()
+        values: list[tuple[str, object]] = [
+            ("time_mode", self.flat["ros.time_mode"]),
+            ("step", self.k),
+            ("sim_time_s", self.t_s(self.k)),
+            ("gyro_rate_hz_wall", self.gyro_rate.rate_hz()),
+            ("encoder_rate_hz_wall", self.enc_rate.rate_hz()),
+            ("sim_steps_per_wall_s", self.sim_rate.rate_hz()),
+            ("commands_received", self.commands_rx),
+            ("commands_refused", self.refused),
+            ("last_refusal", self.last_refusal),
+            ("saturation_time_share", self.saturated_steps / steps),
+            ("watchdog", "TRIPPED" if self.watchdog_active else "ok"),
+            ("watchdog_trips", self.watchdog_trips),
+        ]
+        if not self.lockstep:
+            values += [
+                ("command_latency_median_ms", med * 1e3),
+                ("command_latency_max_ms", worst * 1e3),
+                ("commands_on_time", self.on_time),
+                ("commands_late", self.late),
+                ("deadline_misses", self.missed),
+                ("on_time_share", self.on_time / steps),
+                ("base_samples_late", self.base_late),
+            ]
+        return (level, msg, values)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run isp_plant_node isp_plant``."""
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

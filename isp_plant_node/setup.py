@@ -1,0 +1,26 @@
+"""ament_python setup of isp_plant_node: the gimbal plant (core model): gyro, encoders, ground truth and /clock."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "isp_plant_node"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="ISP emulation maintainers",
+    maintainer_email="isp-maintainers@example.com",
+    description="ISP emulation: the gimbal plant (core model): gyro, encoders, ground truth and /clock.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "isp_plant = isp_plant_node.plant_node:main",
+        ],
+    },
+)

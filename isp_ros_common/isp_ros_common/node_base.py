@@ -1,0 +1,149 @@
+"""Shared skeleton of the three ISP nodes: parameters, timing, waiting for peers.
+
+A node built on :class:`IspNode` declares its parameters from specs (values from
+the default files, overridden by ``--params-file``), knows the control period and
+the run length, reports on ``/diagnostics``, and has a ``service(now)`` hook that
+:func:`isp_ros_common.spin.run_node` calls between events.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from isp_core.config import ConfigError, ParamSpec
+from rclpy.node import Node
+
+from isp_ros_common.convert import dt_ns_of
+from isp_ros_common.diagnostics import DiagnosticsReporter, Status
+from isp_ros_common.params import ROS_SPECS, collect_specs, declare_node_params, strip_ros
+from isp_ros_common.spin import PeerLostError
+from isp_ros_common import topics
+from isp_ros_common.topics import DEFAULT_NAMESPACE
+
+__all__ = ["TIMING_SPECS", "IspNode"]
+
+#: Shared timing / scenario parameters every node needs (values in gimbal.yaml and
+#: scenario.yaml, section /**). Core modules may declare the same names; identical
+#: declarations merge.
+TIMING_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "timing.control_rate_hz",
+        "double",
+        "control (gyro) rate [Hz]",
+        min_value=1.0,
+        max_value=100000.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "timing.encoder_rate_hz",
+        "double",
+        "encoder rate [Hz]; control_rate_hz / encoder_rate_hz must be an integer",
+        min_value=1.0,
+        max_value=100000.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "scenario.duration_s",
+        "double",
+        "simulated duration of a run [s]",
+        min_value=0.0,
+        read_only=True,
+    ),
+)
+
+
+class IspNode(Node):
+    """Base of the ISP nodes.
+
+    Parameters
+    ----------
+    name : str
+        Node name (also the params-file section).
+    specs : sequence of ParamSpec
+        Specs of the node's consumers; :data:`ROS_SPECS` and :data:`TIMING_SPECS`
+        are added.
+    """
+
+    def __init__(self, name: str, specs: Sequence[ParamSpec]) -> None:
+        super().__init__(name, namespace=DEFAULT_NAMESPACE or None)
+        self.specs = collect_specs(ROS_SPECS, TIMING_SPECS, specs)
+        self.flat: dict[str, Any] = declare_node_params(self, self.specs)
+        #: Parameters for the core consumers (``ros.*`` removed).
+        self.core_flat = strip_ros(self.flat)
+        rate = float(self.flat["timing.control_rate_hz"])
+        ratio = rate / float(self.flat["timing.encoder_rate_hz"])
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError(
+                f"timing: control_rate_hz / encoder_rate_hz = {ratio} must be a positive integer"
+            )
+        self.encoder_every = int(round(ratio))
+        self.dt_s = 1.0 / rate
+        try:
+            self.dt_ns = dt_ns_of(rate)
+        except ValueError as exc:
+            raise ConfigError(f"timing.control_rate_hz: {exc}") from exc
+        self.n_steps = int(round(float(self.flat["scenario.duration_s"]) * rate))
+        self.lockstep = self.flat["ros.time_mode"] == "lockstep"
+        self.peer_timeout_s = float(self.flat["ros.peer_timeout_s"])
+        self.window = int(self.flat["ros.lockstep_window_steps"])
+        self.sensor_depth = int(self.flat["ros.qos.sensor_depth"])
+        self.stream_depth = int(self.flat["ros.qos.stream_depth"])
+        self.record_depth = int(self.flat["ros.qos.record_depth"])
+        if self.stream_depth < self.window + 2:
+            raise ConfigError(
+                f"ros.qos.stream_depth ({self.stream_depth}) must be at least "
+                f"ros.lockstep_window_steps + 2 ({self.window + 2})"
+            )
+        self.wait_for_recorder = bool(self.flat["ros.wait_for_recorder"])
+        #: Set to an int to make run_node exit with that code.
+        self.exit_code: int | None = None
+        self._waiting_logged: set[str] = set()
+        self._last_progress = time.monotonic()
+        self.diagnostics: DiagnosticsReporter | None = None
+
+    def start_diagnostics(self) -> None:
+        """Begin the ~1 Hz /diagnostics report (call at the end of __init__)."""
+        self.diagnostics = DiagnosticsReporter(
+            self, float(self.flat["ros.diagnostics_period_s"]), self.status
+        )
+
+    def status(self) -> Status:  # overridden by each node
+        return (b"\x00", "running", [])
+
+    def recorder_ready(self) -> bool:
+        """True unless ``ros.wait_for_recorder`` and no recorder announced itself yet."""
+        if not self.wait_for_recorder:
+            return True
+        return self.count_publishers(self.resolve_topic_name(topics.RECORDER_READY)) > 0
+
+    def t_ns(self, k: int) -> int:
+        """Stamp of sample ``k`` [ns]."""
+        return k * self.dt_ns
+
+    def t_s(self, k: int) -> float:
+        """Time of sample ``k`` [s], computed exactly as the offline loop does."""
+        return k * self.dt_s
+
+    def wait_note(self, key: str, text: str) -> None:
+        """Log ``text`` once per ``key`` (waiting for peers is not an error)."""
+        if key not in self._waiting_logged:
+            self._waiting_logged.add(key)
+            self.get_logger().info(text)
+
+    def progressed(self) -> None:
+        """Mark that the run moved on (resets the peer timeout)."""
+        self._last_progress = time.monotonic()
+
+    def check_peer(self, now_s: float, waiting_for: str) -> None:
+        """Raise PeerLostError if nothing progressed for ``ros.peer_timeout_s``."""
+        if now_s - self._last_progress > self.peer_timeout_s:
+            raise PeerLostError(
+                f"{self.get_name()}: {waiting_for} did not arrive within "
+                f"ros.peer_timeout_s = {self.peer_timeout_s:g} s; the peer publishing it "
+                "stopped or vanished"
+            )
+
+    def service(self, now_s: float) -> float:  # overridden
+        return 0.05

@@ -1,0 +1,298 @@
+"""Declare ROS 2 parameters from isp_core ParamSpecs, with values from config/*.yaml.
+
+The contract follows ros2_controllers: every parameter is declared with its type,
+description, range and read-only flag. The *value* each parameter is declared
+with comes from the installed default files (:func:`isp_core.config.load_node_params`),
+so ``--params-file`` / ``-p`` overrides given on the command line win over it, exactly
+as on any ROS 2 node. The core objects are then built from the node's actual values
+(:func:`node_flat_params`), never from the files directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+from isp_core.config import ConfigError, ParamSpec, check_value, load_node_params
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+__all__ = [
+    "ROS_SPECS",
+    "collect_specs",
+    "declare_node_params",
+    "node_flat_params",
+    "reject_invalid",
+    "strip_ros",
+]
+
+#: ROS-only settings (``config/ros.yaml``, names under ``ros.``) shared by the nodes.
+ROS_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "ros.time_mode",
+        "string",
+        "time source: 'lockstep' (plant owns /clock, deterministic) or 'realtime' (wall clock)",
+        read_only=True,
+        choices=("lockstep", "realtime"),
+    ),
+    ParamSpec(
+        "ros.peer_timeout_s",
+        "double",
+        "wall time [s] a running node waits for a vanished peer before it exits with an error",
+        min_value=0.05,
+        max_value=3600.0,
+    ),
+    ParamSpec(
+        "ros.lockstep_window_steps",
+        "integer",
+        "how many control steps [-] the swing table may publish ahead of /clock",
+        min_value=2,
+        max_value=10000,
+        read_only=True,
+    ),
+    ParamSpec(
+        "ros.qos.sensor_depth",
+        "integer",
+        "history depth [-] of gyro, encoder and torque command topics",
+        min_value=1,
+        max_value=100000,
+        read_only=True,
+    ),
+    ParamSpec(
+        "ros.qos.stream_depth",
+        "integer",
+        "history depth [-] of base motion and reference topics (> lockstep_window_steps + 2)",
+        min_value=4,
+        max_value=100000,
+        read_only=True,
+    ),
+    ParamSpec(
+        "ros.qos.record_depth",
+        "integer",
+        "history depth [-] of ground truth and controller signal topics",
+        min_value=1,
+        max_value=1000000,
+        read_only=True,
+    ),
+    ParamSpec(
+        "ros.wait_for_recorder",
+        "bool",
+        "plant and swing table start only once a recorder published on isp/recorder/ready "
+        "(set by isp-graph so that no sample is lost)",
+        read_only=True,
+    ),
+    ParamSpec(
+        "ros.diagnostics_period_s",
+        "double",
+        "period [s] of the /diagnostics status, on the steady (wall) clock",
+        min_value=0.05,
+        max_value=60.0,
+    ),
+)
+
+_KIND_TO_TYPE = {
+    "double": ParameterType.PARAMETER_DOUBLE,
+    "integer": ParameterType.PARAMETER_INTEGER,
+    "bool": ParameterType.PARAMETER_BOOL,
+    "string": ParameterType.PARAMETER_STRING,
+    "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "string_array": ParameterType.PARAMETER_STRING_ARRAY,
+}
+
+
+def collect_specs(*groups: Iterable[ParamSpec]) -> list[ParamSpec]:
+    """Concatenate spec groups, dropping exact duplicates; conflicting duplicates raise.
+
+    Several core modules may declare the same shared parameter (``timing.*``); it is
+    declared once on the node.
+    """
+    out: dict[str, ParamSpec] = {}
+    for group in groups:
+        for spec in group:
+            prev = out.get(spec.name)
+            if prev is not None and prev != spec:
+                # Same name, different declaration: keep the first, they must agree on kind.
+                if prev.kind != spec.kind:
+                    raise ConfigError(
+                        f"{spec.name}: declared as {prev.kind} and as {spec.kind} by two modules"
+                    )
+                continue
+            out[spec.name] = spec
+    return list(out.values())
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    desc = ParameterDescriptor()
+    desc.name = spec.name
+    desc.type = _KIND_TO_TYPE[spec.kind]
+    desc.description = spec.description
+    desc.read_only = spec.read_only
+    extra = []
+    if spec.choices:
+        extra.append("one of: " + ", ".join(spec.choices))
+    if spec.length is not None:
+        extra.append(f"length {spec.length}")
+    if extra:
+        desc.additional_constraints = "; ".join(extra)
+    lo, hi = spec.min_value, spec.max_value
+    if spec.kind == "double" and (lo is not None or hi is not None):
+        desc.floating_point_range = [
+            FloatingPointRange(
+                from_value=float(lo if lo is not None else -1.0e308),
+                to_value=float(hi if hi is not None else 1.0e308),
+                step=0.0,
+            )
+        ]
+    elif spec.kind == "integer" and (lo is not None or hi is not None):
+        desc.integer_range = [
+            IntegerRange(
+                from_value=int(lo if lo is not None else -(2**63)),
+                to_value=int(hi if hi is not None else 2**63 - 1),
+                step=0,
+            )
+        ]
+    elif spec.kind == "double_array" and (lo is not None or hi is not None):
+        # ROS checks ranges on scalars only; the element range goes into the text and
+        # the on-set callback (reject_invalid) enforces it.
+        desc.additional_constraints = "; ".join(
+            [*extra, f"each element in [{lo}, {hi}]"]
+        )
+    return desc
+
+
+def _ros_value(spec: ParamSpec, value: Any) -> Any:
+    if spec.kind == "double":
+        return float(value)
+    if spec.kind == "double_array":
+        return [float(v) for v in value]
+    if spec.kind == "string_array":
+        return [str(v) for v in value]
+    return value
+
+
+def _inferred_descriptor(name: str, value: Any) -> ParameterDescriptor:
+    desc = ParameterDescriptor()
+    desc.name = name
+    desc.description = "no ParamSpec declares this name; value from config/*.yaml"
+    desc.dynamic_typing = True
+    return desc
+
+
+def declare_node_params(
+    node: Node,
+    specs: Sequence[ParamSpec],
+    *,
+    defaults: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Declare every parameter the node sees in the default files, typed from ``specs``.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node (its name selects the params-file section).
+    specs : sequence of ParamSpec
+        Specs of every consumer on this node (core modules + :data:`ROS_SPECS` + own).
+    defaults : mapping, optional
+        Flat default values; :func:`load_node_params` of the node name when omitted.
+
+    Returns
+    -------
+    dict
+        Flat ``{name: value}`` of the node's actual values after overrides.
+
+    Raises
+    ------
+    ConfigError
+        If a spec'd parameter has no value in the default files, or a value is invalid.
+    """
+    flat = dict(load_node_params(node.get_name()) if defaults is None else defaults)
+    by_name = {s.name: s for s in specs}
+    missing = [s.name for s in specs if s.name not in flat]
+    if missing:
+        raise ConfigError(
+            "parameters declared by the code but absent from config/*.yaml: " + ", ".join(missing)
+        )
+    unspecced = sorted(n for n in flat if n not in by_name)
+    overrides = getattr(node, "_parameter_overrides", {})
+    _coerce_overrides(overrides, by_name)
+    for name in sorted(flat):
+        spec = by_name.get(name)
+        if spec is None:
+            node.declare_parameter(name, flat[name], _inferred_descriptor(name, flat[name]))
+        else:
+            node.declare_parameter(name, _ros_value(spec, flat[name]), _descriptor(spec))
+    if unspecced:
+        node.get_logger().debug("parameters without a ParamSpec: " + ", ".join(unspecced))
+    unknown = sorted(n for n in overrides if n not in flat and n != "use_sim_time")
+    if unknown:
+        node.get_logger().warning(
+            "ignoring parameters this node does not know (typo?): " + ", ".join(unknown)
+        )
+    actual = node_flat_params(node, flat.keys())
+    errors = [r for s in specs if (r := check_value(s, actual[s.name]))]
+    if errors:
+        raise ConfigError("invalid parameters:\n  " + "\n  ".join(errors))
+    return actual
+
+
+def _coerce_overrides(overrides: dict[str, Parameter], by_name: Mapping[str, ParamSpec]) -> None:
+    """Let ``1`` stand for ``1.0`` in params files, as the offline loader does.
+
+    rclpy refuses an INTEGER override for a DOUBLE parameter; YAML writes ``10`` for
+    ``10.0`` easily, and the offline tools accept it, so the node must too.
+    """
+    for name, param in list(overrides.items()):
+        spec = by_name.get(name)
+        if spec is None:
+            continue
+        value = param.value
+        if spec.kind == "double" and isinstance(value, int) and not isinstance(value, bool):
+            overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(value))
+        elif spec.kind == "double_array" and isinstance(value, list | tuple):
+            if all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+                overrides[name] = Parameter(
+                    name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in value]
+                )
+
+
+def node_flat_params(node: Node, names: Iterable[str]) -> dict[str, Any]:
+    """Current values of ``names`` on ``node`` as a flat dict of plain Python values."""
+    out: dict[str, Any] = {}
+    for name in names:
+        value = node.get_parameter(name).value
+        if isinstance(value, tuple):
+            value = list(value)
+        elif hasattr(value, "tolist"):  # array.array for double arrays
+            value = list(value)
+        out[name] = value
+    return out
+
+
+def strip_ros(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """The flat set without the ROS-only ``ros.*`` names (what the core consumers see)."""
+    return {k: v for k, v in flat.items() if not k.startswith("ros.")}
+
+
+def reject_invalid(
+    specs: Sequence[ParamSpec], params: Sequence[Parameter]
+) -> SetParametersResult | None:
+    """Check a candidate change against the specs; a refusal result or None when fine."""
+    by_name = {s.name: s for s in specs}
+    for p in params:
+        spec = by_name.get(p.name)
+        if spec is None:
+            continue
+        value = p.value
+        if isinstance(value, tuple) or hasattr(value, "tolist"):
+            value = list(value)
+        reason = check_value(spec, value)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+    return None

@@ -1,0 +1,145 @@
+"""Process entry helper: init, spin loop, clean shutdown on SIGINT/SIGTERM.
+
+The loop is ``executor.spin_once(timeout_sec=...)`` on an EventsExecutor (about 4x
+cheaper dispatch than the default executor). EventsExecutor.spin() is not used: it
+busy-loops and ignores SIGTERM. Between events the node's ``service(now)`` hook runs
+(peer timeouts, start gating, real-time ticks) and returns how long the loop may
+sleep before calling it again.
+
+Exit codes: 0 after SIGINT/SIGTERM or a normal end, :data:`EXIT_CONFIG` for a bad
+parameter set, :data:`EXIT_PEER_LOST` when a peer vanished mid-run.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+import rclpy
+from isp_core.config import ConfigError
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+__all__ = [
+    "EXIT_CONFIG",
+    "EXIT_ERROR",
+    "EXIT_PEER_LOST",
+    "PeerLostError",
+    "ServicedNode",
+    "make_executor",
+    "run_node",
+]
+
+EXIT_ERROR = 1
+EXIT_CONFIG = 2
+EXIT_PEER_LOST = 3
+
+#: Longest the loop sleeps without looking at signals and the node's hook [s].
+MAX_SLEEP_S = 0.05
+
+
+class PeerLostError(RuntimeError):
+    """A peer stopped answering mid-run for longer than ``ros.peer_timeout_s``."""
+
+
+class ServicedNode(Protocol):
+    """What :func:`run_node` needs from a node besides being an rclpy Node."""
+
+    def service(self, now_s: float) -> float:
+        """Periodic work at monotonic time ``now_s``; returns seconds until next call."""
+        ...
+
+
+def make_executor() -> Executor:
+    """EventsExecutor when available, else the default single-threaded one."""
+    try:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    except Exception:  # noqa: BLE001 - any failure: the portable executor works everywhere
+        return SingleThreadedExecutor()
+
+
+def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Run one node until SIGINT/SIGTERM, a fatal error or its own end.
+
+    Parameters
+    ----------
+    make_node : callable
+        Builds the node (after ``rclpy.init``); may raise ConfigError.
+    args : sequence of str, optional
+        Command line (``sys.argv`` when omitted), ROS arguments included.
+
+    Returns
+    -------
+    int
+        Process exit code.
+    """
+    argv = list(sys.argv if args is None else args)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop: dict[str, Any] = {"signal": None}
+
+    def _on_signal(signum: int, _frame: object) -> None:
+        stop["signal"] = signum
+
+    previous = {
+        sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)
+    }
+    node: Node | None = None
+    executor: Executor | None = None
+    code = 0
+    try:
+        node = make_node()
+        executor = make_executor()
+        executor.add_node(node)
+        service = getattr(node, "service", None)
+        timeout = 0.0
+        while stop["signal"] is None and rclpy.ok():
+            executor.spin_once(timeout_sec=min(max(timeout, 0.0), MAX_SLEEP_S))
+            if service is not None:
+                timeout = service(time.monotonic())
+            exit_code = getattr(node, "exit_code", None)
+            if exit_code is not None:
+                code = int(exit_code)
+                break
+    except ConfigError as exc:
+        _log(node, f"configuration error: {exc}")
+        code = EXIT_CONFIG
+    except PeerLostError as exc:
+        _log(node, f"peer lost: {exc}")
+        code = EXIT_PEER_LOST
+    except KeyboardInterrupt:
+        code = 0
+    except Exception:  # noqa: BLE001 - report, then exit non-zero
+        _log(node, "unexpected error:\n" + traceback.format_exc())
+        code = EXIT_ERROR
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if executor is not None:
+            try:
+                executor.shutdown(timeout_sec=1.0)
+            except Exception:  # noqa: BLE001,S110 - best effort at exit
+                pass
+        if node is not None:
+            closer = getattr(node, "close", None)
+            if closer is not None:
+                try:
+                    closer()
+                except Exception:  # noqa: BLE001
+                    _log(node, "error while closing:\n" + traceback.format_exc())
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _log(node: Node | None, text: str) -> None:
+    if node is not None:
+        node.get_logger().error(text)
+    else:
+        print(f"[ERROR] {text}", file=sys.stderr, flush=True)

@@ -1,0 +1,26 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>isp_ros_common</name>
+  <version>0.1.0</version>
+  <description>ROS 2 glue shared by the ISP nodes: parameter declaration from isp_core ParamSpecs, QoS profiles, message conversion between isp_core objects and standard messages, diagnostics and the spin/shutdown helper.</description>
+  <maintainer email="isp-maintainers@example.com">ISP emulation maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>isp_core</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,1 @@
+"""isp_swing_table_node package."""

@@ -1,0 +1,26 @@
+"""ament_python setup of isp_swing_table_node: base motion (swing table / vehicle) and the LOS reference trajectory."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "isp_swing_table_node"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="ISP emulation maintainers",
+    maintainer_email="isp-maintainers@example.com",
+    description="ISP emulation: base motion (swing table / vehicle) and the LOS reference trajectory.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "isp_swing_table = isp_swing_table_node.swing_table_node:main",
+        ],
+    },
+)

@@ -1,0 +1,121 @@
+"""The three-node graph against the contract of docs/INTERFACES.md (real processes)."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO, write_params
+from offline_loop import offline_los
+
+pytestmark = pytest.mark.ros
+
+SCENARIO = REPO / "config" / "scenarios" / "case1.yaml"
+DURATION_S = 0.8
+
+
+@pytest.fixture(scope="module")
+def lockstep_run(tmp_path_factory: pytest.TempPathFactory) -> object:
+    """One lock-step run of the graph through the launcher's API (recording all topics)."""
+    import os
+
+    from conftest import INSTALL, _require_build
+    from isp_bringup.graph import run_graph, workspace_env
+
+    _require_build()
+    env = workspace_env(INSTALL, dict(os.environ))
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                              "AMENT_PREFIX_PATH", "PYTHONPATH")}
+    os.environ.update(
+        AMENT_PREFIX_PATH=env["AMENT_PREFIX_PATH"],
+        PYTHONPATH=env.get("PYTHONPATH", ""),
+        ROS_DOMAIN_ID=str(1 + (os.getpid() * 7 + 50) % 101),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    )
+    try:
+        run = run_graph(
+            SCENARIO,
+            mode="lockstep",
+            duration_s=DURATION_S,
+            log_dir=tmp_path_factory.mktemp("graph"),
+            record_all=True,
+            timeout_s=120.0,
+        )
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return run
+
+
+def test_lockstep_completes_and_nodes_exit_cleanly(lockstep_run: object) -> None:
+    run = lockstep_run
+    assert run.ok, run.message  # type: ignore[attr-defined]
+    assert run.exit_codes == {"isp_plant": 0, "isp_controller": 0, "isp_swing_table": 0}  # type: ignore[attr-defined]
+
+
+def test_lockstep_rates_in_sim_time(lockstep_run: object) -> None:
+    arr = lockstep_run.recording.arrays()  # type: ignore[attr-defined]
+    n = round(DURATION_S * 1000)
+    # gyro: every 1 ms of sim time, exactly once; encoder: every 8th sample (125 Hz)
+    assert sorted(arr["gyro_k"].tolist()) == list(range(n + 1))
+    assert sorted(arr["encoder_k"].tolist()) == list(range(0, n + 1, 8))
+    assert arr["k"].tolist() == list(range(n + 1))
+    np.testing.assert_array_equal(arr["t_s"], np.arange(n + 1) * 1e-3)
+    # one command per sample, stamped with the sample it answers
+    assert arr["command_k"].tolist()[:n] == list(range(n))
+
+
+def test_lockstep_equals_offline_loop(lockstep_run: object) -> None:
+    arr = lockstep_run.recording.arrays()  # type: ignore[attr-defined]
+    ref = offline_los(SCENARIO, {"scenario.duration_s": DURATION_S})
+    assert arr["los_rad"].shape == ref.shape
+    err = np.abs(arr["los_rad"] - ref).max()
+    assert err <= 1e-9, f"graph differs from the offline loop by {err:.3g} rad"
+    # and the run is not trivial: the LOS actually moved
+    assert np.ptp(ref[:, 0]) > 1e-3
+
+
+def test_metrics_table_from_topics(lockstep_run: object) -> None:
+    from isp_bringup.graph import metrics_table
+
+    table = metrics_table(lockstep_run)  # type: ignore[arg-type]
+    assert "Tracking angle error, RMS (mrad)" in table
+    assert "elevation" in table and "azimuth" in table
+
+
+@pytest.mark.parametrize("name", ["isp_plant", "isp_controller", "isp_swing_table"])
+def test_node_alone_waits_then_stops_on_sigint(launch: object, name: str) -> None:
+    node = launch(name)  # type: ignore[operator]
+    node.wait_for(r"waiting for", timeout_s=30.0)
+    assert node.proc.poll() is None, "a node without peers must wait, not exit"
+    node.signal(signal.SIGINT)
+    assert node.wait_exit(timeout_s=10.0) == 0
+
+
+def test_sigterm_exit_code_zero(launch: object) -> None:
+    node = launch("isp_plant")  # type: ignore[operator]
+    node.wait_for(r"waiting for", timeout_s=30.0)
+    node.signal(signal.SIGTERM)
+    assert node.wait_exit(timeout_s=10.0) == 0
+
+
+def test_controller_killed_mid_run_gives_bounded_error(launch: object, tmp_path: Path) -> None:
+    over = write_params(
+        tmp_path / "over.yaml", {"scenario.duration_s": 100.0, "ros.peer_timeout_s": 1.0}
+    )
+    scen = SCENARIO
+    plant = launch("isp_plant", scen, over)  # type: ignore[operator]
+    ctrl = launch("isp_controller", scen, over)  # type: ignore[operator]
+    table = launch("isp_swing_table", scen, over)  # type: ignore[operator]
+    plant.wait_for(r"peers present: running", timeout_s=60.0)
+    ctrl.signal(signal.SIGKILL)
+    code = plant.wait_exit(timeout_s=15.0)
+    assert code == 3, plant.output()[-2000:]
+    assert "did not arrive within ros.peer_timeout_s" in plant.output()
+    # the swing table notices the plant's end the same way
+    assert table.wait_exit(timeout_s=15.0) == 3

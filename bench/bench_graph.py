@@ -21,7 +21,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -123,7 +122,10 @@ def main() -> int:
     out = Path(tempfile.mkdtemp(prefix="bench_graph_"))
 
     ring = ring_rate()
-    print(f"bare 3-process rclpy ring: {ring:.0f} round trips/s = {ring / 1000:.2f}x real time at 1 kHz")
+    print(
+        f"bare 3-process rclpy ring: {ring:.0f} round trips/s "
+        f"= {ring / 1000:.2f}x real time at 1 kHz"
+    )
 
     run = graph("lockstep", args.scenario, args.duration, out / "lockstep", 10)
     speed = run.recording.sim_speed()  # type: ignore[attr-defined]
@@ -137,8 +139,8 @@ def main() -> int:
         run = graph("realtime", args.scenario, args.rt_duration, out / "realtime", 20)
         diag = _plant_diagnostics(run)
         print(f"real time {args.rt_duration:g} s: {run.message}")  # type: ignore[attr-defined]
-        for key in ("latency_median_ms", "latency_p99_ms", "on_time_share", "samples"):
-            print(f"  {key}: {diag.get(key, 'n/a')}")
+        for key, value in diag.items():
+            print(f"  {key}: {value}")
         wall = run.wall_s  # type: ignore[attr-defined]
         print(
             "  CPU share per process over the run:",
@@ -149,9 +151,17 @@ def main() -> int:
 
 
 def _plant_diagnostics(run: object) -> dict[str, object]:
-    """Latency figures the recorder computed from the command stamps (see graph.py)."""
-    rt = getattr(run, "realtime_stats", None)
-    return dict(rt) if rt else {}
+    """The plant's last /diagnostics report as the launcher's recorder received it."""
+    diag = run.recording.diagnostics.get("isp_plant", {})  # type: ignore[attr-defined]
+    return {
+        "latency_median_ms": diag.get("command_latency_run_median_ms"),
+        "latency_p99_ms": diag.get("command_latency_run_p99_ms"),
+        "on_time_share": diag.get("on_time_share"),
+        "deadline_misses": diag.get("deadline_misses"),
+        "sim_steps_per_wall_s (last 1 s)": diag.get("sim_steps_per_wall_s"),
+        "watchdog_trips": diag.get("watchdog_trips"),
+        "samples": diag.get("step"),
+    }
 
 
 if __name__ == "__main__":

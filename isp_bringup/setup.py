@@ -1,4 +1,4 @@
-"""ament_python setup of isp_bringup: the isp-graph launcher: starts the three nodes, runs a scenario, prints its metrics."""
+"""ament_python setup of isp_bringup (the isp-graph launcher)."""
 
 from setuptools import find_packages, setup
 
@@ -16,7 +16,7 @@ setup(
     zip_safe=True,
     maintainer="ISP emulation maintainers",
     maintainer_email="isp-maintainers@example.com",
-    description="ISP emulation: the isp-graph launcher: starts the three nodes, runs a scenario, prints its metrics.",
+    description="ISP emulation: the isp-graph launcher.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -1,4 +1,4 @@
-"""ament_python setup of isp_controller_node: any isp_core controller (BSMC-NN by default) fed by the gyro, encoder and reference topics."""
+"""ament_python setup of isp_controller_node (the controller node)."""
 
 from setuptools import find_packages, setup
 
@@ -16,7 +16,7 @@ setup(
     zip_safe=True,
     maintainer="ISP emulation maintainers",
     maintainer_email="isp-maintainers@example.com",
-    description="ISP emulation: any isp_core controller (BSMC-NN by default) fed by the gyro, encoder and reference topics.",
+    description="ISP emulation: the controller node.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

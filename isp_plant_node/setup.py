@@ -1,4 +1,4 @@
-"""ament_python setup of isp_plant_node: the gimbal plant (core model): gyro, encoders, ground truth and /clock."""
+"""ament_python setup of isp_plant_node (the plant node)."""
 
 from setuptools import find_packages, setup
 
@@ -16,7 +16,7 @@ setup(
     zip_safe=True,
     maintainer="ISP emulation maintainers",
     maintainer_email="isp-maintainers@example.com",
-    description="ISP emulation: the gimbal plant (core model): gyro, encoders, ground truth and /clock.",
+    description="ISP emulation: the plant node.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -1,4 +1,4 @@
-"""ament_python setup of isp_swing_table_node: base motion (swing table / vehicle) and the LOS reference trajectory."""
+"""ament_python setup of isp_swing_table_node (base motion and reference node)."""
 
 from setuptools import find_packages, setup
 
@@ -16,7 +16,7 @@ setup(
     zip_safe=True,
     maintainer="ISP emulation maintainers",
     maintainer_email="isp-maintainers@example.com",
-    description="ISP emulation: base motion (swing table / vehicle) and the LOS reference trajectory.",
+    description="ISP emulation: base motion and reference node.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -219,6 +219,7 @@ class Recording:
     truth_wall: dict[int, float] = field(default_factory=dict)  # arrival [s, monotonic]
     reference: dict[int, np.ndarray] = field(default_factory=dict)  # angle (2,)
     base_rate: dict[int, np.ndarray] = field(default_factory=dict)  # omega_B (3,)
+    diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)  # last, per node
     gyro_k: list[int] = field(default_factory=list)  # stamps of the sensor samples seen
     encoder_k: list[int] = field(default_factory=list)
 
@@ -264,8 +265,8 @@ class Recording:
 
 
 def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> Any:
+    from diagnostic_msgs.msg import DiagnosticArray
     from isp_core.kinematics import JOINT_NAMES
-    from isp_ros_common import topics
     from isp_ros_common.convert import joint_vector, ns_of, read_multiarray, read_reference
     from isp_ros_common.qos import reliable_qos
     from rclpy.node import Node
@@ -273,17 +274,19 @@ def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> 
     from std_msgs.msg import Empty, Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
+    from isp_ros_common import topics
+
     node = Node("isp_graph_recorder", namespace=topics.DEFAULT_NAMESPACE or None)
 
     def on_truth(msg: Float64MultiArray) -> None:
         t_s, rows = read_multiarray(msg)
-        k = int(round(t_s * 1e9 / dt_ns))
+        k = round(t_s * 1e9 / dt_ns)
         rec.truth[k] = (t_s, rows)
         rec.truth_wall[k] = time.monotonic()
 
     def on_signals(msg: Float64MultiArray) -> None:
         t_s, rows = read_multiarray(msg)
-        rec.signals[int(round(t_s * 1e9 / dt_ns))] = (t_s, rows)
+        rec.signals[round(t_s * 1e9 / dt_ns)] = (t_s, rows)
 
     def on_command(msg: JointState) -> None:
         effort = joint_vector(msg, "effort", JOINT_NAMES)
@@ -305,6 +308,11 @@ def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> 
     def on_encoder(msg: JointState) -> None:
         rec.encoder_k.append(ns_of(msg.header.stamp) // dt_ns)
 
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            rec.diagnostics[st.name.split(":")[0]] = {kv.key: kv.value for kv in st.values}
+
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, 10)
     qos = reliable_qos(depth)
     # What the metrics need; the sensor stamps and controller signals only on request
     # (each subscription costs CPU the two-core graph is short of).
@@ -314,13 +322,13 @@ def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> 
         node.create_subscription(Float64MultiArray, topics.TRUTH, on_truth, qos),
         node.create_subscription(JointState, topics.TORQUE_COMMAND, on_command, qos),
     ]
+    subs.append(
+        node.create_subscription(Float64MultiArray, topics.CONTROLLER_SIGNALS, on_signals, qos)
+    )
     if record_all:
         subs += [
             node.create_subscription(Imu, topics.GYRO, on_gyro, qos),
             node.create_subscription(JointState, topics.ENCODER, on_encoder, qos),
-            node.create_subscription(
-                Float64MultiArray, topics.CONTROLLER_SIGNALS, on_signals, qos
-            ),
         ]
     ready: list[Any] = []
 
@@ -394,21 +402,22 @@ def run_graph(
     echo : text stream, optional
         Progress lines go there.
     record_all : bool
-        Also record gyro / encoder stamps and the controller signals.
+        Also record the gyro and encoder stamps.
     """
-    import rclpy
-    from isp_core.config import default_files
-    from isp_ros_common.convert import dt_ns_of
-    from isp_ros_common.spin import make_executor
-    from rclpy.signals import SignalHandlerOptions
-
-    if mode not in ("lockstep", "realtime"):
-        raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
     if "AMENT_PREFIX_PATH" not in os.environ:
         os.environ.update(workspace_env(_repo_install()))
         for entry in reversed(os.environ.get("PYTHONPATH", "").split(os.pathsep)):
             if entry and entry not in sys.path:
                 sys.path.insert(1, entry)
+    import rclpy
+    from isp_ros_common.convert import dt_ns_of
+    from isp_ros_common.spin import make_executor
+    from rclpy.signals import SignalHandlerOptions
+
+    from isp_core.config import default_files
+
+    if mode not in ("lockstep", "realtime"):
+        raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
     env = dict(os.environ)
     files = default_files()
     params = _scenario_params(files, scenario)
@@ -416,7 +425,7 @@ def run_graph(
         params["scenario.duration_s"] = float(duration_s)
     rate = float(params["timing.control_rate_hz"])
     dt_ns = dt_ns_of(rate)
-    n_steps = int(round(float(params["scenario.duration_s"]) * rate))
+    n_steps = round(float(params["scenario.duration_s"]) / (1.0 / rate))
     overrides: dict[str, Any] = {
         "ros.time_mode": mode,
         "use_sim_time": mode == "lockstep",
@@ -460,7 +469,7 @@ def run_graph(
         for pkg, exe_name, name in NODES:
             exe = find_executable(pkg, exe_name, env)
             cmd = node_command(exe, all_files, log_level)
-            log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in finally
+            log = open(log_dir / f"{name}.log", "wb")
             logs.append(log)
             procs[name] = subprocess.Popen(
                 cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
@@ -526,9 +535,13 @@ def run_metrics(run: GraphRun) -> dict[str, Any]:
     from isp_core.metrics import compute_metrics
 
     arr = run.recording.arrays()
-    ks = arr["k"]
-    if len(ks) < 2:
-        raise ValueError("fewer than two ground-truth samples recorded")
+    n = run.recording.n_steps
+    if sorted(arr["k"].tolist()) != list(range(n + 1)):
+        raise ValueError(f"ground truth incomplete: {len(arr['k'])} of {n + 1} samples recorded")
+    # On the offline grid (isp_core.simulation.SimResult): sample k = 0 .. n-1 holds the
+    # state at t_k and the torque applied over [t_k, t_k+1), which the truth message of
+    # sample k+1 carries (its torques are means over the period that ended then).
+    ks = arr["k"][:n]
     p = run.params
 
     def on_grid(keys: np.ndarray, values: np.ndarray) -> np.ndarray | None:
@@ -537,10 +550,15 @@ def run_metrics(run: GraphRun) -> dict[str, Any]:
             return None
         return values[[lookup[int(k)] for k in ks]]
 
-    # the command of sample k acts over [t_k, t_k+1): align it with truth sample k
-    cmd_keys, cmd = arr["command_k"], arr["command_nm"]
-    last = {int(k): i for i, k in enumerate(cmd_keys)}
-    cmd_grid = np.array([cmd[last[int(k)]] if int(k) in last else cmd[-1] for k in ks])
+    # the designed law T_c (controller signals) as offline; T_u from the command topic
+    # when the signals were not recorded
+    if len(arr["signals_k"]):
+        cmd_grid = on_grid(arr["signals_k"], arr["signal_torque_cmd_nm"])
+    else:
+        cmd_grid = on_grid(arr["command_k"], arr["command_nm"])
+    if cmd_grid is None:
+        raise ValueError("torque commands missing from the recording")
+    applied = arr["torque_applied_nm"][1 : n + 1]
     ref = on_grid(arr["reference_k"], arr["reference_rad"])
     if ref is None:
         raise ValueError("reference samples missing from the recording")
@@ -550,17 +568,20 @@ def run_metrics(run: GraphRun) -> dict[str, Any]:
     axis = {"x": 0, "y": 1, "z": 2}.get(str(p.get("profile.axis", "")), None)
     # the metrics window starts after the 1 s transient (docs/METRICS.md); a run shorter
     # than 2 s (a quick check) uses its second half
-    duration = float(arr["t_s"][-1] - arr["t_s"][0])
+    t_s = arr["t_s"][:n]
+    duration = float(t_s[-1] - t_s[0])
     transient = min(1.0, 0.5 * duration)
+    if freq is not None and duration - transient < 1.0 / float(freq):
+        freq = None  # isolation needs one whole disturbance period in the window
     out = {}
     for j, name in enumerate(("elevation", "azimuth")):
         out[name] = compute_metrics(
-            arr["t_s"],
-            arr["los_rad"][:, j],
+            t_s,
+            arr["los_rad"][:n, j],
             ref[:, j],
-            arr["los_rate_rad_s"][:, j],
+            arr["los_rate_rad_s"][:n, j],
             torque_cmd_nm=cmd_grid[:, j],
-            torque_applied_nm=arr["torque_applied_nm"][:, j],
+            torque_applied_nm=applied[:, j],
             torque_limit_nm=float(p["motor.torque_limit_nm"]),
             base_rate_rad_s=None if base is None or axis is None else base[:, axis],
             transient_s=transient,
@@ -601,11 +622,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, help="wall-time limit of the run [s]")
     ap.add_argument("--log-level", help="ROS log level of the nodes (debug, info, warn, ...)")
     ap.add_argument(
-        "--record-all", action="store_true",
-        help="also record gyro/encoder stamps and the controller signals",
+        "--record-all",
+        action="store_true",
+        help="also record the gyro and encoder stamps",
     )
     ap.add_argument(
-        "-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
         help="extra parameter for every node (repeatable)",
     )
     args = ap.parse_args(argv)

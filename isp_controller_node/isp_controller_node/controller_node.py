@@ -24,18 +24,8 @@ import time
 from typing import Any
 
 import numpy as np
-from isp_core import controllers, dynamics, motor
-from isp_core import plant as core_plant
-from isp_core.config import ConfigError
 from isp_core.kinematics import JOINT_NAMES
 from isp_core.trajectory import ReferenceSample
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.parameter import Parameter
-from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray
-from trajectory_msgs.msg import JointTrajectory
-
-from isp_ros_common import topics
 from isp_ros_common.convert import (
     SIGNALS_LAYOUT,
     JointStateWriter,
@@ -49,8 +39,19 @@ from isp_ros_common.node_base import IspNode
 from isp_ros_common.params import node_flat_params, reject_invalid, strip_ros
 from isp_ros_common.qos import reliable_qos
 from isp_ros_common.spin import run_node
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from isp_core import controllers, dynamics, motor
+from isp_core import plant as core_plant
+from isp_core.config import ConfigError
+from isp_ros_common import topics
 
 __all__ = ["ControllerNode", "main"]
+
 
 def _scenario_specs() -> tuple[Any, ...]:
     from isp_core.config import ParamSpec

@@ -65,6 +65,7 @@ DEFAULT_FILES: tuple[str, ...] = (
     "controller.yaml",
     "swing_table.yaml",
     "ros.yaml",
+    "monte_carlo.yaml",
 )
 
 

@@ -26,11 +26,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Protocol
+from typing import Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _plant_kernel as _kern
 from . import dynamics, friction, imbalance, kinematics, motor
 from .config import ConfigError, ParamSpec, validate_params
 from .dynamics import GimbalInertia
@@ -39,9 +40,11 @@ from .imbalance import ImbalanceParams
 from .motor import MotorParams
 
 __all__ = [
+    "BACKENDS",
     "OWN_PARAM_SPECS",
     "PARAM_SPECS",
     "TIMING_PARAM_SPECS",
+    "Backend",
     "BaseMotionLike",
     "GimbalPlant",
     "Perturbation",
@@ -53,6 +56,11 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+#: ``"kernel"``: compiled per-period step (:mod:`isp_core._plant_kernel`, the default);
+#: ``"numpy"``: the vectorised reference implementation (slow; for equivalence tests).
+Backend = Literal["kernel", "numpy"]
+BACKENDS: tuple[Backend, ...] = ("kernel", "numpy")
 
 #: Timing (``config/gimbal.yaml``, section ``/**``), shared by plant and controller.
 TIMING_PARAM_SPECS: tuple[ParamSpec, ...] = (
@@ -337,6 +345,42 @@ def _check_base(name: str, base: BaseMotionLike, n: int) -> None:
             raise ValueError(f"{name}.{attr}: expected shape ({n}, {width}), got {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name}.{attr}: must be finite")
+    quat = np.asarray(base.quat_gb_xyzw, dtype=np.float64)
+    if np.any(np.sum(quat * quat, axis=1) < 1e-24):
+        raise ValueError(f"{name}.quat_gb_xyzw: quaternion norm is zero")
+
+
+def _base_arrays(
+    name: str, base: BaseMotionLike, n: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The three arrays of a base sample as C-contiguous float64, shapes checked.
+
+    (Finiteness is checked inside the kernel, which is cheaper than numpy at N = 1.)
+    """
+    quat = np.ascontiguousarray(base.quat_gb_xyzw, dtype=np.float64)
+    omega = np.ascontiguousarray(base.omega_b_rad_s, dtype=np.float64)
+    force = np.ascontiguousarray(base.specific_force_b_m_s2, dtype=np.float64)
+    if quat.shape != (n, 4) or omega.shape != (n, 3) or force.shape != (n, 3):
+        _check_base(name, base, n)  # raises with the field's name
+    return quat, omega, force
+
+
+def _cols(start: int, width: int) -> tuple[slice, slice]:
+    return (slice(None), slice(start, start + width))
+
+
+# column slices of the kernel's output buffers, one PlantTruth field each
+_S_Q = _cols(_kern.O_Q, 2)
+_S_QD = _cols(_kern.O_QD, 2)
+_S_WP = _cols(_kern.O_WP, 3)
+_S_LOS = _cols(_kern.O_LOS, 2)
+_S_LOS_D = _cols(_kern.O_LOS_D, 2)
+_S_TM = _cols(_kern.O_TM, 2)
+_S_TF = _cols(_kern.O_TF, 2)
+_S_TI = _cols(_kern.O_TI, 2)
+_S_SAT = _cols(_kern.B_SAT, 2)
+_S_VLIM = _cols(_kern.B_VLIM, 2)
+_S_STUCK = _cols(_kern.B_STUCK, 2)
 
 
 class _Ctx(NamedTuple):
@@ -367,15 +411,35 @@ class GimbalPlant:
         Number of members N.
     perturbation : Perturbation, optional
         Per-member factors; default ``params.perturbation(n_batch)``.
+    backend : {"kernel", "numpy"}, keyword-only
+        ``"kernel"`` (default): the compiled step of :mod:`isp_core._plant_kernel`
+        (one loop over the members, scalar math; ~100x faster at N = 1).
+        ``"numpy"``: the vectorised reference implementation built from
+        :mod:`isp_core.dynamics`, :mod:`isp_core.friction`, :mod:`isp_core.motor`,
+        :mod:`isp_core.imbalance` and :mod:`isp_core.kinematics` (what
+        ``docs/MODEL.md`` derives); both give the same truth to rounding.
+
+    Notes
+    -----
+    With the kernel backend the arrays of a :class:`PlantTruth` are read-only views
+    into one buffer per step (C-contiguous only for N = 1).
     """
 
     def __init__(
-        self, params: PlantParams, n_batch: int, perturbation: Perturbation | None = None
+        self,
+        params: PlantParams,
+        n_batch: int,
+        perturbation: Perturbation | None = None,
+        *,
+        backend: Backend = "kernel",
     ) -> None:
         if n_batch < 1:
             raise ValueError(f"n_batch must be >= 1, got {n_batch}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.params = params
         self.n_batch = n_batch
+        self.backend: Backend = backend
         pert = perturbation if perturbation is not None else params.perturbation(n_batch)
         for name, arr in zip(Perturbation._fields, pert, strict=True):
             if np.shape(arr) != (n_batch,):
@@ -385,15 +449,54 @@ class GimbalPlant:
         self._k = dynamics._components(self.inertia)
         self.friction = params.friction.batch(n_batch, pert.friction_factor)
         self._imb_factor = np.asarray(pert.imbalance_factor, dtype=np.float64)
+        if not np.all(np.isfinite(self._imb_factor)) or np.any(self._imb_factor < 0.0):
+            raise ValueError("imbalance factor must be finite and >= 0")
         mot = params.motor
         self._v_torque = mot.voltage_torque_nm
         self._emf_torque = mot.torque_constant_nm_a * mot.back_emf_v_s_rad / mot.resistance_ohm
-        self._q = np.zeros((n_batch, 2))
-        self._qd = np.zeros((n_batch, 2))
-        self._qd_prev = np.zeros((n_batch, 2))
-        self._current = np.zeros((n_batch, 2))
+        self._par = self._kernel_params()
+        self._mem = self._kernel_members()
+        # state: q, qd, previous sub-step start rate, winding current (see _plant_kernel)
+        self._x = np.zeros((n_batch, _kern.X_SIZE))
         self._t = 0.0
         self._truth: PlantTruth | None = None
+
+    def _kernel_params(self) -> FloatArray:
+        p = self.params
+        mot, imb = p.motor, p.imbalance
+        par = np.zeros(_kern.P_SIZE)
+        par[_kern.P_DT] = p.timing.dt_s
+        par[_kern.P_SUBSTEPS] = p.timing.substeps
+        par[_kern.P_FRICTION_ON] = float(p.friction_enabled)
+        par[_kern.P_IMBALANCE_ON] = float(imb.enabled)
+        par[_kern.P_PER_STAGE] = float(p.drive_limit_per_stage)
+        par[_kern.P_USE_L] = float(mot.inductance_h > 0.0)
+        par[_kern.P_BAND] = p.friction.stick_band_rad_s
+        par[_kern.P_KT] = mot.torque_constant_nm_a
+        par[_kern.P_KB] = mot.back_emf_v_s_rad
+        par[_kern.P_V] = mot.peak_voltage_v
+        par[_kern.P_R] = mot.resistance_ohm
+        par[_kern.P_L] = mot.inductance_h
+        par[_kern.P_TLIM] = mot.torque_limit_nm
+        par[_kern.P_VTORQ] = self._v_torque
+        par[_kern.P_EMFTORQ] = self._emf_torque
+        par[_kern.P_M_IN] = imb.inner_mass_kg
+        par[_kern.P_M_OUT] = imb.outer_mass_kg
+        par[_kern.P_RP : _kern.P_RP + 3] = imb.inner_cg_offset_m
+        par[_kern.P_RA : _kern.P_RA + 3] = imb.outer_cg_offset_m
+        par[_kern.P_RHO : _kern.P_RHO + 3] = imb.pivot_offset_b_m
+        return par
+
+    def _kernel_members(self) -> FloatArray:
+        fr = self.friction
+        mem = np.empty((self.n_batch, _kern.M_SIZE))
+        mem[:, _kern.M_IXX : _kern.M_OYZ + 1] = np.stack(self._k, axis=1)
+        mem[:, _kern.M_MC] = fr.coulomb_nm[:, 0]
+        mem[:, _kern.M_MS] = fr.static_nm[:, 0]
+        mem[:, _kern.M_SIGMA] = fr.viscous_nm_s_rad[:, 0]
+        mem[:, _kern.M_WS] = fr.stribeck_velocity_rad_s[:, 0]
+        mem[:, _kern.M_IMB] = self._imb_factor
+        return mem
 
     # ------------------------------------------------------------------ state
     @property
@@ -433,13 +536,24 @@ class GimbalPlant:
                 raise ValueError(f"{name}: must be finite")
         base = base if base is not None else level_base(n)
         _check_base("base", base, n)
-        self._q, self._qd = q, qd
-        self._qd_prev = qd.copy()
-        self._current = np.zeros((n, 2))
+        x = np.zeros((n, _kern.X_SIZE))
+        x[:, _kern.X_Q : _kern.X_Q + 2] = q
+        x[:, _kern.X_QD : _kern.X_QD + 2] = qd
+        x[:, _kern.X_QD_PREV : _kern.X_QD_PREV + 2] = qd
+        self._x = x
         self._t = float(base.t_s)
-        zeros = np.zeros((n, 2))
-        no = np.zeros((n, 2), dtype=bool)
-        self._truth = self._make_truth(base, zeros, zeros, zeros, no, no, no)
+        if self.backend == "kernel":
+            out = np.empty((n, _kern.O_SIZE))
+            flags = np.empty((n, _kern.B_SIZE), dtype=np.bool_)
+            quat = np.ascontiguousarray(base.quat_gb_xyzw, dtype=np.float64)
+            omega = np.ascontiguousarray(base.omega_b_rad_s, dtype=np.float64)
+            if _kern.truth_kernel(x, quat, omega, out, flags) != 0:
+                raise ValueError("base.quat_gb_xyzw: quaternion norm is zero")
+            self._truth = self._wrap_truth(out, flags)
+        else:
+            zeros = np.zeros((n, 2))
+            no = np.zeros((n, 2), dtype=bool)
+            self._truth = self._make_truth(base, q, qd, zeros, zeros, zeros, no, no, no)
         return self._truth
 
     # ------------------------------------------------------------------ step
@@ -463,14 +577,58 @@ class GimbalPlant:
         Raises
         ------
         ValueError
-            Non-finite or mis-shaped command or base sample.
+            Non-finite or mis-shaped command or base sample, zero quaternion (the
+            state is then unchanged).
         """
         if self._truth is None:
             raise RuntimeError("GimbalPlant: call reset() before step()")
         n = self.n_batch
-        cmd = np.asarray(torque_cmd_nm, dtype=np.float64)
+        cmd = np.ascontiguousarray(torque_cmd_nm, dtype=np.float64)
         if cmd.shape != (n, 2):
             raise ValueError(f"torque_cmd_nm: expected shape ({n}, 2), got {cmd.shape}")
+        if self.backend == "numpy":
+            return self._step_numpy(cmd, base_k, base_k1)
+        qk, wk, fk = _base_arrays("base_k", base_k, n)
+        qk1, wk1, fk1 = _base_arrays("base_k1", base_k1, n)
+        out = np.empty((n, _kern.O_SIZE))
+        flags = np.empty((n, _kern.B_SIZE), dtype=np.bool_)
+        status = _kern.step_kernel(
+            self._par, self._mem, self._x, cmd, qk, wk, fk, qk1, wk1, fk1, out, flags
+        )
+        if status:
+            raise ValueError(_kern.STATUS_MESSAGES[status])
+        self._t = float(base_k1.t_s)
+        self._truth = self._wrap_truth(out, flags)
+        return self._truth
+
+    def _wrap_truth(self, out: FloatArray, flags: BoolArray) -> PlantTruth:
+        """A :class:`PlantTruth` of read-only views into the kernel's output buffers."""
+        out.setflags(write=False)
+        flags.setflags(write=False)
+        truth: PlantTruth = object.__new__(PlantTruth)
+        # Filling __dict__ directly skips the frozen dataclass's per-field
+        # object.__setattr__ (~1.5 us of a ~5 us step at N = 1); same object.
+        truth.__dict__.update(
+            t_s=self._t,
+            joint_angles_rad=out[_S_Q],
+            joint_rates_rad_s=out[_S_QD],
+            omega_p_rad_s=out[_S_WP],
+            los_angles_rad=out[_S_LOS],
+            los_rates_rad_s=out[_S_LOS_D],
+            applied_torque_nm=out[_S_TM],
+            friction_torque_nm=out[_S_TF],
+            imbalance_torque_nm=out[_S_TI],
+            saturated=flags[_S_SAT],
+            voltage_limited=flags[_S_VLIM],
+            stuck=flags[_S_STUCK],
+        )
+        return truth
+
+    def _step_numpy(
+        self, cmd: FloatArray, base_k: BaseMotionLike, base_k1: BaseMotionLike
+    ) -> PlantTruth:
+        """Reference step (vectorised numpy over the batch); ``cmd`` is shape-checked."""
+        n = self.n_batch
         if not np.all(np.isfinite(cmd)):
             raise ValueError("torque_cmd_nm: contains NaN or Inf")
         _check_base("base_k", base_k, n)
@@ -498,14 +656,18 @@ class GimbalPlant:
         vlim = np.zeros((n, 2), dtype=bool)
         zero2 = np.zeros((n, 2))
         stuck = np.zeros((n, 2), dtype=bool)
-        q, qd = self._q, self._qd
+        x = self._x
+        q = x[:, _kern.X_Q : _kern.X_Q + 2].copy()
+        qd = x[:, _kern.X_QD : _kern.X_QD + 2].copy()
+        qd_prev = x[:, _kern.X_QD_PREV : _kern.X_QD_PREV + 2].copy()
+        current = x[:, _kern.X_CURRENT : _kern.X_CURRENT + 2].copy()
 
         for j in range(m):
             t0 = j * h
             # Motor torque: algebraic drive limit (per stage or per sub-step) or current state.
             held_motor: FloatArray | None = None
             if use_l:
-                self._current, i_mean, vl = motor.current_step(mot, self._current, cmd, qd, h)
+                current, i_mean, vl = motor.current_step(mot, current, cmd, qd, h)
                 held_motor = mot.torque_constant_nm_a * i_mean
                 vlim |= vl
                 sat |= vl | (np.abs(cmd) > mot.torque_limit_nm)
@@ -519,8 +681,8 @@ class GimbalPlant:
 
             # ---- stick/slip decision from the sub-step start state
             if fr_on:
-                cand = (np.abs(qd) < fr.stick_band_rad_s) | (qd * self._qd_prev < 0.0)
-                self._qd_prev = qd
+                cand = (np.abs(qd) < fr.stick_band_rad_s) | (qd * qd_prev < 0.0)
+                qd_prev = qd
                 if cand.any():
                     stuck, brk, f_brk, qd = self._stick_slip(
                         cand, q, qd, cmd, w0, t0, dwb, f_piv, held_motor
@@ -550,11 +712,12 @@ class GimbalPlant:
             acc_tf += tf1 + 2.0 * (tf2 + tf3) + tf4
             acc_ti += ti1 + 2.0 * (ti2 + ti3) + ti4
 
-        self._q, self._qd = q, qd
+        x_new = np.concatenate([q, qd, qd_prev, current], axis=1)
+        self._x = x_new
         self._t = float(base_k1.t_s)
         scale = 1.0 / (6.0 * m)
         self._truth = self._make_truth(
-            base_k1, acc_tm * scale, acc_tf * scale, acc_ti * scale, sat, vlim, stuck
+            base_k1, q, qd, acc_tm * scale, acc_tf * scale, acc_ti * scale, sat, vlim, stuck
         )
         return self._truth
 
@@ -684,6 +847,8 @@ class GimbalPlant:
     def _make_truth(
         self,
         base: BaseMotionLike,
+        q: FloatArray,
+        qd: FloatArray,
         tm: FloatArray,
         tf: FloatArray,
         ti: FloatArray,
@@ -691,7 +856,7 @@ class GimbalPlant:
         vlim: BoolArray,
         stuck: BoolArray,
     ) -> PlantTruth:
-        q, qd = self._q.copy(), self._qd.copy()
+        q, qd = q.copy(), qd.copy()
         w_p = kinematics.inner_gimbal_rate(base.omega_b_rad_s, q, qd)
         quat = np.asarray(base.quat_gb_xyzw, dtype=np.float64)
         quat = quat / np.sqrt(np.sum(quat * quat, axis=1, keepdims=True))

@@ -31,7 +31,7 @@ from .metrics import Metrics, compute_metrics_batch
 from .motor import MotorParams
 from .plant import GimbalPlant, Perturbation, PlantParams, TimingParams
 from .sensors import Encoder, EncoderParams, GyroParams, RateGyro
-from .trajectory import make_reference
+from .trajectory import ReferenceSample, make_reference
 
 __all__ = [
     "AXES",
@@ -110,15 +110,16 @@ class Scenario:
         """Copy with parameters of one node (or ``"/**"`` for all) replaced."""
         if node not in ("/**", *config.NODE_NAMES):
             raise ConfigError(f"unknown node '{node}' (one of /**, {', '.join(config.NODE_NAMES)})")
-        fields = {"isp_plant": "plant", "isp_controller": "controller"}
-        fields["isp_swing_table"] = "swing_table"
-        out = self
-        for name, attr in fields.items():
-            if node in ("/**", name):
-                merged = dict(getattr(out, attr))
-                merged.update(values)
-                out = replace(out, **{attr: merged})
-        return out
+
+        def merged(name: str, current: Mapping[str, Any]) -> Mapping[str, Any]:
+            return {**current, **values} if node in ("/**", name) else current
+
+        return replace(
+            self,
+            plant=merged("isp_plant", self.plant),
+            controller=merged("isp_controller", self.controller),
+            swing_table=merged("isp_swing_table", self.swing_table),
+        )
 
     def with_controller(self, controller_type: str) -> Scenario:
         """Copy running controller ``controller_type`` (smc, bsmc, bsmc_nn, pid, adrc)."""
@@ -299,10 +300,13 @@ def simulate(
     }
     gyro_rec = np.empty((n_batch, n_steps, 3))
     signals = {name: np.empty(shape2) for name in SIGNAL_NAMES}
-    t_rec = np.empty(n_steps)
+    t_rec = np.array([step_time_s(k, dt) for k in range(n_steps)])
+    # The reference is open loop: evaluate it once for the whole run (Horner's scheme, so
+    # each element is bit-identical to a per-step evaluation, as the swing-table node does).
+    ref_all = reference.evaluate(t_rec)
 
     for k in range(n_steps):
-        t_k = step_time_s(k, dt)
+        t_k = float(t_rec[k])
         gyro_k = gyro.sample(truth.omega_p_rad_s)
         if encoder_due(k, decimation):
             if k > 0:
@@ -310,10 +314,12 @@ def simulate(
             enc: FloatArray | None = encoder_k
         else:
             enc = None
-        ref_k = reference.evaluate(t_k, n_batch)
+        if n_batch == 1:
+            ref_k = ReferenceSample(*(part[k : k + 1] for part in ref_all))
+        else:
+            ref_k = ReferenceSample(*(np.broadcast_to(part[k], (n_batch, 2)) for part in ref_all))
         out = controller.step(t_k, gyro_k, enc, ref_k)
 
-        t_rec[k] = t_k
         rec["los_angle_rad"][:, k] = truth.los_angles_rad
         rec["los_rate_rad_s"][:, k] = truth.los_rates_rad_s
         rec["joint_angle_rad"][:, k] = truth.joint_angles_rad

@@ -25,16 +25,8 @@ import time
 from typing import Any
 
 import numpy as np
-from isp_core import plant as core_plant
-from isp_core import sensors
-from isp_core.config import ParamSpec
 from isp_core.disturbances import BaseSample
 from isp_core.kinematics import JOINT_NAMES, joint_angles_for_los
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray
-
-from isp_ros_common import topics
 from isp_ros_common.convert import (
     TRUTH_LAYOUT,
     ClockWriter,
@@ -49,6 +41,14 @@ from isp_ros_common.diagnostics import ERROR, OK, WARN, LatencyStats, RateMeter,
 from isp_ros_common.node_base import IspNode
 from isp_ros_common.qos import clock_qos, reliable_qos
 from isp_ros_common.spin import run_node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
+
+from isp_core import plant as core_plant
+from isp_core import sensors
+from isp_core.config import ParamSpec
+from isp_ros_common import topics
 
 __all__ = ["PLANT_ROS_SPECS", "SCENARIO_SPECS", "PlantCore", "PlantNode", "main"]
 
@@ -421,7 +421,10 @@ class PlantNode(IspNode):
             ("watchdog_trips", self.watchdog_trips),
         ]
         if not self.lockstep:
+            p50, p99 = self.latency.run_quantiles()
             values += [
+                ("command_latency_run_median_ms", p50 * 1e3),
+                ("command_latency_run_p99_ms", p99 * 1e3),
                 ("command_latency_median_ms", med * 1e3),
                 ("command_latency_max_ms", worst * 1e3),
                 ("commands_on_time", self.on_time),

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from isp_ros_common.qos import diagnostics_qos
 from isp_ros_common.topics import DIAGNOSTICS
 
-__all__ = ["OK", "ERROR", "STALE", "WARN", "DiagnosticsReporter", "LatencyStats", "RateMeter"]
+__all__ = ["ERROR", "OK", "STALE", "WARN", "DiagnosticsReporter", "LatencyStats", "RateMeter"]
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -55,11 +55,20 @@ class LatencyStats:
     window: list[float] = field(default_factory=list)
     total: int = 0
     worst_s: float = 0.0
+    everything: list[float] = field(default_factory=list)
 
     def add(self, latency_s: float) -> None:
         self.window.append(latency_s)
+        self.everything.append(latency_s)
         self.total += 1
         self.worst_s = max(self.worst_s, latency_s)
+
+    def run_quantiles(self) -> tuple[float, float]:
+        """(median, 99th percentile) [s] over the whole run so far."""
+        if not self.everything:
+            return (float("nan"), float("nan"))
+        data = sorted(self.everything)
+        return (data[len(data) // 2], data[min(len(data) - 1, (99 * len(data)) // 100)])
 
     def summary(self) -> tuple[float, float]:
         """(median, max) of the window in seconds, then clears the window."""

@@ -12,14 +12,14 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from isp_core.config import ConfigError, ParamSpec
 from rclpy.node import Node
 
+from isp_core.config import ConfigError, ParamSpec
+from isp_ros_common import topics
 from isp_ros_common.convert import dt_ns_of
 from isp_ros_common.diagnostics import DiagnosticsReporter, Status
 from isp_ros_common.params import ROS_SPECS, collect_specs, declare_node_params, strip_ros
 from isp_ros_common.spin import PeerLostError
-from isp_ros_common import topics
 from isp_ros_common.topics import DEFAULT_NAMESPACE
 
 __all__ = ["TIMING_SPECS", "IspNode"]
@@ -78,13 +78,14 @@ class IspNode(Node):
             raise ConfigError(
                 f"timing: control_rate_hz / encoder_rate_hz = {ratio} must be a positive integer"
             )
-        self.encoder_every = int(round(ratio))
+        self.encoder_every = round(ratio)
         self.dt_s = 1.0 / rate
         try:
             self.dt_ns = dt_ns_of(rate)
         except ValueError as exc:
             raise ConfigError(f"timing.control_rate_hz: {exc}") from exc
-        self.n_steps = int(round(float(self.flat["scenario.duration_s"]) * rate))
+        # the offline loop's formula (isp_core.simulation): same step count for any duration
+        self.n_steps = round(float(self.flat["scenario.duration_s"]) / self.dt_s)
         self.lockstep = self.flat["ros.time_mode"] == "lockstep"
         self.peer_timeout_s = float(self.flat["ros.peer_timeout_s"])
         self.window = int(self.flat["ros.lockstep_window_steps"])

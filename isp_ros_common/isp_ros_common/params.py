@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from isp_core.config import ConfigError, ParamSpec, check_value, load_node_params
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -23,6 +22,8 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from isp_core.config import ConfigError, ParamSpec, check_value, load_node_params
 
 __all__ = [
     "ROS_SPECS",
@@ -161,9 +162,7 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
     elif spec.kind == "double_array" and (lo is not None or hi is not None):
         # ROS checks ranges on scalars only; the element range goes into the text and
         # the on-set callback (reject_invalid) enforces it.
-        desc.additional_constraints = "; ".join(
-            [*extra, f"each element in [{lo}, {hi}]"]
-        )
+        desc.additional_constraints = "; ".join([*extra, f"each element in [{lo}, {hi}]"])
     return desc
 
 

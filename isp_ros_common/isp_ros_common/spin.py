@@ -20,10 +20,11 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import rclpy
-from isp_core.config import ConfigError
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+
+from isp_core.config import ConfigError
 
 __all__ = [
     "EXIT_CONFIG",
@@ -41,6 +42,8 @@ EXIT_PEER_LOST = 3
 
 #: Longest the loop sleeps without looking at signals and the node's hook [s].
 MAX_SLEEP_S = 0.05
+#: Events taken (without waiting) before the hook runs again when it has work due.
+DRAIN_EVENTS = 6
 
 
 class PeerLostError(RuntimeError):
@@ -61,7 +64,7 @@ def make_executor() -> Executor:
         from rclpy.experimental import EventsExecutor
 
         return EventsExecutor()
-    except Exception:  # noqa: BLE001 - any failure: the portable executor works everywhere
+    except Exception:
         return SingleThreadedExecutor()
 
 
@@ -87,9 +90,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     def _on_signal(signum: int, _frame: object) -> None:
         stop["signal"] = signum
 
-    previous = {
-        sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)
-    }
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node: Node | None = None
     executor: Executor | None = None
     code = 0
@@ -100,7 +101,13 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         service = getattr(node, "service", None)
         timeout = 0.0
         while stop["signal"] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=min(max(timeout, 0.0), MAX_SLEEP_S))
+            if timeout <= 0.0:
+                # The node has work due now (a real-time tick): take what already
+                # arrived first, a few events, so a busy node does not starve its inputs.
+                for _ in range(DRAIN_EVENTS):
+                    executor.spin_once(timeout_sec=0.0)
+            else:
+                executor.spin_once(timeout_sec=min(timeout, MAX_SLEEP_S))
             if service is not None:
                 timeout = service(time.monotonic())
             exit_code = getattr(node, "exit_code", None)
@@ -115,7 +122,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         code = EXIT_PEER_LOST
     except KeyboardInterrupt:
         code = 0
-    except Exception:  # noqa: BLE001 - report, then exit non-zero
+    except Exception:
         _log(node, "unexpected error:\n" + traceback.format_exc())
         code = EXIT_ERROR
     finally:
@@ -124,14 +131,14 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         if executor is not None:
             try:
                 executor.shutdown(timeout_sec=1.0)
-            except Exception:  # noqa: BLE001,S110 - best effort at exit
+            except Exception:
                 pass
         if node is not None:
             closer = getattr(node, "close", None)
             if closer is not None:
                 try:
                     closer()
-                except Exception:  # noqa: BLE001
+                except Exception:
                     _log(node, "error while closing:\n" + traceback.format_exc())
             node.destroy_node()
         rclpy.try_shutdown()

@@ -22,8 +22,8 @@ __all__ = [
     "GYRO_FRAME",
     "RECORDER_READY",
     "REFERENCE",
-    "TORQUE_COMMAND",
     "TOPIC_PREFIX",
+    "TORQUE_COMMAND",
     "TRUTH",
     "WORLD_FRAME",
 ]

@@ -19,18 +19,18 @@ import sys
 from typing import Any
 
 import numpy as np
-from isp_core import trajectory
 from isp_core.kinematics import JOINT_NAMES
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu
-from trajectory_msgs.msg import JointTrajectory
-
-from isp_ros_common import topics
 from isp_ros_common.convert import BaseImuWriter, ReferenceWriter, ns_of
 from isp_ros_common.diagnostics import OK, WARN, RateMeter, Status
 from isp_ros_common.node_base import IspNode
 from isp_ros_common.qos import clock_qos, reliable_qos
 from isp_ros_common.spin import run_node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+from trajectory_msgs.msg import JointTrajectory
+
+from isp_core import trajectory
+from isp_ros_common import topics
 
 __all__ = ["SwingTableNode", "main"]
 
@@ -47,9 +47,7 @@ class SwingTableNode(IspNode):
     def __init__(self) -> None:
         from isp_core.disturbances import make_profile
 
-        super().__init__(
-            "isp_swing_table", _disturbance_specs() + tuple(trajectory.PARAM_SPECS)
-        )
+        super().__init__("isp_swing_table", _disturbance_specs() + tuple(trajectory.PARAM_SPECS))
         self.profile = make_profile(self.core_flat)
         self.reference = trajectory.make_reference(self.core_flat)
         # Both streams for the whole run at once, with the same core calls as the
@@ -82,7 +80,9 @@ class SwingTableNode(IspNode):
             self._base_pub.publish(self._base_writer.fill(t_ns, self.base_series[k]))
             ref = self.ref_series
             self._ref_pub.publish(
-                self._ref_writer.fill(t_ns, ref.angle_rad[k], ref.rate_rad_s[k], ref.accel_rad_s2[k])
+                self._ref_writer.fill(
+                    t_ns, ref.angle_rad[k], ref.rate_rad_s[k], ref.accel_rad_s2[k]
+                )
             )
             self.next_k += 1
             self.rate.tick()
@@ -100,8 +100,10 @@ class SwingTableNode(IspNode):
         if not self.started:
             missing = [
                 name
-                for name, pub in (("plant (base/imu)", self._base_pub),
-                                  ("controller (reference)", self._ref_pub))
+                for name, pub in (
+                    ("plant (base/imu)", self._base_pub),
+                    ("controller (reference)", self._ref_pub),
+                )
                 if pub.get_subscription_count() == 0
             ]
             # The plant creates /clock and the controller its command publisher only

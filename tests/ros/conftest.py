@@ -99,11 +99,14 @@ class NodeProc:
                 m = rx.search(self.output())
                 if m:
                     return m
-                pytest.fail(f"{self.name} exited ({self.proc.returncode}) before /{pattern}/:\n"
-                            + self.output()[-3000:])
+                pytest.fail(
+                    f"{self.name} exited ({self.proc.returncode}) before /{pattern}/:\n"
+                    + self.output()[-3000:]
+                )
             time.sleep(0.05)  # polling an observable condition, not synchronisation by sleep
-        pytest.fail(f"{self.name}: /{pattern}/ not seen within {timeout_s} s:\n"
-                    + self.output()[-3000:])
+        pytest.fail(
+            f"{self.name}: /{pattern}/ not seen within {timeout_s} s:\n" + self.output()[-3000:]
+        )
 
     def wait_exit(self, timeout_s: float) -> int:
         try:

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import REPO, write_params
-from offline_loop import offline_los
 
 pytestmark = pytest.mark.ros
 
@@ -22,12 +21,20 @@ def lockstep_run(tmp_path_factory: pytest.TempPathFactory) -> object:
     import os
 
     from conftest import INSTALL, _require_build
+
     from isp_bringup.graph import run_graph, workspace_env
 
     _require_build()
     env = workspace_env(INSTALL, dict(os.environ))
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                              "AMENT_PREFIX_PATH", "PYTHONPATH")}
+    saved = {
+        k: os.environ.get(k)
+        for k in (
+            "ROS_DOMAIN_ID",
+            "ROS_AUTOMATIC_DISCOVERY_RANGE",
+            "AMENT_PREFIX_PATH",
+            "PYTHONPATH",
+        )
+    }
     os.environ.update(
         AMENT_PREFIX_PATH=env["AMENT_PREFIX_PATH"],
         PYTHONPATH=env.get("PYTHONPATH", ""),
@@ -70,14 +77,20 @@ def test_lockstep_rates_in_sim_time(lockstep_run: object) -> None:
     assert arr["command_k"].tolist()[:n] == list(range(n))
 
 
-def test_lockstep_equals_offline_loop(lockstep_run: object) -> None:
+def test_lockstep_equals_offline_simulation(lockstep_run: object) -> None:
+    from isp_core.simulation import Scenario, simulate
+
     arr = lockstep_run.recording.arrays()  # type: ignore[attr-defined]
-    ref = offline_los(SCENARIO, {"scenario.duration_s": DURATION_S})
-    assert arr["los_rad"].shape == ref.shape
-    err = np.abs(arr["los_rad"] - ref).max()
-    assert err <= 1e-9, f"graph differs from the offline loop by {err:.3g} rad"
+    scen = Scenario.load([SCENARIO]).with_overrides("/**", {"scenario.duration_s": DURATION_S})
+    off = simulate(scen)
+    n = off.t_s.shape[0]  # offline records k = 0 .. n-1, the graph also k = n
+    los = off.los_angle_rad[0]
+    err = np.abs(arr["los_rad"][:n] - los).max()
+    assert err <= 1e-9, f"graph LOS differs from the offline simulation by {err:.3g} rad"
+    # the commands that crossed the topic are the offline T_u, sample by sample
+    np.testing.assert_allclose(arr["command_nm"][:n], off.torque_sent_nm[0], rtol=0, atol=1e-12)
     # and the run is not trivial: the LOS actually moved
-    assert np.ptp(ref[:, 0]) > 1e-3
+    assert np.ptp(los[:, 0]) > 1e-3
 
 
 def test_metrics_table_from_topics(lockstep_run: object) -> None:
@@ -119,3 +132,66 @@ def test_controller_killed_mid_run_gives_bounded_error(launch: object, tmp_path:
     assert "did not arrive within ros.peer_timeout_s" in plant.output()
     # the swing table notices the plant's end the same way
     assert table.wait_exit(timeout_s=15.0) == 3
+
+
+def _processes_in_domain(domain: str) -> list[int]:
+    """Pids of live processes started with ROS_DOMAIN_ID=domain (from /proc)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            environ = (entry / "environ").read_bytes().split(b"\0")
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        if f"ROS_DOMAIN_ID={domain}".encode() in environ and ") Z " not in stat:
+            pids.append(int(entry.name))
+    return pids
+
+
+def test_launcher_ctrl_c_stops_everything(ros_env: dict[str, str], tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+    import time
+
+    log = tmp_path / "launcher.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "isp_bringup.graph",
+                "--scenario",
+                str(SCENARIO),
+                "--duration",
+                "100",
+                "--out",
+                str(tmp_path / "run"),
+            ],
+            env=ros_env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            cwd=REPO,
+        )
+    try:
+        deadline = time.monotonic() + 60.0
+        plant_log = tmp_path / "run" / "isp_plant.log"
+        while time.monotonic() < deadline:
+            if plant_log.is_file() and "peers present: running" in plant_log.read_text():
+                break
+            assert proc.poll() is None, log.read_text()
+            time.sleep(0.1)  # polling an observable condition
+        else:
+            pytest.fail("the graph did not start running:\n" + log.read_text())
+        assert len(_processes_in_domain(ros_env["ROS_DOMAIN_ID"])) >= 4
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20.0) == 130, log.read_text()
+        assert _processes_in_domain(ros_env["ROS_DOMAIN_ID"]) == [], "children left running"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5)
+        for pid in _processes_in_domain(ros_env["ROS_DOMAIN_ID"]):
+            os.kill(pid, signal.SIGKILL)

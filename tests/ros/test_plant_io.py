@@ -1,0 +1,107 @@
+"""Plant input handling: refused commands (lock-step) and the real-time watchdog."""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from pathlib import Path
+
+import pytest
+from conftest import REPO, write_params
+
+pytestmark = pytest.mark.ros
+
+SCENARIO = REPO / "config" / "scenarios" / "case1.yaml"
+
+
+@pytest.fixture
+def ros_node(ros_env: dict[str, str]) -> object:
+    import rclpy
+    from rclpy.node import Node
+
+    rclpy.init()
+    node = Node("plant_io_test")
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _spin_until(node: object, cond: object, timeout_s: float, what: str) -> None:
+    import rclpy
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)  # type: ignore[arg-type]
+        if cond():  # type: ignore[operator]
+            return
+    pytest.fail(f"{what} within {timeout_s} s")
+
+
+def test_nan_command_refused_and_lockstep_goes_on(
+    launch: object, ros_node: object, tmp_path: Path
+) -> None:
+    """A fake controller answers sample 0 with NaN, then with finite torques."""
+    from isp_ros_common.qos import reliable_qos
+    from sensor_msgs.msg import Imu, JointState
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    over = write_params(tmp_path / "o.yaml", {"scenario.duration_s": 1.0})
+    plant = launch("isp_plant", SCENARIO, over)  # type: ignore[operator]
+    launch("isp_swing_table", SCENARIO, over)  # type: ignore[operator]
+    node = ros_node
+    qos = reliable_qos(10)
+    truth_k: list[float] = []
+    cmd_pub = node.create_publisher(JointState, "isp/torque_command", qos)  # type: ignore[attr-defined]
+
+    def answer(msg: Imu) -> None:
+        cmd = JointState()
+        cmd.header.stamp = msg.header.stamp
+        cmd.name = ["elevation_joint", "azimuth_joint"]
+        first = msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0
+        cmd.effort = [math.nan, 0.0] if first else [0.0, 0.0]
+        cmd_pub.publish(cmd)
+
+    node.create_subscription(Imu, "isp/gyro", answer, qos)  # type: ignore[attr-defined]
+    node.create_subscription(JointState, "isp/joint_states", lambda m: None, qos)  # type: ignore[attr-defined]
+    node.create_subscription(  # type: ignore[attr-defined]
+        JointTrajectory, "isp/reference", lambda m: None, reliable_qos(100)
+    )
+    node.create_subscription(  # type: ignore[attr-defined]
+        Float64MultiArray, "isp/truth", lambda m: truth_k.append(m.data[0]), reliable_qos(100)
+    )
+    _spin_until(node, lambda: len(truth_k) >= 5, 60.0, "five truth samples not received")
+    plant.wait_for(r"command for sample 0 refused", timeout_s=10.0)
+    assert plant.proc.poll() is None
+
+
+def test_realtime_watchdog_zeroes_torque_when_commands_stop(
+    launch: object, ros_node: object, tmp_path: Path
+) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    over = write_params(
+        tmp_path / "rt.yaml",
+        {"scenario.duration_s": 300.0, "ros.time_mode": "realtime", "use_sim_time": False},
+    )
+    plant = launch("isp_plant", SCENARIO, over)  # type: ignore[operator]
+    ctrl = launch("isp_controller", SCENARIO, over)  # type: ignore[operator]
+    launch("isp_swing_table", SCENARIO, over)  # type: ignore[operator]
+    plant.wait_for(r"peers present: running", timeout_s=60.0)
+    status: dict[str, str] = {}
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name.startswith("isp_plant"):
+                status.clear()
+                status.update({kv.key: kv.value for kv in st.values})
+
+    node = ros_node
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)  # type: ignore[attr-defined]
+    _spin_until(node, lambda: status.get("watchdog") == "ok", 30.0, "no plant diagnostics")
+    ctrl.signal(signal.SIGKILL)
+    _spin_until(node, lambda: status.get("watchdog") == "TRIPPED", 30.0, "watchdog did not trip")
+    assert int(status["watchdog_trips"]) >= 1
+    plant.signal(signal.SIGINT)
+    assert plant.wait_exit(timeout_s=10.0) == 0

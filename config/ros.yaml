@@ -17,6 +17,9 @@
       peer_timeout_s: 5.0
       # Control steps the swing table publishes ahead of /clock (off the critical path).
       lockstep_window_steps: 50
+      # /clock every N control steps (1 = every step). Data stamps are exact either way;
+      # N > 1 saves every use_sim_time node one message per step. Must be < the window.
+      clock_every_steps: 1
       qos:
         # gyro, encoder, torque command [messages]
         sensor_depth: 10

@@ -1,4 +1,4 @@
-"""ament_python setup of isp_recorder: record the ISP graph into rosbag2 MCAP bags and replay them."""
+"""ament_python setup of isp_recorder: record the ISP graph into rosbag2 MCAP bags, replay them."""
 
 from setuptools import find_packages, setup
 

@@ -326,7 +326,7 @@ class BagWriter:
         self.compression = compression
         self.ros_distro = ros_distro
         self.file_name = f"{self.path.resolve().name}_0.mcap"
-        self._stream: IO[bytes] = open(self.path / self.file_name, "wb")  # noqa: SIM115
+        self._stream: IO[bytes] = open(self.path / self.file_name, "wb")
         ctype = {
             "zstd": CompressionType.ZSTD,
             "lz4": CompressionType.LZ4,
@@ -438,7 +438,7 @@ class BagWriter:
 
     def flush(self) -> None:
         """Close the chunk in progress and push it to the file (survives a SIGKILL)."""
-        self._writer.flush()
+        self._writer.flush()  # type: ignore[no-untyped-call]
 
     def metadata(self) -> dict[str, Any]:
         """The ``rosbag2_bagfile_information`` mapping of what was written so far."""
@@ -482,7 +482,7 @@ class BagWriter:
         self._writer.add_metadata(
             "rosbag2", {"serialized_metadata": text, "ROS_DISTRO": self.ros_distro}
         )
-        self._writer.finish()
+        self._writer.finish()  # type: ignore[no-untyped-call]
         self._stream.flush()
         os.fsync(self._stream.fileno())
         self._stream.close()
@@ -570,7 +570,7 @@ class BagReader:
         self.path = Path(path)
         self.mcap_path, self.bag_dir, self.info = _locate(self.path)
         _check_magic(self.mcap_path)
-        self._file: IO[bytes] = open(self.mcap_path, "rb")  # noqa: SIM115
+        self._file: IO[bytes] = open(self.mcap_path, "rb")
         try:
             self._reader = SeekingReader(self._file, validate_crcs=True)
             header = self._reader.get_header()
@@ -652,8 +652,7 @@ class BagReader:
             pkg, short = _split_type(type_name)
             if info.type != f"{pkg}/msg/{short}":
                 raise BagError(
-                    f"{self.path}: topic {topic} has type {info.type}, expected "
-                    f"{pkg}/msg/{short}"
+                    f"{self.path}: topic {topic} has type {info.type}, expected {pkg}/msg/{short}"
                 )
         return info
 
@@ -693,6 +692,8 @@ class BagReader:
                 dec = decoders.get(channel.id)
                 if dec is None:
                     dec = factory.decoder_for(channel.message_encoding, schema)
+                    if dec is None:
+                        raise BagError(f"{self.mcap_path}: {channel.topic} is not cdr/ros2msg")
                     decoders[channel.id] = dec
                 yield channel.topic, msg.log_time, dec(msg.data)
         except (McapError, ValueError, EOFError, zlib.error, AssertionError, IndexError) as exc:
@@ -816,13 +817,13 @@ def recover(
                 rec = next(it)
             except StopIteration:
                 break
-            except Exception:  # noqa: BLE001 - any parse failure: the file ends here
+            except Exception:
                 truncated = True
                 break
             if isinstance(rec, Chunk):
                 try:
                     inner = breakup_chunk(rec, validate_crc=True)
-                except Exception:  # noqa: BLE001 - corrupt chunk: skip it, keep going
+                except Exception:
                     skipped += 1
                     continue
                 n_chunks += 1

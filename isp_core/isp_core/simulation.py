@@ -281,7 +281,8 @@ def simulate(
     # miss distance) and its first encoder reading.
     controller.reset(los0, encoder_k)
 
-    shape2 = (n_batch, n_steps, 2)
+    # Recorded time-major (one contiguous block per step), returned member-major.
+    shape2 = (n_steps, n_batch, 2)
     rec = {
         name: np.empty(shape2)
         for name in (
@@ -298,7 +299,7 @@ def simulate(
             "imbalance_torque_nm",
         )
     }
-    gyro_rec = np.empty((n_batch, n_steps, 3))
+    gyro_rec = np.empty((n_steps, n_batch, 3))
     signals = {name: np.empty(shape2) for name in SIGNAL_NAMES}
     t_rec = np.array([step_time_s(k, dt) for k in range(n_steps)])
     # The reference is open loop: evaluate it once for the whole run (Horner's scheme, so
@@ -320,30 +321,35 @@ def simulate(
             ref_k = ReferenceSample(*(np.broadcast_to(part[k], (n_batch, 2)) for part in ref_all))
         out = controller.step(t_k, gyro_k, enc, ref_k)
 
-        rec["los_angle_rad"][:, k] = truth.los_angles_rad
-        rec["los_rate_rad_s"][:, k] = truth.los_rates_rad_s
-        rec["joint_angle_rad"][:, k] = truth.joint_angles_rad
-        rec["joint_rate_rad_s"][:, k] = truth.joint_rates_rad_s
-        rec["reference_rad"][:, k] = ref_k.angle_rad
-        rec["reference_rate_rad_s"][:, k] = ref_k.rate_rad_s
-        rec["torque_cmd_nm"][:, k] = out.torque_cmd_nm
-        rec["torque_sent_nm"][:, k] = out.torque_sat_nm
-        gyro_rec[:, k] = gyro_k
+        rec["los_angle_rad"][k] = truth.los_angles_rad
+        rec["los_rate_rad_s"][k] = truth.los_rates_rad_s
+        rec["joint_angle_rad"][k] = truth.joint_angles_rad
+        rec["joint_rate_rad_s"][k] = truth.joint_rates_rad_s
+        rec["reference_rad"][k] = ref_k.angle_rad
+        rec["reference_rate_rad_s"][k] = ref_k.rate_rad_s
+        rec["torque_cmd_nm"][k] = out.torque_cmd_nm
+        rec["torque_sent_nm"][k] = out.torque_sat_nm
+        gyro_rec[k] = gyro_k
         for name in SIGNAL_NAMES:
-            signals[name][:, k] = out.signals[name]
+            signals[name][k] = out.signals[name]
 
         truth = plant.step(out.torque_sat_nm, base[k], base[k + 1])
-        rec["torque_applied_nm"][:, k] = truth.applied_torque_nm
-        rec["friction_torque_nm"][:, k] = truth.friction_torque_nm
-        rec["imbalance_torque_nm"][:, k] = truth.imbalance_torque_nm
+        rec["torque_applied_nm"][k] = truth.applied_torque_nm
+        rec["friction_torque_nm"][k] = truth.friction_torque_nm
+        rec["imbalance_torque_nm"][k] = truth.imbalance_torque_nm
 
     return SimResult(
         controller=str(scenario.controller["type"]),
         scenario=scenario.name,
         t_s=t_rec,
-        gyro_rad_s=gyro_rec,
+        gyro_rad_s=_member_major(gyro_rec),
         base_rate_rad_s=np.moveaxis(base.omega_b_rad_s[:n_steps], 0, 1).copy(),
         torque_limit_nm=float(torque_limit),
-        signals=signals,
-        **rec,
+        signals={name: _member_major(v) for name, v in signals.items()},
+        **{name: _member_major(v) for name, v in rec.items()},
     )
+
+
+def _member_major(time_major: FloatArray) -> FloatArray:
+    """(T, N, ...) recording -> contiguous (N, T, ...)."""
+    return np.ascontiguousarray(np.moveaxis(time_major, 0, 1))

@@ -288,7 +288,8 @@ class PlantNode(IspNode):
         if not self.lockstep:
             self._pub_wall[k] = time.monotonic()
         self.gyro_rate.tick()
-        self._clock_pub.publish(self._clock_w.fill(t_ns))
+        if k % self.clock_every == 0 or k >= self.n_steps:
+            self._clock_pub.publish(self._clock_w.fill(t_ns))
         tr = self.core.plant.truth
         self._truth_pub.publish(
             self._truth_w.fill(

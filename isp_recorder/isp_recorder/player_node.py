@@ -1,6 +1,6 @@
 """isp_play: replay a rosbag2 MCAP bag with its original timing.
 
-    isp_play BAG [--rate R] [--loop] [--topics T ...] [--remap FROM:=TO ...]
+    isp_play BAG [--rate R] [--loop] [--topics T ...] [--remap FROM=TO ...]
              [--clock] [--wait-for-subscribers S] [--ros-args ...]
 
 Publishes each recorded message (serialized CDR, as stored) at its log time scaled
@@ -35,7 +35,11 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument("--loop", action="store_true", help="start over at the end")
     ap.add_argument("--topics", nargs="+", help="replay only these topics")
     ap.add_argument(
-        "--remap", action="append", default=[], metavar="FROM:=TO", help="rename a topic"
+        "--remap",
+        action="append",
+        default=[],
+        metavar="FROM=TO",
+        help="rename a topic (FROM=TO: rcl would take FROM:=TO as a ROS remap rule)",
     )
     ap.add_argument("--clock", action="store_true", help="publish /clock from the log times")
     ap.add_argument(
@@ -50,9 +54,9 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         ap.error(f"--rate must be > 0, got {opts.rate}")
     remap: dict[str, str] = {}
     for item in opts.remap:
-        src, sep, dst = item.partition(":=")
+        src, sep, dst = item.partition("=")
         if not sep or not src.startswith("/") or not dst.startswith("/"):
-            ap.error(f"--remap expects /FROM:=/TO, got {item!r}")
+            ap.error(f"--remap expects /FROM=/TO, got {item!r}")
         remap[src] = dst
     opts.remap_map = remap
     return opts

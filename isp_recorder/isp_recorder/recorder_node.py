@@ -181,8 +181,12 @@ def make_recorder_node(opts: argparse.Namespace) -> Any:
             qos = QoSProfile(
                 history=HistoryPolicy.KEEP_LAST,
                 depth=opts.depth,
-                reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+                reliability=ReliabilityPolicy.RELIABLE
+                if reliable
+                else ReliabilityPolicy.BEST_EFFORT,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL
+                if latched
+                else DurabilityPolicy.VOLATILE,
             )
             type_hash = ""
             if infos:
@@ -295,7 +299,7 @@ def spin_node(make_node: Any, args: Sequence[str], events: bool = True) -> int:
         code = 2
     except KeyboardInterrupt:
         code = 0
-    except Exception:  # noqa: BLE001 - report, then exit non-zero
+    except Exception:
         print(traceback.format_exc(), file=sys.stderr, flush=True)
         code = 1
     finally:
@@ -304,7 +308,7 @@ def spin_node(make_node: Any, args: Sequence[str], events: bool = True) -> int:
         if node is not None:
             try:
                 node.close()
-            except Exception:  # noqa: BLE001
+            except Exception:
                 print("error while closing:\n" + traceback.format_exc(), file=sys.stderr)
                 code = code or 1
         if executor is not None:

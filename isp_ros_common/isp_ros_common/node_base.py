@@ -92,6 +92,12 @@ class IspNode(Node):
         self.sensor_depth = int(self.flat["ros.qos.sensor_depth"])
         self.stream_depth = int(self.flat["ros.qos.stream_depth"])
         self.record_depth = int(self.flat["ros.qos.record_depth"])
+        self.clock_every = int(self.flat["ros.clock_every_steps"])
+        if self.clock_every >= self.window:
+            raise ConfigError(
+                f"ros.clock_every_steps ({self.clock_every}) must be below "
+                f"ros.lockstep_window_steps ({self.window}): the swing table paces on /clock"
+            )
         if self.stream_depth < self.window + 2:
             raise ConfigError(
                 f"ros.qos.stream_depth ({self.stream_depth}) must be at least "

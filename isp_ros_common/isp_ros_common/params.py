@@ -83,6 +83,15 @@ ROS_SPECS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     ParamSpec(
+        "ros.clock_every_steps",
+        "integer",
+        "the plant publishes /clock every this many control steps [-] (1: every step); "
+        "stamps of all data stay exact, only the nodes' sim time gets coarser",
+        min_value=1,
+        max_value=1000,
+        read_only=True,
+    ),
+    ParamSpec(
         "ros.wait_for_recorder",
         "bool",
         "plant and swing table start only once a recorder published on isp/recorder/ready "

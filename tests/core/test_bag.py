@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from isp_core.bag import BagError, BagReader, BagWriter, make_qos, recover
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from isp_core import bag
-from isp_core.bag import BagError, BagReader, BagWriter, make_qos, recover
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 F64 = "std_msgs/msg/Float64MultiArray"
@@ -76,7 +76,7 @@ def test_metadata_is_rosbag2_v9(tmp_path: Path) -> None:
 
 def test_definition_has_dependencies_in_rosbag2_layout() -> None:
     text = bag.message_definition("sensor_msgs/msg/Imu")
-    share = [d for d in bag.share_dirs() if (d / "sensor_msgs/msg/Imu.msg").is_file()][0]
+    share = next(d for d in bag.share_dirs() if (d / "sensor_msgs/msg/Imu.msg").is_file())
     assert text.startswith((share / "sensor_msgs/msg/Imu.msg").read_text())
     blocks = text.split("=" * 80 + "\n")
     heads = [b.splitlines()[0] for b in blocks[1:]]

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rosbags.typesys import Stores, get_typestore
-
 from isp_core.bag import BagWriter, make_qos
 from isp_core.cli import report, sim
-from isp_core.config import default_files, load_node_params
 from isp_core.simulation import Scenario, SimResult, simulate
+from rosbags.typesys import Stores, get_typestore
+
+from isp_core.config import default_files, load_node_params
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
@@ -188,11 +188,23 @@ def test_report_cli_table_plots_and_side_by_side(
 ) -> None:
     out = tmp_path / "rep"
     code = report.main(
-        [str(graph_bag), str(graph_bag), "--label", "A", "B", "--transient", "0.5", "--out", str(out)]
+        [
+            str(graph_bag),
+            str(graph_bag),
+            "--label",
+            "A",
+            "B",
+            "--transient",
+            "0.5",
+            "--out",
+            str(out),
+        ]
     )
     text = capsys.readouterr().out
     assert code == 0
-    assert "Tracking angle error, RMS (mrad)" in text and " A " in text.replace("A  ", " A ")
+    assert "Tracking angle error, RMS (mrad)" in text
+    head = next(ln for ln in text.splitlines() if ln.startswith("Metric"))
+    assert head.split()[1:] == ["A", "B"]
     rec = json.loads((out / "metrics.json").read_text())
     assert set(rec["metrics"]) == {"A", "B"}
     assert rec["metrics"]["A"] == rec["metrics"]["B"]

@@ -31,7 +31,10 @@ def _tool(env: dict[str, str], exe: str, args: list[str], log: Path) -> subproce
     path = find_executable("isp_recorder", exe, env)
     with open(log, "wb") as out:
         return subprocess.Popen(
-            [str(path), *args], env=env, stdout=out, stderr=subprocess.STDOUT,
+            [str(path), *args],
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
             start_new_session=True,
         )
 
@@ -90,9 +93,20 @@ def test_nothing_lost_counts_and_sequence(
     n = 3000
     bag = tmp_path / "seq"
     rec = _tool(
-        ros_env, "isp_record",
-        ["-o", str(bag), "--topics", "/test/seq", "--depth", "5000",
-         "--stop-after", f"/test/seq:{n}", "--compression", "lz4"],
+        ros_env,
+        "isp_record",
+        [
+            "-o",
+            str(bag),
+            "--topics",
+            "/test/seq",
+            "--depth",
+            "5000",
+            "--stop-after",
+            f"/test/seq:{n}",
+            "--compression",
+            "lz4",
+        ],
         tmp_path / "rec.log",
     )
     try:
@@ -118,7 +132,9 @@ def test_signal_finalises_the_bag(
 
     bag = tmp_path / "sig"
     rec = _tool(
-        ros_env, "isp_record", ["-o", str(bag), "--topics", "/test/sig", "--depth", "1000"],
+        ros_env,
+        "isp_record",
+        ["-o", str(bag), "--topics", "/test/sig", "--depth", "1000"],
         tmp_path / "rec.log",
     )
     try:
@@ -139,15 +155,25 @@ def test_signal_finalises_the_bag(
 def test_kill9_leaves_recoverable_chunks(
     ros_env: dict[str, str], rclpy_node: Any, tmp_path: Path
 ) -> None:
-    from std_msgs.msg import Float64MultiArray
-
     from isp_core.bag import BagError, BagReader
+    from std_msgs.msg import Float64MultiArray
 
     bag = tmp_path / "killed"
     rec = _tool(
-        ros_env, "isp_record",
-        ["-o", str(bag), "--topics", "/test/kill", "--depth", "5000", "--flush-period", "0.1",
-         "--stop-after", "/test/kill:1000000"],
+        ros_env,
+        "isp_record",
+        [
+            "-o",
+            str(bag),
+            "--topics",
+            "/test/kill",
+            "--depth",
+            "5000",
+            "--flush-period",
+            "0.1",
+            "--stop-after",
+            "/test/kill:1000000",
+        ],
         tmp_path / "rec.log",
     )
     mcap = bag / "killed_0.mcap"
@@ -167,9 +193,16 @@ def test_kill9_leaves_recoverable_chunks(
     with pytest.raises(BagError, match="recover"):
         BagReader(bag)
     out = subprocess.run(
-        [str(find_executable("isp_recorder", "isp_record", ros_env)), "recover", str(bag),
-         str(tmp_path / "fixed")],
-        env=ros_env, capture_output=True, text=True, timeout=WAIT_S,
+        [
+            str(find_executable("isp_recorder", "isp_record", ros_env)),
+            "recover",
+            str(bag),
+            str(tmp_path / "fixed"),
+        ],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=WAIT_S,
     )
     assert out.returncode == 0, out.stderr
     assert "recovered" in out.stdout
@@ -196,8 +229,12 @@ def test_graph_lockstep_bag_equals_offline(
     args = ["-o", str(bag), "--stop-after", f"/isp/truth:{n}"]
     for f in [*config_files(ros_env), SCENARIO, over]:
         args += ["--params-file", str(f)]
-    rec = _tool(ros_env, "isp_record", [*args, "--ros-args", "-p", "use_sim_time:=true"],
-                tmp_path / "rec.log")
+    rec = _tool(
+        ros_env,
+        "isp_record",
+        [*args, "--ros-args", "-p", "use_sim_time:=true"],
+        tmp_path / "rec.log",
+    )
     try:
         assert rec.wait(timeout=240.0) == 0, (tmp_path / "rec.log").read_text()[-3000:]
     finally:
@@ -261,9 +298,20 @@ def test_player_subset_remap_clock_and_order(
         Clock, "/clock", lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec), qos
     )
     play = _tool(
-        ros_env, "isp_play",
-        [str(tmp_path / "play"), "--topics", "/a", "--remap", "/a:=/replayed/a", "--clock",
-         "--rate", "4", "--wait-for-subscribers", "20"],
+        ros_env,
+        "isp_play",
+        [
+            str(tmp_path / "play"),
+            "--topics",
+            "/a",
+            "--remap",
+            "/a=/replayed/a",
+            "--clock",
+            "--rate",
+            "4",
+            "--wait-for-subscribers",
+            "20",
+        ],
         tmp_path / "play.log",
     )
     try:
@@ -286,12 +334,15 @@ def test_player_loops_and_stops_on_sigint(
     _write_test_bag(tmp_path / "loop", 20)
     got: list[float] = []
     rclpy_node.create_subscription(
-        Float64MultiArray, "/a", lambda m: got.append(m.data[0]),
+        Float64MultiArray,
+        "/a",
+        lambda m: got.append(m.data[0]),
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
     )
     play = _tool(
-        ros_env, "isp_play", [str(tmp_path / "loop"), "--loop", "--rate", "10",
-                              "--wait-for-subscribers", "20"],
+        ros_env,
+        "isp_play",
+        [str(tmp_path / "loop"), "--loop", "--rate", "10", "--wait-for-subscribers", "20"],
         tmp_path / "loop.log",
     )
     try:
@@ -307,8 +358,9 @@ def test_bad_bag_gives_one_line(ros_env: dict[str, str], tmp_path: Path) -> None
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not a bag at all" * 8)
     exe = str(find_executable("isp_recorder", "isp_play", ros_env))
-    out = subprocess.run([exe, str(junk)], env=ros_env, capture_output=True, text=True,
-                         timeout=WAIT_S)
+    out = subprocess.run(
+        [exe, str(junk)], env=ros_env, capture_output=True, text=True, timeout=WAIT_S
+    )
     assert out.returncode == 2
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "not an MCAP file" in lines[0], out.stderr

@@ -170,9 +170,7 @@ def bag_params(reader: BagReader, overlays: Sequence[Path]) -> dict[str, Any]:
     return merged
 
 
-def _read_streams(
-    reader: BagReader, namespace: str
-) -> dict[str, dict[int, dict[str, FloatArray]]]:
+def _read_streams(reader: BagReader, namespace: str) -> dict[str, dict[int, dict[str, FloatArray]]]:
     """Per table key: sample time [ns] -> fields, for every table topic in the bag."""
     topic_key: dict[str, str] = {}
     for spec in BAG_TOPICS:
@@ -270,18 +268,20 @@ def read_bag_result(
     base_what = "base IMU " + _topic_name(BAG_TOPICS[3], namespace)
     sent = _on_grid(streams["command"], "effort", k_ns, 2, cmd_what, p)
     signals: dict[str, FloatArray] = {}
-    if "signals" in streams and streams["signals"]:
+    if streams.get("signals"):
         sig = streams["signals"]
         first = next(iter(sig.values()))
         for name in first:
             signals[name] = n12(_on_grid(sig, name, k_ns, 2, "controller signals", p))
     cmd = signals["torque_cmd_nm"][0] if "torque_cmd_nm" in signals else sent
-    if "gyro" in streams and streams["gyro"]:
+    if streams.get("gyro"):
         gyro = _on_grid(streams["gyro"], "rate", k_ns, 3, "gyro", p)
     else:
         gyro = np.full((len(k_ns), 3), np.nan)  # not recorded (unused by the metrics)
     # bit-identical to the offline grid: t_k = k * dt
-    t_s = (np.arange(len(k_ns)) + k0) * (1.0 / float(params["timing.control_rate_hz"]))
+    t_s = (np.arange(len(k_ns), dtype=np.float64) + k0) * (
+        1.0 / float(params["timing.control_rate_hz"])
+    )
     result = SimResult(
         controller=str(params.get("type", "controller")),
         scenario=p.name,

@@ -103,13 +103,20 @@ def ring_rate(n_trips: int = 3000) -> float:
         return float("nan")
 
 
-def graph(mode: str, scenario: Path, duration: float, out: Path, offset: int) -> object:
+def graph(
+    mode: str,
+    scenario: Path,
+    duration: float,
+    out: Path,
+    offset: int,
+    extra: dict[str, str] | None = None,
+) -> object:
     sys.path.insert(0, str(REPO / "isp_bringup"))
     from isp_bringup.graph import run_graph
 
     os.environ["ROS_DOMAIN_ID"] = _domain(offset)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    return run_graph(scenario, mode=mode, duration_s=duration, log_dir=out)
+    return run_graph(scenario, mode=mode, duration_s=duration, log_dir=out, extra_params=extra)
 
 
 def main() -> int:
@@ -118,7 +125,19 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=5.0, help="lock-step simulated [s]")
     ap.add_argument("--rt-duration", type=float, default=60.0, help="real-time run [s]")
     ap.add_argument("--skip-realtime", action="store_true")
+    ap.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="extra parameter for every node, e.g. ros.clock_every_steps:=10 (repeatable)",
+    )
+    ap.add_argument("--repeat", type=int, default=1, help="lock-step runs (a range is printed)")
     args = ap.parse_args()
+    extra = dict(item.split(":=", 1) for item in args.param)
+    if extra:
+        print("extra parameters:", extra)
     out = Path(tempfile.mkdtemp(prefix="bench_graph_"))
 
     ring = ring_rate()
@@ -127,16 +146,17 @@ def main() -> int:
         f"= {ring / 1000:.2f}x real time at 1 kHz"
     )
 
-    run = graph("lockstep", args.scenario, args.duration, out / "lockstep", 10)
-    speed = run.recording.sim_speed()  # type: ignore[attr-defined]
-    print(
-        f"lock-step graph: {speed:.2f} simulated s per wall s ({run.message}); "  # type: ignore[attr-defined]
-        f"ratio to the ring: {speed / (ring / 1000):.2f}"
-    )
-    print("  CPU s per process:", {k: round(v, 2) for k, v in run.cpu_s.items()})  # type: ignore[attr-defined]
+    for i in range(args.repeat):
+        run = graph("lockstep", args.scenario, args.duration, out / f"lockstep{i}", 10, extra)
+        speed = run.recording.sim_speed()  # type: ignore[attr-defined]
+        print(
+            f"lock-step graph: {speed:.2f} simulated s per wall s ({run.message}); "  # type: ignore[attr-defined]
+            f"ratio to the ring: {speed / (ring / 1000):.2f}"
+        )
+        print("  CPU s per process:", {k: round(v, 2) for k, v in run.cpu_s.items()})  # type: ignore[attr-defined]
 
     if not args.skip_realtime:
-        run = graph("realtime", args.scenario, args.rt_duration, out / "realtime", 20)
+        run = graph("realtime", args.scenario, args.rt_duration, out / "realtime", 20, extra)
         diag = _plant_diagnostics(run)
         print(f"real time {args.rt_duration:g} s: {run.message}")  # type: ignore[attr-defined]
         for key, value in diag.items():

@@ -1,9 +1,12 @@
 # Controller type and gains (ROS 2 params file, node isp_controller).
 # The nominal model (gimbal.*), the torque limit (motor.torque_limit_nm) and the control
 # rate (timing.*) come from gimbal.yaml: no second copy here.
-# Laws, derivations and the tuning reasoning: docs/CONTROLLERS.md. The gains below are
-# chosen by reasoning (bandwidths vs the 1 kHz loop and the 125 Hz encoder) and are to be
-# confirmed on the closed-loop simulation.
+# Laws and derivations: docs/CONTROLLERS.md. The gains below come from the fair tuning
+# search of tools/tune.py (`tools/tune.py search`, method and log: docs/TUNING.md): one
+# bandwidth budget for every controller (outer/angle pole <= 100 rad/s, inner/rate, sliding
+# or observer pole <= 300 rad/s ~ f_s/20), grid + coordinate search of
+# J = sum(RMS LOS rate after 1 s + peak tracking error) over Case 1 and Case 2.
+# The search ends on the budget caps (100 / 300 rad/s) for every controller.
 isp_controller:
   ros__parameters:
     # Active controller: smc | bsmc | bsmc_nn (the paper's) | pid | adrc. Read-only.
@@ -20,15 +23,20 @@ isp_controller:
       min_cos_elevation: 0.1
     # Shared by BSMC and BSMC-NN (fair comparison).
     backstepping:
-      k1: 30.0          # K1 [1/s]; angle-error pole at -(K1 + c1) = -60 rad/s (9.5 Hz)
-      c1: 30.0          # c1 [1/s]
-      h: 150.0          # h [1/s]; sliding-variable pole ~ -150 rad/s (24 Hz)
-      k_lambda: 12000.0 # K_lambda [1/s] >= 0.5 h^2 + 0.5 = 11250.5 (stability condition)
+      # Tuned (TUNING.md): was k1 = c1 = 30, h = 150, k_lambda = 12000.
+      k1: 50.0          # K1 [1/s]; angle-error pole at -(K1 + c1) = -100 rad/s (16 Hz)
+      c1: 50.0          # c1 [1/s]; only K1 + c1 matters (CONTROLLERS.md): equal split
+      h: 300.0          # h [1/s]; sliding-variable pole ~ -300 rad/s (48 Hz), the budget cap
+      k_lambda: 49500.0 # K_lambda [1/s] = 1.1 (0.5 h^2 + 0.5) >= 45000.5 (stability condition)
       mu: 1.0e-4        # dead zone |zeta| < mu [rad/s]
       zeta0: 0.01       # zeta(0), Sec. IV-A [rad/s]
     bsmc:
-      f_bar: 15.0       # F_bar [rad/s^2] ~ static friction 0.06 N m * b1 (250)
-      phi: 0.05         # phi [rad/s] -> h*phi = 5 rad/s^2 extra switching
+      # Tuned: was f_bar = 15 (static friction 0.06 N m * b1), phi = 0.05. The search
+      # prefers no switching term at all (every F_bar, phi > 0 raised J: the sgn(s)
+      # chatter costs more LOS rate than it removes), so the tuned BSMC is Eq. 42 with
+      # F_bar = phi = 0. REPRODUCTION.md also shows the paper-style F_bar = 15.
+      f_bar: 0.0        # F_bar [rad/s^2]
+      phi: 0.0          # phi [rad/s]
       switching: "sign" # Eq. 42 as written; "saturation" for a boundary layer
       boundary_layer: 0.05  # Phi [rad/s], used by "saturation" only
     bsmc_nn:
@@ -40,29 +48,66 @@ isp_controller:
       # z = [z1 / 0.1 rad, s / 5 rad/s]: the 6 deg (0.105 rad) initial offset and the
       # largest s during acquisition land near the centres' range [-1, 1].
       input_scale: [0.1, 5.0]
-      gamma1: 50.0                # Eq. 48
-      gamma2: 1000.0              # Eq. 49
+      # Tuned: was gamma1 = 50, gamma2 = 1000. Adaptation pole sqrt(gamma1 sum Theta_i^2
+      # + gamma2) = sqrt(500 * 48.9 + 30000) = 233 rad/s, inside the 300 rad/s budget.
+      gamma1: 500.0               # Eq. 48
+      gamma2: 30000.0             # Eq. 49
       robust: "none"              # none (paper) | sigma | e | projection
       sigma: 0.0                  # leakage gain for sigma / e modification
       max_weight_norm: 100.0      # radius for projection
     smc:
-      c: 60.0            # [1/s], same error pole as backstepping's K1 + c1
-      k: 150.0           # [1/s], same reaching rate as h
-      eta: 15.0          # [rad/s^2], same switching magnitude as F_bar
+      # Tuned (same budget grid): was c = 60, k = 150, eta = 15.
+      c: 100.0           # [1/s], outer pole, the budget cap (as backstepping's K1 + c1)
+      k: 300.0           # [1/s], reaching rate, the inner cap (as h)
+      eta: 5.0           # [rad/s^2] switching gain (searched 0, 5, 15, 40)
+      # sign won over saturation (a boundary layer adds eta/Phi to the s-gain k, which
+      # must stay within the 300 1/s budget).
       switching: "sign"
       boundary_layer: 0.05   # [rad/s], used by "saturation" only
     pid:
-      # [elevation, azimuth]; rate loop crossover ~150 rad/s on J = [4.0e-3, 1.47e-2] kg m^2.
-      angle_kp: [60.0, 60.0]       # [1/s], same angle bandwidth as K1 + c1
-      angle_ki: [0.0, 0.0]         # [1/s^2]
-      rate_kp: [0.6, 2.2]          # [N m s/rad] = J * 150 rad/s
-      rate_ki: [22.5, 82.5]        # [N m/rad] = rate_kp * 37.5 rad/s
+      # [elevation, azimuth]; rate loop crossover 300 rad/s on J = [4.0e-3, 1.46e-2] kg m^2.
+      # Tuned (same budget grid): was angle_kp 60, rate_kp = J * 150, rate_ki corner 37.5.
+      angle_kp: [100.0, 100.0]     # [1/s], same angle bandwidth as K1 + c1
+      angle_ki: [0.0, 0.0]         # [1/s^2] (searched 0, 200, 800: 0 best)
+      rate_kp: [1.2, 4.38]         # [N m s/rad] = J * 300 rad/s
+      rate_ki: [180.0, 657.0]      # [N m/rad] = rate_kp * 150 rad/s (PI corner 0.5 crossover)
       rate_kd: [2.0e-4, 7.5e-4]    # [N m s^2/rad] = 0.05 J (mild acceleration feedback)
       derivative_filter_tau_s: 0.002
       anti_windup: "back_calculation"  # none | clamping | back_calculation
       back_calculation_gain: 40.0  # k_b [1/s]
       accel_feedforward: true
     adrc:
-      omega_o: 400.0    # ESO bandwidth [rad/s] (omega_o * dt = 0.4)
-      omega_c: 60.0     # controller bandwidth [rad/s], same as K1 + c1
-      b0_scale: 1.0     # b0 = nominal 1/J
+      # Tuned (same budget grid; the ESO is the inner pole): was omega_o 400, omega_c 60,
+      # b0_scale 1.
+      omega_o: 300.0    # ESO bandwidth [rad/s] (omega_o * dt = 0.3), the inner cap
+      omega_c: 100.0    # controller bandwidth [rad/s], same as K1 + c1
+      b0_scale: 0.7     # b0 = 0.7 nominal 1/J (searched 0.7, 1, 1.4; lowest value best)
+    # Safety supervisor around the controller (isp_core.safety, docs/SAFETY.md): input
+    # watchdogs and their reactions. Off by default so the offline cases run the bare
+    # controller (with no incident the supervisor is a pass-through anyway);
+    # scenarios/faults_*.yaml and real deployments switch it on.
+    safety:
+      enabled: false
+      # Gyro dropout grace: hold the last torque up to 5 ms (5 samples at 1 kHz), then
+      # latch a fault (zero torque). Longer holds let a stale torque drive the gimbal.
+      gyro_timeout_s: 0.005
+      # Just below the gyro's +-8.552 rad/s range (sensors.yaml): a clipped reading is no
+      # measurement any more [rad/s].
+      gyro_max_rad_s: 8.5
+      # 125 Hz encoder: ~6 missed samples (48 ms) -> stale [s].
+      encoder_timeout_s: 0.05
+      # Frozen encoder: unchanged for 0.2 s while the gyro integrated > 0.02 rad (1.1 deg,
+      # ~1700 LSB of the 19-bit encoder; gyro noise integrates to ~4e-5 rad in 0.2 s).
+      encoder_stale_s: 0.2
+      encoder_stale_motion_rad: 0.02
+      # Plausible readings [elevation, azimuth] [rad]: the elevation stops (plant.yaml,
+      # -45 .. +90 deg) plus 5 deg; azimuth multi-turn, +-100 rad (~16 turns).
+      encoder_min_rad: [-0.8726646259971648, -100.0]
+      encoder_max_rad: [1.6580627893946132, 100.0]
+      # A control step longer than 50 ms (50 periods) is a forward time jump [s].
+      max_time_step_s: 0.05
+      # Fallback T = -K [omega_Px, omega_Az]: K = J * 100 rad/s on J = [4.0e-3, 1.46e-2]
+      # kg m^2, a rate loop of 100 rad/s (a third of the PID rate loop's) [N m s/rad].
+      fallback_damping_nm_s_rad: [0.4, 1.46]
+      # Bumpless blend into the controller's torque after a takeover / fallback [s].
+      takeover_ramp_s: 0.05

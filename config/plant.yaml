@@ -29,3 +29,23 @@ isp_plant:
         inertia_factor: 1.0      # both inertia tensors
         friction_factor: 1.0     # M_c, M_s, sigma
         imbalance_factor: 1.0    # both CG offsets
+      # Mechanical stops (docs/SAFETY.md "Travel limits"). Beyond a stop a one-sided
+      # spring-damper acts; the drive's limit switch cuts any torque pushing further in
+      # (PlantTruth.at_stop). Off by default: the paper models no stops, and the plant's
+      # physics tests spin the free joints through full turns. The stop angles below lie
+      # far outside the Case 1/2 motion (a few degrees around the 6 deg start), so
+      # enabling them leaves those results unchanged (scenarios/faults_*.yaml do).
+      travel_limits:
+        enabled: false
+        # Azimuth on a continuous slip ring: no azimuth stop (min/max[1] unused).
+        azimuth_continuous: true
+        # [elevation, azimuth] stop angles [rad]: elevation -45 deg .. +90 deg (a typical
+        # EO turret's elevation travel; assumed, not in the paper); azimuth +-170 deg used
+        # only with azimuth_continuous: false.
+        min_rad: [-0.7853981633974483, -2.9670597283903604]
+        max_rad: [1.5707963267948966, 2.9670597283903604]
+        # Contact stiffness [N m/rad]: 1 N m presses 5 mrad in; sqrt(k/J) = 224 rad/s
+        # (elevation), 117 rad/s (azimuth), well inside RK4's limit at dt = 1 ms.
+        stiffness_nm_rad: [200.0, 200.0]
+        # Contact damping [N m s/rad]: zeta = c / (2 sqrt(k J)) = 0.56 (el), 0.29 (az).
+        damping_nm_s_rad: [1.0, 1.0]

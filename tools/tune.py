@@ -41,10 +41,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "isp_core"))
 
-from isp_core.config import ConfigError  # noqa: E402
 from isp_core.controllers import validate_gains  # noqa: E402
 from isp_core.plant import Perturbation  # noqa: E402
 from isp_core.simulation import Scenario, SimResult, simulate  # noqa: E402
+
+from isp_core.config import ConfigError  # noqa: E402
 
 CONTROLLERS: tuple[str, ...] = ("bsmc_nn", "bsmc", "smc", "pid", "adrc")
 LABELS = {"bsmc_nn": "BSMC-NN", "bsmc": "BSMC", "smc": "SMC", "pid": "PID", "adrc": "ADRC"}
@@ -176,9 +177,7 @@ def adaptation_bandwidth(flat: Mapping[str, Any]) -> float:
     c = np.linspace(lo, hi, int(flat["bsmc_nn.n_neurons"]))
     eta = float(flat["bsmc_nn.width"])
     theta0 = np.exp(-2.0 * c * c / eta**2)  # centres c_i [1, 1], z = 0
-    gamma = float(flat["bsmc_nn.gamma1"]) * float(np.sum(theta0**2)) + float(
-        flat["bsmc_nn.gamma2"]
-    )
+    gamma = float(flat["bsmc_nn.gamma1"]) * float(np.sum(theta0**2)) + float(flat["bsmc_nn.gamma2"])
     return math.sqrt(gamma)
 
 
@@ -380,6 +379,12 @@ def search(controllers: Sequence[str], quick: bool) -> dict[str, dict[str, Any]]
 # Report runs (docs/REPRODUCTION.md)
 
 
+def _num(x: float | None) -> float:
+    if x is None:
+        raise ValueError("metric missing (torque not recorded?)")
+    return float(x)
+
+
 def row_metrics(res: SimResult, member: int = 0, transient_s: float = 1.0) -> dict[str, float]:
     """The paper's quantities for one elevation run."""
     m = res.metrics(axis=0, transient_s=transient_s, disturbance_hz=None)[member]
@@ -394,8 +399,8 @@ def row_metrics(res: SimResult, member: int = 0, transient_s: float = 1.0) -> di
         "rate_peak": float(m.los_rate_peak_mrad_s),
         "los_ptp": float(m.los_angle_ptp_mrad),
         "joint_rms": 1e3 * float(np.sqrt(np.mean(joint[w] ** 2))),
-        "torque_peak": float(m.torque_peak_nm),
-        "sat_pct": float(m.saturation_pct),
+        "torque_peak": _num(m.torque_peak_nm),
+        "sat_pct": _num(m.saturation_pct),
         "torque_cmd_peak_late": float(
             np.max(np.abs(res.torque_cmd_nm[member, t >= TORQUE_GRACE_S, 0]))
         ),
@@ -406,9 +411,7 @@ def table(rows: Mapping[str, Mapping[str, float]], keys: Sequence[tuple[str, str
     names = list(rows)
     out = ["| quantity | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for key, label in keys:
-        out.append(
-            f"| {label} | " + " | ".join(f"{rows[n][key]:.4g}" for n in names) + " |"
-        )
+        out.append(f"| {label} | " + " | ".join(f"{rows[n][key]:.4g}" for n in names) + " |")
     return "\n".join(out)
 
 
@@ -426,14 +429,36 @@ CASE_KEYS = [
 ]
 
 
-def report_cases(overrides: Mapping[str, Any] | None = None, label: str = "") -> None:
-    for case in ("case1", "case2"):
+#: Untuned variants shown beside the tuned controllers (context, not part of the comparison).
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "BSMC paper-style (F_bar 15, phi 0.05, sgn)": ("bsmc", {"bsmc.f_bar": 15.0, "bsmc.phi": 0.05}),
+    "BSMC-NN slow NN (gamma 50/1000)": (
+        "bsmc_nn",
+        {"bsmc_nn.gamma1": 50.0, "bsmc_nn.gamma2": 1000.0},
+    ),
+}
+
+
+def report_cases(
+    overrides: Mapping[str, Any] | None = None,
+    label: str = "",
+    cases: Sequence[str] = ("case1", "case2"),
+) -> None:
+    """Tables of the paper's quantities for every controller (and VARIANTS)."""
+    for case in cases:
         sc = scenario(case)
         if overrides:
             sc = sc.with_overrides("isp_swing_table", dict(overrides))
         rows = {LABELS[c]: row_metrics(run(c, {}, sc)) for c in CONTROLLERS}
+        for name, (c, g) in VARIANTS.items():
+            rows[name] = row_metrics(run(c, g, sc))
         print(f"\n### {case} {label} ({sc.duration_s:g} s)\n")
         print(table(rows, CASE_KEYS))
+
+
+def report_interp() -> None:
+    """Case 1 with the base-rate reading of Eq. 52 (DISTURBANCES.md)."""
+    report_cases({"profile.case1.interpretation": "rate_deg_s"}, "(case1 rate_deg_s)", ("case1",))
 
 
 def report_robust() -> None:
@@ -454,8 +479,10 @@ def report_robust() -> None:
                 ok = "" if torque_ok(res, i) else "*"
                 cells.append(f"{pk:.3g} / {r['rate_rms']:.3g}{ok}")
             print(f"| {LABELS[c]} | " + " | ".join(cells) + " |")
-        print("\n(peak tracking error [mrad] / RMS LOS rate after 1 s [mrad/s]; * = T_c over the"
-              " limit after 0.2 s)")
+        print(
+            "\n(peak tracking error [mrad] / RMS LOS rate after 1 s [mrad/s]; * = T_c over the"
+            " limit after 0.2 s)"
+        )
 
 
 def report_swing() -> None:
@@ -558,10 +585,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         sections: dict[str, Callable[[], None]] = {
             "case": report_cases,
-            "interp": lambda: (
-                report_cases({"profile.case1.interpretation": "rate_deg_s"}, "(case1 rate_deg_s)"),
-            )
-            and None,
+            "interp": report_interp,
             "robust": report_robust,
             "swing": report_swing,
             "nn": report_nn,

@@ -267,16 +267,19 @@ class Recording:
 def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> Any:
     from diagnostic_msgs.msg import DiagnosticArray
     from isp_core.kinematics import JOINT_NAMES
-    from isp_ros_common.convert import joint_vector, ns_of, read_multiarray, read_reference
+    from isp_ros_common.convert import joint_vector
     from isp_ros_common.qos import reliable_qos
     from rclpy.node import Node
     from sensor_msgs.msg import Imu, JointState
     from std_msgs.msg import Empty, Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
-    from isp_ros_common import topics
+    from isp_ros_common import topics, wire
 
     node = Node("isp_graph_recorder", namespace=topics.DEFAULT_NAMESPACE or None)
+    # raw CDR (isp_ros_common.wire): the recorder shares the two cores with the graph
+    raw = wire.use_fast()
+    read_multiarray = wire.read_multiarray
 
     def on_truth(msg: Float64MultiArray) -> None:
         t_s, rows = read_multiarray(msg)
@@ -289,24 +292,25 @@ def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> 
         rec.signals[round(t_s * 1e9 / dt_ns)] = (t_s, rows)
 
     def on_command(msg: JointState) -> None:
-        effort = joint_vector(msg, "effort", JOINT_NAMES)
+        data = wire.read_joint_state(msg)
+        effort = joint_vector(data, "effort", JOINT_NAMES)  # type: ignore[arg-type]
         if effort is not None:
-            rec.command[ns_of(msg.header.stamp) // dt_ns] = effort.reshape(2)
+            rec.command[data.stamp_ns // dt_ns] = effort.reshape(2)
 
     def on_reference(msg: JointTrajectory) -> None:
-        parsed = read_reference(msg, JOINT_NAMES)
+        data = wire.read_joint_trajectory(msg)
+        parsed = wire.reference_arrays(data, JOINT_NAMES)
         if parsed is not None:
-            rec.reference[ns_of(msg.header.stamp) // dt_ns] = parsed[0].reshape(2)
+            rec.reference[data.stamp_ns // dt_ns] = parsed[0].reshape(2)
 
     def on_base(msg: Imu) -> None:
-        w = msg.angular_velocity
-        rec.base_rate[ns_of(msg.header.stamp) // dt_ns] = np.array([w.x, w.y, w.z])
+        rec.base_rate[wire.stamp_ns(msg) // dt_ns] = np.array(wire.read_imu(msg).angular_velocity)
 
     def on_gyro(msg: Imu) -> None:
-        rec.gyro_k.append(ns_of(msg.header.stamp) // dt_ns)
+        rec.gyro_k.append(wire.stamp_ns(msg) // dt_ns)
 
     def on_encoder(msg: JointState) -> None:
-        rec.encoder_k.append(ns_of(msg.header.stamp) // dt_ns)
+        rec.encoder_k.append(wire.stamp_ns(msg) // dt_ns)
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -317,18 +321,20 @@ def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> 
     # What the metrics need; the sensor stamps and controller signals only on request
     # (each subscription costs CPU the two-core graph is short of).
     subs = [
-        node.create_subscription(JointTrajectory, topics.REFERENCE, on_reference, qos),
-        node.create_subscription(Imu, topics.BASE_IMU, on_base, qos),
-        node.create_subscription(Float64MultiArray, topics.TRUTH, on_truth, qos),
-        node.create_subscription(JointState, topics.TORQUE_COMMAND, on_command, qos),
+        node.create_subscription(JointTrajectory, topics.REFERENCE, on_reference, qos, raw=raw),
+        node.create_subscription(Imu, topics.BASE_IMU, on_base, qos, raw=raw),
+        node.create_subscription(Float64MultiArray, topics.TRUTH, on_truth, qos, raw=raw),
+        node.create_subscription(JointState, topics.TORQUE_COMMAND, on_command, qos, raw=raw),
     ]
     subs.append(
-        node.create_subscription(Float64MultiArray, topics.CONTROLLER_SIGNALS, on_signals, qos)
+        node.create_subscription(
+            Float64MultiArray, topics.CONTROLLER_SIGNALS, on_signals, qos, raw=raw
+        )
     )
     if record_all:
         subs += [
-            node.create_subscription(Imu, topics.GYRO, on_gyro, qos),
-            node.create_subscription(JointState, topics.ENCODER, on_encoder, qos),
+            node.create_subscription(Imu, topics.GYRO, on_gyro, qos, raw=raw),
+            node.create_subscription(JointState, topics.ENCODER, on_encoder, qos, raw=raw),
         ]
     ready: list[Any] = []
 
@@ -340,6 +346,38 @@ def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> 
 
     node.check_ready = check_ready  # type: ignore[attr-defined]
     return node
+
+
+# ----------------------------------------------------------------------------- no plant
+class _DriverRelay:
+    """``--no-plant``: watch the external driver's gyro and pace the swing table.
+
+    The swing table publishes a window ahead of ``/clock``, which the plant would
+    publish; without it this relay republishes each gyro stamp of the driver as
+    ``/clock`` (the driver stamps sample ``k`` as ``k * dt``, docs/HARDWARE.md).
+    """
+
+    def __init__(self, node: Any, dt_ns: int, depth: int) -> None:
+        from isp_ros_common.qos import clock_qos, reliable_qos
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import Imu
+
+        from isp_ros_common import topics
+
+        self.dt_ns = dt_ns
+        self.last_k = -1
+        self.first_wall: float | None = None
+        self._clock = Clock()
+        self._pub = node.create_publisher(Clock, topics.CLOCK, clock_qos())
+        node.create_subscription(Imu, topics.GYRO, self._on_gyro, reliable_qos(depth))
+
+    def _on_gyro(self, msg: Any) -> None:
+        if self.first_wall is None:
+            self.first_wall = time.monotonic()
+        t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        self.last_k = max(self.last_k, t_ns // self.dt_ns)
+        self._clock.clock = msg.header.stamp
+        self._pub.publish(self._clock)
 
 
 # ----------------------------------------------------------------------------- run
@@ -379,6 +417,8 @@ def run_graph(
     log_level: str | None = None,
     echo: IO[str] | None = None,
     record_all: bool = False,
+    no_plant: bool = False,
+    external_driver_timeout_s: float = 30.0,
 ) -> GraphRun:
     """Start the graph, record until the plant's last sample, stop it.
 
@@ -403,6 +443,12 @@ def run_graph(
         Progress lines go there.
     record_all : bool
         Also record the gyro and encoder stamps.
+    no_plant : bool
+        Real time only: do not start ``isp_plant``; an external driver provides
+        gyro, encoder and takes the torque commands (docs/HARDWARE.md). The run ends
+        when the driver's gyro stamp reaches the duration; there is no ground truth.
+    external_driver_timeout_s : float
+        With ``no_plant``: longest wait for the driver's first gyro sample [s].
     """
     if "AMENT_PREFIX_PATH" not in os.environ:
         os.environ.update(workspace_env(_repo_install()))
@@ -412,6 +458,7 @@ def run_graph(
     import rclpy
     from isp_ros_common.convert import dt_ns_of
     from isp_ros_common.spin import make_executor
+    from isp_ros_common.topics import GYRO as GYRO_TOPIC
     from rclpy.signals import SignalHandlerOptions
 
     from isp_core.config import default_files
@@ -437,6 +484,11 @@ def run_graph(
     params.update(extras)
     # Plant and swing table start only once this recorder matched, so no sample is missed.
     overrides["ros.wait_for_recorder"] = True
+    if no_plant:
+        if mode != "realtime":
+            raise ValueError("--no-plant needs --mode realtime (a real driver cannot lock-step)")
+        # the recorder announces itself only once truth matched, which nobody publishes now
+        overrides["ros.wait_for_recorder"] = False
     per_node: dict[str, dict[str, Any]] = {name: dict(overrides) for _, _, name in NODES}
     if controller:
         per_node["isp_controller"]["type"] = controller
@@ -464,9 +516,12 @@ def run_graph(
     executor = None
     try:
         node = _make_recorder(rec, dt_ns, int(params["ros.qos.record_depth"]), record_all)
+        relay = _DriverRelay(node, dt_ns, int(params["ros.qos.sensor_depth"])) if no_plant else None
         executor = make_executor()
         executor.add_node(node)
         for pkg, exe_name, name in NODES:
+            if no_plant and name == "isp_plant":
+                continue
             exe = find_executable(pkg, exe_name, env)
             cmd = node_command(exe, all_files, log_level)
             log = open(log_dir / f"{name}.log", "wb")
@@ -483,8 +538,18 @@ def run_graph(
         while True:
             executor.spin_once(timeout_sec=0.05)
             node.check_ready()
-            if rec.complete:
+            if rec.complete or (relay is not None and relay.last_k >= n_steps):
                 ok, message = True, "run complete"
+                break
+            if (
+                relay is not None
+                and relay.first_wall is None
+                and time.monotonic() - t0 > external_driver_timeout_s
+            ):
+                message = (
+                    f"no external driver: no sample on {GYRO_TOPIC} within "
+                    f"{external_driver_timeout_s:g} s (--no-plant)"
+                )
                 break
             if interrupted["sig"] is not None:
                 message = "interrupted"
@@ -552,9 +617,10 @@ def run_metrics(run: GraphRun) -> dict[str, Any]:
 
     # the designed law T_c (controller signals) as offline; T_u from the command topic
     # when the signals were not recorded
+    cmd_grid = None
     if len(arr["signals_k"]):
         cmd_grid = on_grid(arr["signals_k"], arr["signal_torque_cmd_nm"])
-    else:
+    if cmd_grid is None:
         cmd_grid = on_grid(arr["command_k"], arr["command_nm"])
     if cmd_grid is None:
         raise ValueError("torque commands missing from the recording")
@@ -620,6 +686,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, help="override scenario.duration_s [s]")
     ap.add_argument("--out", type=Path, help="directory for node logs and the recording (npz)")
     ap.add_argument("--timeout", type=float, help="wall-time limit of the run [s]")
+    ap.add_argument(
+        "--no-plant",
+        action="store_true",
+        help="real time with an external driver instead of isp_plant (docs/HARDWARE.md)",
+    )
+    ap.add_argument(
+        "--external-driver-timeout",
+        type=float,
+        default=30.0,
+        help="with --no-plant: longest wait for the driver's first gyro sample [s]",
+    )
     ap.add_argument("--log-level", help="ROS log level of the nodes (debug, info, warn, ...)")
     ap.add_argument(
         "--record-all",
@@ -657,7 +734,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             timeout_s=args.timeout,
             log_level=args.log_level,
             echo=sys.stdout,
-            record_all=args.record_all,
+            record_all=args.record_all or args.no_plant,
+            no_plant=args.no_plant,
+            external_driver_timeout_s=args.external_driver_timeout,
         )
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         print(f"isp-graph: error: {exc}", file=sys.stderr)
@@ -673,6 +752,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 tail = log.read_text(errors="replace").splitlines()[-8:]
                 print(f"--- {name} (last lines) ---", *tail, sep="\n", file=sys.stderr)
         return 1
+    if args.no_plant:  # no ground truth without the plant: no metrics table
+        return 0
     try:
         print(metrics_table(run))
     except (ImportError, ValueError) as exc:

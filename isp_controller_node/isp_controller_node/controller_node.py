@@ -26,14 +26,7 @@ from typing import Any
 import numpy as np
 from isp_core.kinematics import JOINT_NAMES
 from isp_core.trajectory import ReferenceSample
-from isp_ros_common.convert import (
-    SIGNALS_LAYOUT,
-    JointStateWriter,
-    MultiArrayWriter,
-    joint_vector,
-    ns_of,
-    read_reference,
-)
+from isp_ros_common.convert import SIGNALS_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import OK, WARN, LatencyStats, RateMeter, Status
 from isp_ros_common.node_base import IspNode
 from isp_ros_common.params import node_flat_params, reject_invalid, strip_ros
@@ -48,7 +41,7 @@ from trajectory_msgs.msg import JointTrajectory
 from isp_core import controllers, dynamics, motor
 from isp_core import plant as core_plant
 from isp_core.config import ConfigError
-from isp_ros_common import topics
+from isp_ros_common import topics, wire
 
 __all__ = ["ControllerNode", "main"]
 
@@ -93,18 +86,21 @@ class ControllerNode(IspNode):
         self._sig_pub = self.create_publisher(
             Float64MultiArray, topics.CONTROLLER_SIGNALS, reliable_qos(self.record_depth)
         )
+        # per-step topics carry CDR bytes (isp_ros_common.wire; ISP_ROS_CODEC=messages: objects)
+        raw = wire.use_fast()
         self._subs = [
-            self.create_subscription(Imu, topics.GYRO, self._on_gyro, sq),
-            self.create_subscription(JointState, topics.ENCODER, self._on_encoder, sq),
+            self.create_subscription(Imu, topics.GYRO, self._on_gyro, sq, raw=raw),
+            self.create_subscription(JointState, topics.ENCODER, self._on_encoder, sq, raw=raw),
             self.create_subscription(
                 JointTrajectory,
                 topics.REFERENCE,
                 self._on_reference,
                 reliable_qos(self.stream_depth),
+                raw=raw,
             ),
         ]
-        self._cmd_w = JointStateWriter(JOINT_NAMES, "effort")
-        self._sig_w = MultiArrayWriter(SIGNALS_LAYOUT, JOINT_NAMES)
+        self._cmd_w = wire.joint_state_writer(JOINT_NAMES, "effort")
+        self._sig_w = wire.multiarray_writer(SIGNALS_LAYOUT, JOINT_NAMES)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.gyro: dict[int, np.ndarray] = {}
@@ -128,18 +124,22 @@ class ControllerNode(IspNode):
         )
 
     # ------------------------------------------------------------------ inputs
-    def _step_of(self, stamp: Any) -> int | None:
-        k, rem = divmod(ns_of(stamp), self.dt_ns)
+    def _step_of(self, t_ns: int) -> int | None:
+        k, rem = divmod(t_ns, self.dt_ns)
         return None if rem or k < 0 else k
 
     def _bad(self, what: str) -> None:
         self.bad_inputs += 1
         self.get_logger().warning(f"ignored {what}", throttle_duration_sec=1.0)
 
-    def _on_gyro(self, msg: Imu) -> None:
-        k = self._step_of(msg.header.stamp)
-        w = msg.angular_velocity
-        omega = np.array([[w.x, w.y, w.z]])
+    def _on_gyro(self, raw: bytes | Imu) -> None:
+        try:
+            msg = wire.read_imu(raw)
+        except ValueError:
+            self._bad("a malformed gyro sample")
+            return
+        k = self._step_of(msg.stamp_ns)
+        omega = np.array([msg.angular_velocity])
         if k is None or not np.isfinite(omega).all():
             self._bad("a gyro sample off the sample grid or not finite")
             return
@@ -149,8 +149,13 @@ class ControllerNode(IspNode):
         self.gyro_wall[k] = time.monotonic()
         self._try_steps()
 
-    def _on_encoder(self, msg: JointState) -> None:
-        k = self._step_of(msg.header.stamp)
+    def _on_encoder(self, raw: bytes | JointState) -> None:
+        try:
+            msg = wire.read_joint_state(raw)
+        except ValueError:
+            self._bad("a malformed encoder sample")
+            return
+        k = self._step_of(msg.stamp_ns)
         q = joint_vector(msg, "position", JOINT_NAMES)
         if k is None or q is None:
             self._bad("an encoder sample off the sample grid, with wrong joints or not finite")
@@ -162,9 +167,14 @@ class ControllerNode(IspNode):
         else:
             self.pending_encoder = q
 
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        k = self._step_of(msg.header.stamp)
-        parsed = read_reference(msg, JOINT_NAMES)
+    def _on_reference(self, raw: bytes | JointTrajectory) -> None:
+        try:
+            msg = wire.read_joint_trajectory(raw)
+        except ValueError:
+            self._bad("a malformed reference")
+            return
+        k = self._step_of(msg.stamp_ns)
+        parsed = wire.reference_arrays(msg, JOINT_NAMES)
         if k is None or parsed is None:
             self._bad("a malformed reference")
             return
@@ -213,7 +223,13 @@ class ControllerNode(IspNode):
             if inputs is None:
                 return
             if not self.started:
-                if self._cmd_pub is None or self._cmd_pub.get_subscription_count() == 0:
+                # plant (+ recorder, when one is expected) matched on the writer side too
+                need = 2 if self.wait_for_recorder else 1
+                if (
+                    self._cmd_pub is None
+                    or self._cmd_pub.get_subscription_count() < need
+                    or self._sig_pub.get_subscription_count() < need - 1
+                ):
                     self.wait_note("plant", "waiting for the plant to subscribe to torque commands")
                     return
                 self.started = True
@@ -237,6 +253,12 @@ class ControllerNode(IspNode):
             self.progressed()
 
     def _publish_signals(self, k: int, out: controllers.ControlOutput) -> None:
+        if bool(np.any(out.torque_cmd_nm != out.torque_sat_nm)):
+            self.saturated_steps += 1
+        # Analysis-only topic: nothing is built or sent while no one subscribes
+        # (volatile QoS: a subscriber that is not there would not get it anyway).
+        if self._sig_pub.get_subscription_count() == 0:
+            return
         sig = out.signals
         rows = []
         for name in SIGNALS_LAYOUT:
@@ -246,8 +268,6 @@ class ControllerNode(IspNode):
                 rows.append(out.torque_sat_nm)
             else:
                 rows.append(sig[name])
-        if bool(np.any(out.torque_cmd_nm != out.torque_sat_nm)):
-            self.saturated_steps += 1
         self._sig_pub.publish(self._sig_w.fill(self.t_s(k), rows))
 
     def _inputs_matched(self) -> bool:

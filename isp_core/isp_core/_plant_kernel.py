@@ -62,7 +62,13 @@ P_M_OUT = 16  # outer mass [kg]
 P_RP = 17  # inner CG offset (3)
 P_RA = 20  # outer CG offset (3)
 P_RHO = 23  # pivot offset in B (3)
-P_SIZE = 26
+P_TL_ON = 26  # any travel stop active
+P_TL_ACT = 27  # per joint: stop active (2)
+P_TL_MIN = 29  # lower stop angle [rad] (2)
+P_TL_MAX = 31  # upper stop angle [rad] (2)
+P_TL_K = 33  # stop stiffness [N m/rad] (2)
+P_TL_C = 35  # stop damping [N m s/rad] (2)
+P_SIZE = 37
 
 # ---- mem: per-member parameters
 M_IXX, M_IYY, M_IZZ, M_IXY, M_IXZ, M_IYZ = 0, 1, 2, 3, 4, 5
@@ -94,7 +100,8 @@ O_SIZE = 17
 B_SAT = 0
 B_VLIM = 2
 B_STUCK = 4
-B_SIZE = 6
+B_AT_STOP = 6
+B_SIZE = 8
 
 #: Messages of the nonzero status codes of :func:`step_kernel` (index = code).
 STATUS_MESSAGES: tuple[str, ...] = (
@@ -234,6 +241,32 @@ def _stage_motor(par, cmd, rate):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _stop_torque(par, j, q, v):  # type: ignore[no-untyped-def]
+    """Mechanical stop of joint ``j`` as ``plant.stop_torque``: spring-damper, never pulling."""
+    if par[P_TL_ACT + j] == 0.0:
+        return 0.0
+    hi = par[P_TL_MAX + j]
+    lo = par[P_TL_MIN + j]
+    if q > hi:
+        return min(-par[P_TL_K + j] * (q - hi) - par[P_TL_C + j] * v, 0.0)
+    if q < lo:
+        return max(-par[P_TL_K + j] * (q - lo) - par[P_TL_C + j] * v, 0.0)
+    return 0.0
+
+
+@_jit
+def _cut_at_stop(par, j, q, cmd):  # type: ignore[no-untyped-def]
+    """``(command, at_stop)`` as ``motor.cut_at_stop``: no drive torque into an active stop."""
+    if par[P_TL_ACT + j] == 0.0:
+        return cmd, False
+    if q >= par[P_TL_MAX + j]:
+        return (0.0 if cmd > 0.0 else cmd), True
+    if q <= par[P_TL_MIN + j]:
+        return (0.0 if cmd < 0.0 else cmd), True
+    return cmd, False
+
+
+@_jit
 def _rhs(  # type: ignore[no-untyped-def]
     par,
     mem,
@@ -307,8 +340,17 @@ def _rhs(  # type: ignore[no-untyped-def]
         elif not st1:
             x1 = v1 / ws
             tf1 = -((mc + dm * math.exp(-(x1 * x1))) * sg1 + sig * v1) * free1
-    r0 = (tm0 + ti0 + tf0 - c0) * free0
-    r1 = (tm1 + ti1 + tf1 - c1) * free1
+    tl_on = par[P_TL_ON] != 0.0
+    ts0 = 0.0
+    ts1 = 0.0
+    if tl_on:
+        ts0 = _stop_torque(par, 0, q0, v0)
+        ts1 = _stop_torque(par, 1, q1, v1)
+        r0 = (tm0 + ti0 + tf0 + ts0 - c0) * free0
+        r1 = (tm1 + ti1 + tf1 + ts1 - c1) * free1
+    else:
+        r0 = (tm0 + ti0 + tf0 - c0) * free0
+        r1 = (tm1 + ti1 + tf1 - c1) * free1
     a00 = m00 * free0 + fs0
     a11 = m11 * free1 + fs1
     a01 = m01 * free0 * free1
@@ -319,8 +361,12 @@ def _rhs(  # type: ignore[no-untyped-def]
         # friction of a stuck joint = its holding torque
         if st0:
             tf0 = m00 * qdd0 + m01 * qdd1 + c0 - tm0 - ti0
+            if tl_on:
+                tf0 = tf0 - ts0
         if st1:
             tf1 = m01 * qdd0 + m11 * qdd1 + c1 - tm1 - ti1
+            if tl_on:
+                tf1 = tf1 - ts1
     return qdd0, qdd1, tm0, tm1, tf0, tf1, ti0, ti1
 
 
@@ -375,6 +421,12 @@ def _stick_slip(  # type: ignore[no-untyped-def]
     else:
         ti0 = 0.0
         ti1 = 0.0
+    tl_on = par[P_TL_ON] != 0.0
+    ts0 = 0.0
+    ts1 = 0.0
+    if tl_on:
+        ts0 = _stop_torque(par, 0, q0, u0)
+        ts1 = _stop_torque(par, 1, q1, u1)
     ws = mem[i, M_WS]
     mc = mem[i, M_MC]
     ms = mem[i, M_MS]
@@ -392,8 +444,12 @@ def _stick_slip(  # type: ignore[no-untyped-def]
     for _ in range(2):
         tf0 = fb0 if bk0 else (0.0 if st0 else sl0)
         tf1 = fb1 if bk1 else (0.0 if st1 else sl1)
-        r0 = tm0 + ti0 + tf0 - c0
-        r1 = tm1 + ti1 + tf1 - c1
+        if tl_on:
+            r0 = tm0 + ti0 + tf0 + ts0 - c0
+            r1 = tm1 + ti1 + tf1 + ts1 - c1
+        else:
+            r0 = tm0 + ti0 + tf0 - c0
+            r1 = tm1 + ti1 + tf1 - c1
         if not st0 and not st1:
             det = m00 * m11 - m01 * m01
             a0 = (m11 * r0 - m01 * r1) / det
@@ -591,6 +647,7 @@ def step_kernel(  # type: ignore[no-untyped-def]
     rho0 = par[P_RHO]
     rho1 = par[P_RHO + 1]
     rho2 = par[P_RHO + 2]
+    tl_on = par[P_TL_ON] != 0.0
     hh = 0.5 * h
     h6 = h / 6.0
     scale = 1.0 / (6.0 * m)
@@ -615,8 +672,12 @@ def step_kernel(  # type: ignore[no-untyped-def]
         fpx = force_k[i, 0] + (dw1 * rho2 - dw2 * rho1) + (w_1 * cz - w_2 * cy)
         fpy = force_k[i, 1] + (dw2 * rho0 - dw0 * rho2) + (w_2 * cx - w_0 * cz)
         fpz = force_k[i, 2] + (dw0 * rho1 - dw1 * rho0) + (w_0 * cy - w_1 * cx)
-        c_0 = cmd[i, 0]
-        c_1 = cmd[i, 1]
+        u_0 = cmd[i, 0]
+        u_1 = cmd[i, 1]
+        c_0 = u_0
+        c_1 = u_1
+        at0 = False
+        at1 = False
 
         q0 = state[i, X_Q]
         q1 = state[i, X_Q + 1]
@@ -637,6 +698,12 @@ def step_kernel(  # type: ignore[no-untyped-def]
 
         for j in range(m):
             t0 = j * h
+            if tl_on:
+                # limit switches at the sub-step start: the drive refuses torque into a stop
+                c_0, a0 = _cut_at_stop(par, 0, q0, u_0)
+                c_1, a1 = _cut_at_stop(par, 1, q1, u_1)
+                at0 = at0 or a0
+                at1 = at1 or a1
             held = False
             hm0 = 0.0
             hm1 = 0.0
@@ -748,4 +815,6 @@ def step_kernel(  # type: ignore[no-untyped-def]
         out_flags[i, B_VLIM + 1] = vl1
         out_flags[i, B_STUCK] = st0
         out_flags[i, B_STUCK + 1] = st1
+        out_flags[i, B_AT_STOP] = at0
+        out_flags[i, B_AT_STOP + 1] = at1
     return 0

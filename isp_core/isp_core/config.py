@@ -66,6 +66,7 @@ DEFAULT_FILES: tuple[str, ...] = (
     "swing_table.yaml",
     "ros.yaml",
     "monte_carlo.yaml",
+    "faults.yaml",
 )
 
 
@@ -195,7 +196,10 @@ def load_node_params(
     files: Sequence[Path | str] | None = None,
     overlays: Iterable[Path | str] = (),
 ) -> dict[str, Any]:
-    """Parameters one node would see, merged exactly as ROS 2 merges params files.
+    """Parameters one node would see, merged as ROS 2 merges params files.
+
+    All ``/**`` sections apply first (later files win), then all sections named after
+    the node (later files win): a node's own section always beats the wildcard.
 
     Parameters
     ----------
@@ -213,11 +217,13 @@ def load_node_params(
     """
     paths = [Path(p) for p in (default_files() if files is None else files)]
     paths += [Path(p) for p in overlays]
+    sections = [load_yaml_sections(path) for path in paths]
+    # As rcl does: every file's "/**" first, then every file's node section, so a node's own
+    # section wins over any wildcard whatever the file order.
     merged: dict[str, Any] = {}
-    for path in paths:
-        sections = load_yaml_sections(path)
-        for key in ("/**", node):
-            merged.update(sections.get(key, {}))
+    for key in ("/**", node):
+        for sec in sections:
+            merged.update(sec.get(key, {}))
     merged.pop("use_sim_time", None)
     return merged
 

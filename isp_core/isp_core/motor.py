@@ -11,6 +11,10 @@ current is algebraic and the applied torque is the command clipped to
 (sign-aware: back-EMF takes voltage headroom in the direction of motion and gives
 it in the other). If the back-EMF alone exceeds the headroom (``lo > hi``) the
 upper/lower voltage bound wins, which is what a saturated H-bridge does.
+
+Mechanical stops (``plant.travel_limits.*``): the drive has a limit switch per stop
+and refuses any torque that pushes further into an engaged stop
+(:func:`cut_at_stop`); torque away from the stop passes unchanged.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ __all__ = [
     "DriveOutput",
     "MotorParams",
     "current_step",
+    "cut_at_stop",
     "drive_torque",
 ]
 
@@ -220,3 +225,29 @@ def current_step(
     i_end = i_ss + (i0 - i_ss) * decay
     i_mean = i_ss + (i0 - i_ss) * (tau_e / dt_s) * (1.0 - decay)
     return i_end, i_mean, np.abs(u_wanted) > v
+
+
+def cut_at_stop(torque_cmd_nm: ArrayLike, at_upper: ArrayLike, at_lower: ArrayLike) -> FloatArray:
+    """Command after the limit switches: zero where it pushes into an engaged stop.
+
+    Parameters
+    ----------
+    torque_cmd_nm : array_like, shape (N, 2)
+        Commanded torque [N m].
+    at_upper, at_lower : array_like of bool, shape (N, 2)
+        The joint is at (or beyond) its upper / lower stop.
+
+    Returns
+    -------
+    ndarray, shape (N, 2)
+        ``0`` where ``at_upper and cmd > 0`` or ``at_lower and cmd < 0``, else ``cmd`` [N m].
+    """
+    cmd = np.asarray(torque_cmd_nm, dtype=np.float64)
+    up = np.asarray(at_upper, dtype=bool)
+    lo = np.asarray(at_lower, dtype=bool)
+    if up.shape != cmd.shape or lo.shape != cmd.shape:
+        raise ValueError(
+            f"torque_cmd_nm {cmd.shape}, at_upper {up.shape} and at_lower {lo.shape} differ"
+        )
+    into = (up & (cmd > 0.0)) | (lo & (cmd < 0.0))
+    return np.where(into, 0.0, cmd)

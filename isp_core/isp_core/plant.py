@@ -15,7 +15,13 @@ One control period ``dt = 1 / timing.control_rate_hz`` is integrated with
   the constraint); a joint breaking away gets ``M_s`` opposing the drive; a
   sliding joint gets the Stribeck curve with the direction of motion of the
   sub-step start (smooth stages; a reversal inside a sub-step is caught at the
-  next sub-step start, where the joint may stick).
+  next sub-step start, where the joint may stick);
+* mechanical stops (``plant.travel_limits.*``, :class:`TravelLimits`): beyond a stop
+  angle a one-sided spring-damper acts (:func:`stop_torque`, evaluated at every RK4
+  stage, never pulling the joint into the stop); at every sub-step start a joint at
+  or beyond a stop has the drive command that pushes further in cut to zero
+  (:func:`isp_core.motor.cut_at_stop`, flag ``PlantTruth.at_stop``). The azimuth
+  has no stops by default (continuous slip ring, ``azimuth_continuous``).
 
 Everything is batched over N members; the per-member parameter perturbation
 (``plant.perturbation.*``) makes the plant differ from the nominal ``gimbal.*``
@@ -44,6 +50,7 @@ __all__ = [
     "OWN_PARAM_SPECS",
     "PARAM_SPECS",
     "TIMING_PARAM_SPECS",
+    "TRAVEL_PARAM_SPECS",
     "Backend",
     "BaseMotionLike",
     "GimbalPlant",
@@ -51,7 +58,10 @@ __all__ = [
     "PlantParams",
     "PlantTruth",
     "TimingParams",
+    "TravelLimits",
     "level_base",
+    "stop_state",
+    "stop_torque",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -129,6 +139,58 @@ OWN_PARAM_SPECS: tuple[ParamSpec, ...] = (
     ),
 )
 
+#: Mechanical stops (``config/plant.yaml``, section ``isp_plant``), ``docs/SAFETY.md``.
+TRAVEL_PARAM_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "plant.travel_limits.enabled",
+        "bool",
+        "mechanical stops modelled (false: unlimited joints, no stop torque, no cut-off)",
+        read_only=True,
+    ),
+    ParamSpec(
+        "plant.travel_limits.azimuth_continuous",
+        "bool",
+        "azimuth turns without stops (continuous slip ring); its min/max are then unused",
+        read_only=True,
+    ),
+    ParamSpec(
+        "plant.travel_limits.min_rad",
+        "double_array",
+        "lower stop angle per joint [elevation, azimuth] [rad]",
+        -1.0e4,
+        1.0e4,
+        read_only=True,
+        length=2,
+    ),
+    ParamSpec(
+        "plant.travel_limits.max_rad",
+        "double_array",
+        "upper stop angle per joint [elevation, azimuth] [rad]",
+        -1.0e4,
+        1.0e4,
+        read_only=True,
+        length=2,
+    ),
+    ParamSpec(
+        "plant.travel_limits.stiffness_nm_rad",
+        "double_array",
+        "stop contact stiffness per joint [N m/rad] (RK4 needs sqrt(k/J) * dt/substeps < ~2)",
+        0.0,
+        1.0e7,
+        read_only=True,
+        length=2,
+    ),
+    ParamSpec(
+        "plant.travel_limits.damping_nm_s_rad",
+        "double_array",
+        "stop contact damping per joint [N m s/rad] (one-sided: the stop never pulls)",
+        0.0,
+        1.0e5,
+        read_only=True,
+        length=2,
+    ),
+)
+
 #: Every parameter :meth:`PlantParams.from_params` reads (the plant node declares these).
 PARAM_SPECS: tuple[ParamSpec, ...] = (
     dynamics.PARAM_SPECS
@@ -137,6 +199,7 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     + TIMING_PARAM_SPECS
     + imbalance.PARAM_SPECS
     + OWN_PARAM_SPECS
+    + TRAVEL_PARAM_SPECS
 )
 
 
@@ -217,6 +280,90 @@ class TimingParams:
         return out
 
 
+@dataclass(frozen=True)
+class TravelLimits:
+    """Mechanical stops of both joints (``plant.travel_limits.*``).
+
+    Attributes
+    ----------
+    enabled : bool
+    azimuth_continuous : bool
+        No azimuth stop (slip ring).
+    min_rad, max_rad : ndarray, shape (2,)
+        Stop angles ``[elevation, azimuth]`` [rad].
+    stiffness_nm_rad, damping_nm_s_rad : ndarray, shape (2,)
+        Contact spring [N m/rad] and damper [N m s/rad] per joint.
+    """
+
+    enabled: bool
+    azimuth_continuous: bool
+    min_rad: FloatArray
+    max_rad: FloatArray
+    stiffness_nm_rad: FloatArray
+    damping_nm_s_rad: FloatArray
+
+    @property
+    def active(self) -> BoolArray:
+        """Which joints have stops, shape (2,)."""
+        return np.array([self.enabled, self.enabled and not self.azimuth_continuous])
+
+    @classmethod
+    def from_params(cls, flat: Mapping[str, Any]) -> TravelLimits:
+        """Build from ``plant.travel_limits.*``; min must lie below max on a limited joint.
+
+        Raises
+        ------
+        ConfigError
+            Missing, unknown or invalid parameter, or ``min_rad >= max_rad``.
+        """
+        own = {k: v for k, v in flat.items() if k.startswith("plant.travel_limits.")}
+        p = validate_params(own, TRAVEL_PARAM_SPECS)
+        pre = "plant.travel_limits."
+        out = cls(
+            enabled=p[pre + "enabled"],
+            azimuth_continuous=p[pre + "azimuth_continuous"],
+            min_rad=np.array(p[pre + "min_rad"]),
+            max_rad=np.array(p[pre + "max_rad"]),
+            stiffness_nm_rad=np.array(p[pre + "stiffness_nm_rad"]),
+            damping_nm_s_rad=np.array(p[pre + "damping_nm_s_rad"]),
+        )
+        for j, name in enumerate(("elevation", "azimuth")):
+            if out.active[j] and not out.min_rad[j] < out.max_rad[j]:
+                raise ConfigError(
+                    f"plant.travel_limits.min_rad: {name} stop {out.min_rad[j]} must be below "
+                    f"plant.travel_limits.max_rad {out.max_rad[j]}"
+                )
+        return out
+
+
+def stop_state(limits: TravelLimits, joint_angles_rad: ArrayLike) -> tuple[BoolArray, BoolArray]:
+    """``(at_upper, at_lower)``, each (N, 2): the joint is at or beyond an active stop."""
+    q = np.asarray(joint_angles_rad, dtype=np.float64)
+    act = limits.active
+    return act & (q >= limits.max_rad), act & (q <= limits.min_rad)
+
+
+def stop_torque(
+    limits: TravelLimits, joint_angles_rad: ArrayLike, joint_rates_rad_s: ArrayLike
+) -> FloatArray:
+    """Torque of the mechanical stops on each joint [N m], shape (N, 2).
+
+    Beyond a stop (penetration ``d = q - q_max > 0`` or ``q - q_min < 0``) a spring-damper
+    ``-k d - c qd`` acts, limited to push the joint out only (``<= 0`` at the upper,
+    ``>= 0`` at the lower stop) so that a joint leaving the stop is never held back.
+    Zero inside the travel and on joints without stops.
+    """
+    q = np.asarray(joint_angles_rad, dtype=np.float64)
+    qd = np.asarray(joint_rates_rad_s, dtype=np.float64)
+    k, c = limits.stiffness_nm_rad, limits.damping_nm_s_rad
+    act = limits.active
+    upper = np.minimum(-k * (q - limits.max_rad) - c * qd, 0.0)
+    lower = np.maximum(-k * (q - limits.min_rad) - c * qd, 0.0)
+    return np.where(
+        act & (q > limits.max_rad), upper, np.where(act & (q < limits.min_rad), lower, 0.0)
+    )
+
+
 class Perturbation(NamedTuple):
     """Per-member plant/nominal factors, each (N,) [-]."""
 
@@ -246,6 +393,8 @@ class PlantParams:
     initial_joint_rates_rad_s : ndarray, shape (2,)
     inertia_factor, friction_factor, imbalance_factor : float
         Default perturbation factors (every member).
+    travel_limits : TravelLimits
+        Mechanical stops (``plant.travel_limits.*``).
     """
 
     inertia: GimbalInertia
@@ -259,6 +408,7 @@ class PlantParams:
     inertia_factor: float
     friction_factor: float
     imbalance_factor: float
+    travel_limits: TravelLimits
 
     @classmethod
     def from_params(cls, flat: Mapping[str, Any]) -> PlantParams:
@@ -271,7 +421,11 @@ class PlantParams:
             ``timing.``, ``plant.``) or invalid parameter.
         """
         own = {k: v for k, v in flat.items() if k.startswith("plant.")}
-        p = validate_params(own, OWN_PARAM_SPECS + imbalance.PARAM_SPECS, allow_unknown_prefixes=())
+        p = validate_params(
+            own,
+            OWN_PARAM_SPECS + imbalance.PARAM_SPECS,
+            allow_unknown_prefixes=("plant.travel_limits.",),
+        )
         return cls(
             inertia=GimbalInertia.from_params(flat),
             friction=FrictionParams.from_params(flat),
@@ -284,6 +438,7 @@ class PlantParams:
             inertia_factor=p["plant.perturbation.inertia_factor"],
             friction_factor=p["plant.perturbation.friction_factor"],
             imbalance_factor=p["plant.perturbation.imbalance_factor"],
+            travel_limits=TravelLimits.from_params(flat),
         )
 
     def perturbation(self, n_batch: int) -> Perturbation:
@@ -322,6 +477,9 @@ class PlantTruth:
         The voltage limit was the active one at a sub-step start in the period.
     stuck : ndarray of bool, shape (N, 2)
         The joint was stuck (stiction) in the last sub-step.
+    at_stop : ndarray of bool, shape (N, 2)
+        The joint was at or beyond a mechanical stop at a sub-step start in the period
+        (the drive then cut any torque pushing further in).
     """
 
     t_s: float
@@ -336,6 +494,7 @@ class PlantTruth:
     saturated: BoolArray
     voltage_limited: BoolArray
     stuck: BoolArray
+    at_stop: BoolArray
 
 
 def _check_base(name: str, base: BaseMotionLike, n: int) -> None:
@@ -381,6 +540,7 @@ _S_TI = _cols(_kern.O_TI, 2)
 _S_SAT = _cols(_kern.B_SAT, 2)
 _S_VLIM = _cols(_kern.B_VLIM, 2)
 _S_STUCK = _cols(_kern.B_STUCK, 2)
+_S_AT_STOP = _cols(_kern.B_AT_STOP, 2)
 
 
 class _Ctx(NamedTuple):
@@ -441,16 +601,7 @@ class GimbalPlant:
         self.n_batch = n_batch
         self.backend: Backend = backend
         pert = perturbation if perturbation is not None else params.perturbation(n_batch)
-        for name, arr in zip(Perturbation._fields, pert, strict=True):
-            if np.shape(arr) != (n_batch,):
-                raise ValueError(f"perturbation.{name}: expected shape ({n_batch},)")
-        self.perturbation = pert
-        self.inertia = params.inertia.batch(n_batch, pert.inertia_factor)
-        self._k = dynamics._components(self.inertia)
-        self.friction = params.friction.batch(n_batch, pert.friction_factor)
-        self._imb_factor = np.asarray(pert.imbalance_factor, dtype=np.float64)
-        if not np.all(np.isfinite(self._imb_factor)) or np.any(self._imb_factor < 0.0):
-            raise ValueError("imbalance factor must be finite and >= 0")
+        self._apply_perturbation(pert)
         mot = params.motor
         self._v_torque = mot.voltage_torque_nm
         self._emf_torque = mot.torque_constant_nm_a * mot.back_emf_v_s_rad / mot.resistance_ohm
@@ -460,6 +611,35 @@ class GimbalPlant:
         self._x = np.zeros((n_batch, _kern.X_SIZE))
         self._t = 0.0
         self._truth: PlantTruth | None = None
+
+    def _apply_perturbation(self, pert: Perturbation) -> None:
+        n_batch = self.n_batch
+        for name, arr in zip(Perturbation._fields, pert, strict=True):
+            if np.shape(arr) != (n_batch,):
+                raise ValueError(f"perturbation.{name}: expected shape ({n_batch},)")
+        imb_factor = np.asarray(pert.imbalance_factor, dtype=np.float64)
+        if not np.all(np.isfinite(imb_factor)) or np.any(imb_factor < 0.0):
+            raise ValueError("imbalance factor must be finite and >= 0")
+        inertia = self.params.inertia.batch(n_batch, pert.inertia_factor)
+        fric = self.params.friction.batch(n_batch, pert.friction_factor)
+        self.perturbation = pert
+        self.inertia = inertia
+        self._k = dynamics._components(inertia)
+        self.friction = fric
+        self._imb_factor = imb_factor
+
+    def set_perturbation(self, perturbation: Perturbation) -> None:
+        """Change the per-member plant factors from the next :meth:`step` on (state kept).
+
+        Used by :mod:`isp_core.faults` for plant-parameter drift during a run.
+
+        Raises
+        ------
+        ValueError
+            Mis-shaped or invalid factors (the plant is then unchanged).
+        """
+        self._apply_perturbation(perturbation)
+        self._mem = self._kernel_members()
 
     def _kernel_params(self) -> FloatArray:
         p = self.params
@@ -485,6 +665,14 @@ class GimbalPlant:
         par[_kern.P_RP : _kern.P_RP + 3] = imb.inner_cg_offset_m
         par[_kern.P_RA : _kern.P_RA + 3] = imb.outer_cg_offset_m
         par[_kern.P_RHO : _kern.P_RHO + 3] = imb.pivot_offset_b_m
+        tl = p.travel_limits
+        act = tl.active
+        par[_kern.P_TL_ON] = float(act.any())
+        par[_kern.P_TL_ACT : _kern.P_TL_ACT + 2] = act
+        par[_kern.P_TL_MIN : _kern.P_TL_MIN + 2] = tl.min_rad
+        par[_kern.P_TL_MAX : _kern.P_TL_MAX + 2] = tl.max_rad
+        par[_kern.P_TL_K : _kern.P_TL_K + 2] = tl.stiffness_nm_rad
+        par[_kern.P_TL_C : _kern.P_TL_C + 2] = tl.damping_nm_s_rad
         return par
 
     def _kernel_members(self) -> FloatArray:
@@ -553,7 +741,7 @@ class GimbalPlant:
         else:
             zeros = np.zeros((n, 2))
             no = np.zeros((n, 2), dtype=bool)
-            self._truth = self._make_truth(base, q, qd, zeros, zeros, zeros, no, no, no)
+            self._truth = self._make_truth(base, q, qd, zeros, zeros, zeros, no, no, no, no)
         return self._truth
 
     # ------------------------------------------------------------------ step
@@ -621,6 +809,7 @@ class GimbalPlant:
             saturated=flags[_S_SAT],
             voltage_limited=flags[_S_VLIM],
             stuck=flags[_S_STUCK],
+            at_stop=flags[_S_AT_STOP],
         )
         return truth
 
@@ -656,6 +845,9 @@ class GimbalPlant:
         vlim = np.zeros((n, 2), dtype=bool)
         zero2 = np.zeros((n, 2))
         stuck = np.zeros((n, 2), dtype=bool)
+        at_stop = np.zeros((n, 2), dtype=bool)
+        tl_on = bool(p.travel_limits.active.any())
+        cmd_in = cmd
         x = self._x
         q = x[:, _kern.X_Q : _kern.X_Q + 2].copy()
         qd = x[:, _kern.X_QD : _kern.X_QD + 2].copy()
@@ -664,6 +856,11 @@ class GimbalPlant:
 
         for j in range(m):
             t0 = j * h
+            if tl_on:
+                # limit switches at the sub-step start: no drive torque further into a stop
+                up, lo = stop_state(p.travel_limits, q)
+                at_stop |= up | lo
+                cmd = motor.cut_at_stop(cmd_in, up, lo)
             # Motor torque: algebraic drive limit (per stage or per sub-step) or current state.
             held_motor: FloatArray | None = None
             if use_l:
@@ -717,8 +914,9 @@ class GimbalPlant:
         self._t = float(base_k1.t_s)
         scale = 1.0 / (6.0 * m)
         self._truth = self._make_truth(
-            base_k1, q, qd, acc_tm * scale, acc_tf * scale, acc_ti * scale, sat, vlim, stuck
-        )
+            base_k1, q, qd, acc_tm * scale, acc_tf * scale, acc_ti * scale, sat, vlim, stuck,
+            at_stop,
+        )  # fmt: skip
         return self._truth
 
     def _rhs(
@@ -757,6 +955,10 @@ class GimbalPlant:
         else:
             tf = np.zeros((n, 2))
         tot = tm + ti + tf
+        tl_on = bool(p.travel_limits.active.any())
+        if tl_on:
+            ts = stop_torque(p.travel_limits, qs, qds)
+            tot = tot + ts
         # M qdd = tau - c with qdd_i = 0 imposed on stuck joints (row/column i -> identity)
         fs = ctx.fs
         r0 = (tot[:, 0] - c0) * free[:, 0]
@@ -773,6 +975,8 @@ class GimbalPlant:
             hold = np.empty((n, 2))
             hold[:, 0] = m00 * qdd[:, 0] + m01 * qdd[:, 1] + c0 - tm[:, 0] - ti[:, 0]
             hold[:, 1] = m01 * qdd[:, 0] + m11 * qdd[:, 1] + c1 - tm[:, 1] - ti[:, 1]
+            if tl_on:
+                hold = hold - ts
             tf = np.where(ctx.stuck, hold, tf)
         return qdd, qds, tm, tf, ti
 
@@ -813,13 +1017,18 @@ class GimbalPlant:
         else:
             ti = np.zeros((n, 2))
         slide = -friction.stribeck_torque(fr, qd0)
+        tl = self.params.travel_limits
+        ts = stop_torque(tl, q, qd0) if tl.active.any() else None
         ms = np.broadcast_to(fr.static_nm, (n, 2))
         stuck = cand.copy()
         brk = np.zeros((n, 2), dtype=bool)
         f_brk = np.zeros((n, 2))
         for _ in range(2):
             tf = np.where(brk, f_brk, np.where(stuck, 0.0, slide))
-            r = tm + ti + tf - np.stack([c0, c1], axis=1)
+            if ts is None:
+                r = tm + ti + tf - np.stack([c0, c1], axis=1)
+            else:
+                r = tm + ti + tf + ts - np.stack([c0, c1], axis=1)
             free = ~stuck
             # constrained accelerations, then the holding torque each stuck joint needs
             a0 = np.where(
@@ -855,6 +1064,7 @@ class GimbalPlant:
         sat: BoolArray,
         vlim: BoolArray,
         stuck: BoolArray,
+        at_stop: BoolArray,
     ) -> PlantTruth:
         q, qd = q.copy(), qd.copy()
         w_p = kinematics.inner_gimbal_rate(base.omega_b_rad_s, q, qd)
@@ -874,6 +1084,7 @@ class GimbalPlant:
             saturated=sat.copy(),
             voltage_limited=vlim.copy(),
             stuck=stuck.copy(),
+            at_stop=at_stop.copy(),
         )
         for field in (
             truth.joint_angles_rad,
@@ -887,6 +1098,7 @@ class GimbalPlant:
             truth.saturated,
             truth.voltage_limited,
             truth.stuck,
+            truth.at_stop,
         ):
             field.setflags(write=False)
         return truth

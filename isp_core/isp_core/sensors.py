@@ -30,11 +30,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from isp_core import _controller_kernels as _kern
 from isp_core.config import ParamSpec, validate_params
 
 __all__ = [
@@ -249,14 +250,26 @@ class _BlockNoise:
 
     def take(self) -> FloatArray:
         """Next step's draws, shape (N, width)."""
+        buf, pos = self.peek()
+        self._pos = pos + 1
+        return buf[:, pos, :]
+
+    def peek(self) -> tuple[FloatArray, int]:
+        """``(block, index)`` of the next step's draws (N, B, width), not consumed.
+
+        Refilling early (when the block is used up) draws the same numbers a later
+        :meth:`take` would: the stream does not depend on when it is read.
+        """
         if self._pos >= self._buf.shape[1]:
             self._buf = np.stack(
                 [g.standard_normal((self._block_steps, self._width)) for g in self._rngs]
             )
             self._pos = 0
-        out = self._buf[:, self._pos, :]
+        return self._buf, self._pos
+
+    def skip(self) -> None:
+        """Consume the draws :meth:`peek` returned."""
         self._pos += 1
-        return out
 
 
 class RateGyro:
@@ -277,6 +290,10 @@ class RateGyro:
         :func:`member_rng` ``(seed, STREAM_GYRO, members[j])``.
     block_steps : int
         Steps of noise drawn at once per member (speed only; results do not depend on it).
+    backend : {"kernel", "numpy"}, keyword-only
+        ``"kernel"`` (default): the arithmetic of :meth:`sample` in a compiled loop
+        (:func:`isp_core._controller_kernels.gyro_kernel`); ``"numpy"``: the vectorised
+        reference. The random draws are numpy's in both (bit-identical streams).
     """
 
     def __init__(
@@ -287,9 +304,14 @@ class RateGyro:
         seed: int,
         members: Sequence[int] | None = None,
         block_steps: int = _DEFAULT_BLOCK_STEPS,
+        *,
+        backend: Literal["kernel", "numpy"] = "kernel",
     ) -> None:
         if not (dt_s > 0.0 and np.isfinite(dt_s)):
             raise ValueError(f"dt_s must be a positive finite period, got {dt_s!r}")
+        if backend not in ("kernel", "numpy"):
+            raise ValueError(f"backend must be 'kernel' or 'numpy', got {backend!r}")
+        self.backend = backend
         self.params = params
         self.n_batch = n_batch
         self.dt_s = float(dt_s)
@@ -308,6 +330,11 @@ class RateGyro:
         self._rrw_step = params.bias_random_walk_rad_s2_sqrt_hz * np.sqrt(self.dt_s)
         self._noise = _BlockNoise(rngs, 6, block_steps)
         self._drift: FloatArray = np.zeros((n_batch, 3))
+        self._kernel = _kern.gyro_kernel() if backend == "kernel" else None
+        self._kpar: FloatArray = np.array(
+            [self._white_sigma, self._rrw_step, params.range_rad_s, params.resolution_rad_s],
+            dtype=np.float64,
+        )
 
     @property
     def white_noise_sigma_rad_s(self) -> float:
@@ -348,6 +375,15 @@ class RateGyro:
             raise ValueError(
                 f"omega_p_rad_s must have shape ({self.n_batch}, 3), got {omega.shape}"
             )
+        if self._kernel is not None and not self.params.ideal:
+            buf, pos = self._noise.peek()
+            out = np.empty((self.n_batch, 3))
+            if self._kernel(
+                omega, buf, pos, self._scale, self.bias_rad_s, self._drift, self._kpar, out
+            ):
+                raise ValueError("omega_p_rad_s contains non-finite values")
+            self._noise.skip()
+            return out
         if not np.all(np.isfinite(omega)):
             raise ValueError("omega_p_rad_s contains non-finite values")
         if self.params.ideal:

@@ -8,6 +8,11 @@ in the same order, in three processes):
 2. the controller maps (gyro, encoder, reference at ``t_k``) to a torque command;
 3. the plant applies that command over ``[t_k, t_{k+1})`` with base samples ``k``, ``k+1``.
 
+With ``faults.*`` enabled (:mod:`isp_core.faults`) a :class:`~isp_core.faults.FaultInjector`
+alters the gyro and encoder samples after 1, the command and the plant factors before
+3; with ``safety.enabled`` the controller runs inside a
+:class:`~isp_core.safety.SafetySupervisor`. With neither, the loop is unchanged.
+
 Every array carries the batch dimension ``N`` first, so one call runs a single case
 (``N = 1``) or a Monte Carlo batch.
 """
@@ -26,10 +31,12 @@ from . import config
 from .config import ConfigError, ParamSpec, validate_params
 from .controllers import SIGNAL_NAMES, make_controller
 from .disturbances import BaseSeries, make_profile
+from .faults import make_fault_injector
 from .kinematics import joint_angles_for_los
 from .metrics import Metrics, compute_metrics_batch
 from .motor import MotorParams
 from .plant import GimbalPlant, Perturbation, PlantParams, TimingParams
+from .safety import SafetySupervisor
 from .sensors import Encoder, EncoderParams, GyroParams, RateGyro
 from .trajectory import ReferenceSample, make_reference
 
@@ -179,6 +186,9 @@ class SimResult:
     signals : dict of str to ndarray, shape (N, T, 2)
         Controller internals (``SIGNAL_NAMES``: s, zeta, nn_weight_norm, ...).
     torque_limit_nm : float
+    safety_state : ndarray of int8, shape (N, T), or None
+        :class:`~isp_core.safety.SafetyState` per member and step when the supervisor
+        ran (``safety.enabled``), else None.
     """
 
     controller: str
@@ -199,6 +209,7 @@ class SimResult:
     base_rate_rad_s: FloatArray
     torque_limit_nm: float
     signals: dict[str, FloatArray] = field(default_factory=dict)
+    safety_state: NDArray[np.int8] | None = None
 
     @property
     def n_batch(self) -> int:
@@ -272,6 +283,12 @@ def simulate(
     reference = make_reference(scenario.swing_table)
     controller = make_controller(scenario.controller, n_batch)
     torque_limit = MotorParams.from_params(scenario.controller).torque_limit_nm
+    supervisor = None
+    if any(k.startswith("safety.") for k in scenario.controller):
+        if SafetySupervisor.enabled_in(scenario.controller):
+            supervisor = SafetySupervisor.from_params(controller, scenario.controller)
+    faults = make_fault_injector(scenario.plant, n_batch, dt, seed, members)
+    pert0 = plant.perturbation
 
     los0 = np.tile(scenario.initial_los_rad, (n_batch, 1))
     q0 = joint_angles_for_los(base.quat_gb_xyzw[0], los0)
@@ -279,7 +296,9 @@ def simulate(
     encoder_k = encoder.sample(truth.joint_angles_rad)
     # The controller starts from what it can know: the scenario's initial LOS (the target
     # miss distance) and its first encoder reading.
-    controller.reset(los0, encoder_k)
+    ctrl = controller if supervisor is None else supervisor
+    ctrl.reset(los0, encoder_k)
+    safety_rec = None if supervisor is None else np.empty((n_steps, n_batch), dtype=np.int8)
 
     # Recorded time-major (one contiguous block per step), returned member-major.
     shape2 = (n_steps, n_batch, 2)
@@ -315,11 +334,16 @@ def simulate(
             enc: FloatArray | None = encoder_k
         else:
             enc = None
+        if faults is not None:
+            gyro_k = faults.on_gyro(k, t_k, gyro_k)
+            enc = faults.on_encoder(k, t_k, enc)
         if n_batch == 1:
             ref_k = ReferenceSample(*(part[k : k + 1] for part in ref_all))
         else:
             ref_k = ReferenceSample(*(np.broadcast_to(part[k], (n_batch, 2)) for part in ref_all))
-        out = controller.step(t_k, gyro_k, enc, ref_k)
+        out = ctrl.step(t_k, gyro_k, enc, ref_k)
+        if safety_rec is not None and supervisor is not None:
+            safety_rec[k] = supervisor.member_states
 
         rec["los_angle_rad"][k] = truth.los_angles_rad
         rec["los_rate_rad_s"][k] = truth.los_rates_rad_s
@@ -333,7 +357,13 @@ def simulate(
         for name in SIGNAL_NAMES:
             signals[name][k] = out.signals[name]
 
-        truth = plant.step(out.torque_sat_nm, base[k], base[k + 1])
+        if faults is None:
+            truth = plant.step(out.torque_sat_nm, base[k], base[k + 1])
+        else:
+            pert = faults.on_params(t_k, pert0)
+            if pert is not None:
+                plant.set_perturbation(pert)
+            truth = plant.step(faults.on_command(k, t_k, out.torque_sat_nm), base[k], base[k + 1])
         rec["torque_applied_nm"][k] = truth.applied_torque_nm
         rec["friction_torque_nm"][k] = truth.friction_torque_nm
         rec["imbalance_torque_nm"][k] = truth.imbalance_torque_nm
@@ -346,6 +376,7 @@ def simulate(
         base_rate_rad_s=np.moveaxis(base.omega_b_rad_s[:n_steps], 0, 1).copy(),
         torque_limit_nm=float(torque_limit),
         signals={name: _member_major(v) for name, v in signals.items()},
+        safety_state=None if safety_rec is None else np.ascontiguousarray(safety_rec.T),
         **{name: _member_major(v) for name, v in rec.items()},
     )
 

@@ -27,16 +27,7 @@ from typing import Any
 import numpy as np
 from isp_core.disturbances import BaseSample
 from isp_core.kinematics import JOINT_NAMES, joint_angles_for_los
-from isp_ros_common.convert import (
-    TRUTH_LAYOUT,
-    ClockWriter,
-    GyroWriter,
-    JointStateWriter,
-    MultiArrayWriter,
-    joint_vector,
-    ns_of,
-    read_base_imu,
-)
+from isp_ros_common.convert import TRUTH_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import ERROR, OK, WARN, LatencyStats, RateMeter, Status
 from isp_ros_common.node_base import IspNode
 from isp_ros_common.qos import clock_qos, reliable_qos
@@ -48,7 +39,7 @@ from std_msgs.msg import Float64MultiArray
 from isp_core import plant as core_plant
 from isp_core import sensors
 from isp_core.config import ParamSpec
-from isp_ros_common import topics
+from isp_ros_common import topics, wire
 
 __all__ = ["PLANT_ROS_SPECS", "SCENARIO_SPECS", "PlantCore", "PlantNode", "main"]
 
@@ -130,6 +121,8 @@ class PlantNode(IspNode):
         self.core = PlantCore(self.core_flat, self.dt_s, self.encoder_every)
         self.watchdog_s = float(self.flat["ros.watchdog_ms"]) * 1e-3
         sq = reliable_qos(self.sensor_depth)
+        # per-step topics carry CDR bytes (isp_ros_common.wire; ISP_ROS_CODEC=messages: objects)
+        raw = wire.use_fast()
         self._gyro_pub = self.create_publisher(Imu, topics.GYRO, sq)
         self._enc_pub = self.create_publisher(JointState, topics.ENCODER, sq)
         # /clock is created once the plant's own inputs have matched (see _peers_ready):
@@ -139,15 +132,17 @@ class PlantNode(IspNode):
             Float64MultiArray, topics.TRUTH, reliable_qos(self.record_depth)
         )
         self._cmd_sub = self.create_subscription(
-            JointState, topics.TORQUE_COMMAND, self._on_command, sq
+            JointState, topics.TORQUE_COMMAND, self._on_command, sq, raw=raw
         )
         self._base_sub = self.create_subscription(
-            Imu, topics.BASE_IMU, self._on_base, reliable_qos(self.stream_depth)
+            Imu, topics.BASE_IMU, self._on_base, reliable_qos(self.stream_depth), raw=raw
         )
-        self._gyro_w = GyroWriter(self.core.gyro.angular_velocity_variance())
-        self._enc_w = JointStateWriter(JOINT_NAMES, "position", frame_id="")
-        self._clock_w = ClockWriter()
-        self._truth_w = MultiArrayWriter(TRUTH_LAYOUT, JOINT_NAMES)
+        # the plant is the /clock source: its own sim-time clock is set directly
+        self._own_clock = self.lockstep and self.drive_own_clock()
+        self._gyro_w = wire.gyro_writer(self.core.gyro.angular_velocity_variance())
+        self._enc_w = wire.joint_state_writer(JOINT_NAMES, "position", frame_id="")
+        self._clock_w = wire.clock_writer()
+        self._truth_w = wire.multiarray_writer(TRUTH_LAYOUT, JOINT_NAMES)
 
         self.base: dict[int, BaseSample] = {}
         self.commands: dict[int, np.ndarray] = {}
@@ -183,12 +178,14 @@ class PlantNode(IspNode):
         )
 
     # ------------------------------------------------------------------ inputs
-    def _on_base(self, msg: Imu) -> None:
+    def _on_base(self, msg: bytes | Imu) -> None:
         try:
-            k = ns_of(msg.header.stamp) // self.dt_ns
-        except ValueError:
+            data = wire.read_imu(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"malformed base motion sample ignored: {exc}")
             return
-        parsed = read_base_imu(msg)
+        k = data.stamp_ns // self.dt_ns
+        parsed = wire.base_imu_arrays(data)
         if parsed is None:
             self.get_logger().error(f"base motion sample {k} is not finite: ignored")
             return
@@ -197,9 +194,15 @@ class PlantNode(IspNode):
         if self.lockstep:
             self._advance_lockstep()
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, raw: bytes | JointState) -> None:
         now = time.monotonic()
-        t_ns = ns_of(msg.header.stamp)
+        try:
+            msg = wire.read_joint_state(raw)
+        except ValueError as exc:
+            self.commands_rx += 1
+            self._refuse(f"malformed torque command refused ({exc}); keeping last safe torque")
+            return
+        t_ns = msg.stamp_ns
         k, rem = divmod(t_ns, self.dt_ns)
         if rem or k < 0:
             self._refuse(f"stamp {t_ns} ns names no sample (period {self.dt_ns} ns)")
@@ -398,6 +401,8 @@ class PlantNode(IspNode):
 
     # ------------------------------------------------------------------ diagnostics
     def status(self) -> Status:
+        if self._own_clock:
+            self.set_sim_time_ns(self.t_ns(self.k))  # the /diagnostics stamp reads it
         level, msg = OK, self.phase
         if self.phase == "waiting":
             level, msg = WARN, "waiting for peers"

@@ -12,7 +12,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.time import Time as RclTime
 
 from isp_core.config import ConfigError, ParamSpec
 from isp_ros_common import topics
@@ -109,6 +111,29 @@ class IspNode(Node):
         self._waiting_logged: set[str] = set()
         self._last_progress = time.monotonic()
         self.diagnostics: DiagnosticsReporter | None = None
+
+    def drive_own_clock(self) -> bool:
+        """Drop rclpy's /clock subscription; the node sets its ROS time itself.
+
+        With ``use_sim_time`` rclpy's TimeSource takes every /clock message in a
+        subscription of its own. A node that publishes /clock (the plant) or
+        subscribes to it anyway (the swing table) saves that take per step by calling
+        :meth:`set_sim_time_ns` with the time it already knows. Returns False (nothing
+        changed) without sim time or if rclpy's internals differ.
+        """
+        ts = getattr(self, "_time_source", None)
+        sub = getattr(ts, "_clock_sub", None)
+        if sub is None:
+            return False
+        self.destroy_subscription(sub)
+        ts._clock_sub = None  # type: ignore[union-attr]
+        return True
+
+    def set_sim_time_ns(self, t_ns: int) -> None:
+        """Set the node's ROS (sim) time, as rclpy's /clock callback would."""
+        self.get_clock().set_ros_time_override(
+            RclTime(nanoseconds=int(t_ns), clock_type=ClockType.ROS_TIME)
+        )
 
     def start_diagnostics(self) -> None:
         """Begin the ~1 Hz /diagnostics report (call at the end of __init__)."""

@@ -12,6 +12,7 @@ parameter set, :data:`EXIT_PEER_LOST` when a peer vanished mid-run.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
@@ -94,12 +95,14 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     node: Node | None = None
     executor: Executor | None = None
     code = 0
+    profiler: Any = None
     try:
         node = make_node()
         executor = make_executor()
         executor.add_node(node)
         service = getattr(node, "service", None)
         timeout = 0.0
+        profiler = _start_profiler()
         while stop["signal"] is None and rclpy.ok():
             if timeout <= 0.0:
                 # The node has work due now (a real-time tick): take what already
@@ -126,6 +129,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         _log(node, "unexpected error:\n" + traceback.format_exc())
         code = EXIT_ERROR
     finally:
+        _stop_profiler(profiler, node)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         if executor is not None:
@@ -143,6 +147,29 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+#: Debugging aid: with this environment variable set to a directory, each node's
+#: loop runs under cProfile and the statistics go to ``<dir>/<node>.prof``.
+PROFILE_ENV = "ISP_PROFILE_DIR"
+
+
+def _start_profiler() -> Any:
+    if not os.environ.get(PROFILE_ENV):
+        return None
+    import cProfile
+
+    prof = cProfile.Profile()
+    prof.enable()
+    return prof
+
+
+def _stop_profiler(prof: Any, node: Node | None) -> None:
+    if prof is None:
+        return
+    prof.disable()
+    name = node.get_name() if node is not None else f"pid{os.getpid()}"
+    prof.dump_stats(os.path.join(os.environ[PROFILE_ENV], f"{name}.prof"))
 
 
 def _log(node: Node | None, text: str) -> None:

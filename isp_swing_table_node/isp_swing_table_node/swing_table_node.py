@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 from isp_core.kinematics import JOINT_NAMES
-from isp_ros_common.convert import BaseImuWriter, ReferenceWriter, ns_of
 from isp_ros_common.diagnostics import OK, WARN, RateMeter, Status
 from isp_ros_common.node_base import IspNode
 from isp_ros_common.qos import clock_qos, reliable_qos
@@ -30,7 +29,7 @@ from sensor_msgs.msg import Imu
 from trajectory_msgs.msg import JointTrajectory
 
 from isp_core import trajectory
-from isp_ros_common import topics
+from isp_ros_common import topics, wire
 
 __all__ = ["SwingTableNode", "main"]
 
@@ -61,9 +60,14 @@ class SwingTableNode(IspNode):
         self._ref_pub = self.create_publisher(
             JointTrajectory, topics.REFERENCE, reliable_qos(self.stream_depth)
         )
-        self._clock_sub = self.create_subscription(Clock, topics.CLOCK, self._on_clock, clock_qos())
-        self._base_writer = BaseImuWriter()
-        self._ref_writer = ReferenceWriter(JOINT_NAMES)
+        # per-step topics carry CDR bytes (isp_ros_common.wire; ISP_ROS_CODEC=messages: objects)
+        self._clock_sub = self.create_subscription(
+            Clock, topics.CLOCK, self._on_clock, clock_qos(), raw=wire.use_fast()
+        )
+        # this subscription also drives the node's sim-time clock (no second /clock take)
+        self._own_clock = self.drive_own_clock()
+        self._base_writer = wire.base_imu_writer()
+        self._ref_writer = wire.reference_writer(JOINT_NAMES)
         self.started = False
         self.clock_seen = False
         self.clock_k = 0
@@ -87,9 +91,15 @@ class SwingTableNode(IspNode):
             self.next_k += 1
             self.rate.tick()
 
-    def _on_clock(self, msg: Clock) -> None:
-        k = ns_of(msg.clock) // self.dt_ns
+    def _on_clock(self, msg: bytes | Clock) -> None:
+        try:
+            k = wire.read_clock(msg) // self.dt_ns
+        except ValueError as exc:
+            self.get_logger().error(f"malformed /clock ignored: {exc}", throttle_duration_sec=1.0)
+            return
         self.clock_seen = True
+        if self._own_clock:
+            self.set_sim_time_ns(k * self.dt_ns)
         if k > self.clock_k:
             self.clock_k = k
             self.progressed()
@@ -104,7 +114,7 @@ class SwingTableNode(IspNode):
                     ("plant (base/imu)", self._base_pub),
                     ("controller (reference)", self._ref_pub),
                 )
-                if pub.get_subscription_count() == 0
+                if pub.get_subscription_count() < (2 if self.wait_for_recorder else 1)
             ]
             # The plant creates /clock and the controller its command publisher only
             # once their input subscriptions matched, so both ends are ready then.

@@ -37,6 +37,10 @@ def test_merge_order_follows_ros2(tmp_path: Path) -> None:
     assert merged == {"x": 3.0, "g.y": 5}
     other = load_node_params("node_b", [base, over])
     assert other == {"x": 1.0, "g.y": 2}
+    # A later file's wildcard does not beat an earlier file's node section (rcl semantics).
+    wild = _write(tmp_path, "c.yaml", "/**:\n  ros__parameters:\n    x: 9.0\n")
+    assert load_node_params("node_a", [base, wild])["x"] == 3.0
+    assert load_node_params("node_b", [base, wild])["x"] == 9.0
 
 
 def test_bad_files_are_refused_with_the_reason(tmp_path: Path) -> None:

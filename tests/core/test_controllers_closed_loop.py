@@ -174,7 +174,16 @@ def test_adrc_eso_converges_on_double_integrator_with_constant_disturbance() -> 
 
 
 def test_adrc_controller_estimates_the_disturbance_in_closed_loop() -> None:
-    p = _p(type="adrc", **{"nominal.coupling_terms": False, "nominal.azimuth_gain": "rigid_body"})
+    # With b0 equal to the true input gain the extended state is the disturbance itself;
+    # the tuned b0_scale < 1 folds part of the control term into it.
+    p = _p(
+        type="adrc",
+        **{
+            "nominal.coupling_terms": False,
+            "nominal.azimuth_gain": "rigid_body",
+            "adrc.b0_scale": 1.0,
+        },
+    )
     d = np.array([0.04, -0.02])
     _, _, outs = _simulate(p, 1500, d, np.zeros(2))
     j = np.diag(mass_matrix(GimbalInertia.from_params(p), np.zeros((1, 2)))[0])

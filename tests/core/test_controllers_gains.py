@@ -96,8 +96,9 @@ def _ref(n: int) -> SimpleNamespace:
 
 
 def test_set_gains_live_and_refusal_leaves_controller_untouched() -> None:
+    # A small initial error keeps step 0 out of saturation with the tuned (stiff) gains.
     c = make_controller(_p(type="bsmc"), 1)
-    c.reset(np.array([[0.01, 0.0]]), np.zeros((1, 2)))
+    c.reset(np.array([[0.001, 0.0]]), np.zeros((1, 2)))
     before = c.step(0.0, np.zeros((1, 3)), np.zeros((1, 2)), _ref(1)).torque_cmd_nm.copy()
     assert np.all(np.abs(before) < _p()["motor.torque_limit_nm"])  # no saturation at step 0
     params_before = c.params
@@ -108,14 +109,14 @@ def test_set_gains_live_and_refusal_leaves_controller_untouched() -> None:
     assert c.params is params_before
     # Accepted change: the law uses the new h from the next step on.
     c2 = make_controller(_p(type="bsmc"), 1)
-    c2.reset(np.array([[0.01, 0.0]]), np.zeros((1, 2)))
+    c2.reset(np.array([[0.001, 0.0]]), np.zeros((1, 2)))
     c2.step(0.0, np.zeros((1, 3)), np.zeros((1, 2)), _ref(1))
     new = _p(type="bsmc", **{"backstepping.h": 50.0})
     c2.set_gains(new)
     c.step(1e-3, np.zeros((1, 3)), None, _ref(1))
     o2 = c2.step(1e-3, np.zeros((1, 3)), None, _ref(1))
     fresh = make_controller(new, 1)
-    fresh.reset(np.array([[0.01, 0.0]]), np.zeros((1, 2)))
+    fresh.reset(np.array([[0.001, 0.0]]), np.zeros((1, 2)))
     fresh.step(0.0, np.zeros((1, 3)), np.zeros((1, 2)), _ref(1))
     o3 = fresh.step(1e-3, np.zeros((1, 3)), None, _ref(1))
     # Same state after step 0 (no saturation there, so zeta did not depend on h): the

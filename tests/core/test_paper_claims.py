@@ -64,18 +64,28 @@ def _xfail(reason: str) -> Any:
     return pytest.mark.xfail(strict=True, reason=f"{reason}; see docs/REPRODUCTION.md")
 
 
+#: A relation holds if the better controller is at least this fraction lower: differences
+#: under 1 % are not resolved (the paper's smallest claimed margin is 1.9 %, Case 2 vs SMC).
+MARGIN = 0.01
+
+SMC_PEAK = (
+    "fairly tuned BSMC (best F_bar = phi = 0) has a larger peak error than SMC (eta = 5): "
+    "same linear part at equal poles, SMC's small switching term helps"
+)
+SMC_RATE = "BSMC and SMC have the same linear part at equal poles: RMS LOS rates agree to <0.1 %"
+
 # (case, metric, better, worse): "better" has the smaller value according to the paper.
 CLAIMS = [
     pytest.param("case1", "peak", "bsmc_nn", "bsmc", id="case1-peak-bsmc_nn<bsmc"),
     pytest.param("case1", "rate", "bsmc_nn", "bsmc", id="case1-rate-bsmc_nn<bsmc"),
-    pytest.param("case1", "peak", "bsmc", "smc", id="case1-peak-bsmc<smc"),
-    pytest.param("case1", "rate", "bsmc", "smc", id="case1-rate-bsmc<smc"),
+    pytest.param("case1", "peak", "bsmc", "smc", id="case1-peak-bsmc<smc", marks=_xfail(SMC_PEAK)),
+    pytest.param("case1", "rate", "bsmc", "smc", id="case1-rate-bsmc<smc", marks=_xfail(SMC_RATE)),
     pytest.param("case1", "rate", "bsmc_nn", "smc", id="case1-rate-bsmc_nn<smc"),
     pytest.param("case2", "peak", "bsmc_nn", "bsmc", id="case2-peak-bsmc_nn<bsmc"),
     pytest.param("case2", "rate", "bsmc_nn", "bsmc", id="case2-rate-bsmc_nn<bsmc"),
     pytest.param("case2", "ptp", "bsmc_nn", "bsmc", id="case2-ptp-bsmc_nn<bsmc"),
-    pytest.param("case2", "peak", "bsmc", "smc", id="case2-peak-bsmc<smc"),
-    pytest.param("case2", "rate", "bsmc", "smc", id="case2-rate-bsmc<smc"),
+    pytest.param("case2", "peak", "bsmc", "smc", id="case2-peak-bsmc<smc", marks=_xfail(SMC_PEAK)),
+    pytest.param("case2", "rate", "bsmc", "smc", id="case2-rate-bsmc<smc", marks=_xfail(SMC_RATE)),
     pytest.param("case2", "rate", "bsmc_nn", "smc", id="case2-rate-bsmc_nn<smc"),
 ]
 
@@ -86,7 +96,7 @@ def test_paper_ordering(
 ) -> None:
     a = _metric(runs[case][better], case, metric)
     b = _metric(runs[case][worse], case, metric)
-    assert a < b, f"{case} {metric}: {better} {a:.4g} vs {worse} {b:.4g}"
+    assert a < (1.0 - MARGIN) * b, f"{case} {metric}: {better} {a:.4g} vs {worse} {b:.4g}"
 
 
 @pytest.mark.parametrize("case", list(DURATION_S))
@@ -107,4 +117,3 @@ def test_torque_within_limit(
 def test_config_gains_respect_stability_conditions(controller: str) -> None:
     """The chosen gains pass validate_gains (paper's conditions after Eq. 51)."""
     validate_gains(controller, _scenario("case1").controller)
-

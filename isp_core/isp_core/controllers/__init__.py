@@ -11,7 +11,15 @@ from collections.abc import Mapping
 from typing import Any
 
 from .adrc import AdrcController
-from .base import SIGNAL_NAMES, Controller, ControllerBase, ControlOutput, Reference
+from .base import (
+    BACKENDS,
+    SIGNAL_NAMES,
+    Backend,
+    Controller,
+    ControllerBase,
+    ControlOutput,
+    Reference,
+)
 from .bsmc import BsmcController
 from .bsmc_nn import BsmcNnController
 from .gains import CONTROLLER_TYPES, PARAM_SPECS, ControllerParams, validate_gains
@@ -19,10 +27,12 @@ from .pid import CascadedPidController
 from .smc import SmcController
 
 __all__ = [
+    "BACKENDS",
     "CONTROLLER_TYPES",
     "PARAM_SPECS",
     "SIGNAL_NAMES",
     "AdrcController",
+    "Backend",
     "BsmcController",
     "BsmcNnController",
     "CascadedPidController",
@@ -45,7 +55,9 @@ _CLASSES: dict[str, type[ControllerBase]] = {
 }
 
 
-def make_controller(flat_params: Mapping[str, Any], n_batch: int) -> ControllerBase:
+def make_controller(
+    flat_params: Mapping[str, Any], n_batch: int, *, backend: Backend = "kernel"
+) -> ControllerBase:
     """Build the controller selected by ``type`` from the merged ``isp_controller`` params.
 
     Parameters
@@ -54,6 +66,9 @@ def make_controller(flat_params: Mapping[str, Any], n_batch: int) -> ControllerB
         ``isp_core.config.load_node_params("isp_controller")``.
     n_batch : int
         Batch size N.
+    backend : {"kernel", "numpy"}, keyword-only
+        Compiled step (default) or the numpy reference implementation
+        (see :class:`~isp_core.controllers.base.ControllerBase`).
 
     Raises
     ------
@@ -61,4 +76,4 @@ def make_controller(flat_params: Mapping[str, Any], n_batch: int) -> ControllerB
         Invalid parameters or gains violating a stability condition.
     """
     params = ControllerParams.from_params(flat_params, check_stability=True)
-    return _CLASSES[params.type](params, n_batch)
+    return _CLASSES[params.type](params, n_batch, backend=backend)

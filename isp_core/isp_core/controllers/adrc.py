@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _controller_kernels as _kern
 from .base import ControllerBase
 
 __all__ = ["AdrcController", "eso_step"]
@@ -41,6 +42,9 @@ class AdrcController(ControllerBase):
     """Linear ADRC on both axes."""
 
     kind = "adrc"
+
+    def _kernel_fields(self) -> tuple[tuple[str, int], ...]:
+        return (("_z", _kern.X_Z), ("_b0u", _kern.X_B0U), ("_b0", _kern.X_B0))
 
     def _reset_state(self) -> None:
         n = self._n

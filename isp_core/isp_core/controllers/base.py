@@ -17,13 +17,17 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _controller_kernels as _kern
+from ..plant import BACKENDS, Backend
 from .estimator import JointEstimator, nominal_dynamics
 
 if TYPE_CHECKING:
     from .gains import ControllerParams
 
 __all__ = [
+    "BACKENDS",
     "SIGNAL_NAMES",
+    "Backend",
     "ControlOutput",
     "Controller",
     "ControllerBase",
@@ -153,21 +157,48 @@ class ControllerBase:
     :meth:`_apply_gains`. Internal integrators are advanced at the start of step
     ``k`` over ``[t_{k-1}, t_k]`` with the quantities of step ``k-1`` (the torque
     ``T_u`` applied over that interval), then the law is evaluated at ``t_k``.
+
+    Parameters
+    ----------
+    params : ControllerParams
+    n_batch : int
+        Batch size N.
+    backend : {"kernel", "numpy"}, keyword-only
+        ``"kernel"`` (default): the compiled step of :mod:`isp_core._controller_kernels`
+        (one loop over the members, scalar math; the state lives in one array).
+        ``"numpy"``: the vectorised reference implementation of this package (the
+        subclasses' ``_control``); both give the same numbers to rounding.
+
+    Notes
+    -----
+    With the kernel backend the arrays of a :class:`ControlOutput` are views into one
+    fresh ``(12, N, 2)`` buffer per step (never overwritten later), and the numpy-side
+    state attributes (``_est``, ``_zeta``, ``_w``, ...) are only brought up to date by
+    :meth:`sync_state`.
     """
 
     #: ``type`` value of the subclass.
     kind: str = ""
 
-    def __init__(self, params: ControllerParams, n_batch: int) -> None:
+    def __init__(
+        self, params: ControllerParams, n_batch: int, *, backend: Backend = "kernel"
+    ) -> None:
         if not isinstance(n_batch, int) or n_batch < 1:
             raise ValueError(f"n_batch must be a positive integer, got {n_batch!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self._n = n_batch
         self.params = params
+        self.backend: Backend = backend
         self._est = JointEstimator(n_batch, params.extrapolate_joints)
         self._zeros = np.zeros((n_batch, 2))
         self._zeros.flags.writeable = False
         self._lim = float(params.torque_limit_nm)
         self._reset_state()
+        if backend == "kernel":
+            self._kernel = _kern.control_kernel()
+            self._par = self._kernel_params()
+            self._state = self._pack_state()
 
     @property
     def n_batch(self) -> int:
@@ -190,6 +221,8 @@ class ControllerBase:
         check_finite(q0, "initial_joint_angles_rad")
         self._est.reset(los, q0)
         self._reset_state()
+        if self.backend == "kernel":
+            self._state = self._pack_state()
 
     def step(
         self,
@@ -220,6 +253,18 @@ class ControllerBase:
         ValueError
             Wrong shapes, NaN/Inf in an input, or non-increasing time.
         """
+        if self.backend == "kernel":
+            return self._step_kernel(t_s, gyro_rad_s, encoder_rad, reference)
+        return self._step_numpy(t_s, gyro_rad_s, encoder_rad, reference)
+
+    def _step_numpy(
+        self,
+        t_s: float,
+        gyro_rad_s: FloatArray,
+        encoder_rad: FloatArray | None,
+        reference: Reference,
+    ) -> ControlOutput:
+        """The reference step: the subclasses' vectorised ``_control``."""
         n = self._n
         gyro = check_shape(gyro_rad_s, n, 3, "gyro_rad_s")
         enc = None if encoder_rad is None else check_shape(encoder_rad, n, 2, "encoder_rad")
@@ -253,6 +298,182 @@ class ControllerBase:
         signals.update(sig)
         return ControlOutput(torque_cmd_nm=t_c, torque_sat_nm=t_u, signals=signals)
 
+    def _step_kernel(
+        self,
+        t_s: float,
+        gyro_rad_s: FloatArray,
+        encoder_rad: FloatArray | None,
+        reference: Reference,
+    ) -> ControlOutput:
+        """The compiled step: same checks, messages and numbers as :meth:`_step_numpy`."""
+        n = self._n
+        gyro = check_shape(gyro_rad_s, n, 3, "gyro_rad_s")
+        enc = None if encoder_rad is None else check_shape(encoder_rad, n, 2, "encoder_rad")
+        xd = check_shape(reference.angle_rad, n, 2, "reference.angle_rad")
+        xd_d = check_shape(reference.rate_rad_s, n, 2, "reference.rate_rad_s")
+        xd_dd = check_shape(reference.accel_rad_s2, n, 2, "reference.accel_rad_s2")
+        est = self._est
+        if not math.isfinite(t_s):
+            _check_inputs(gyro, enc, xd, xd_d, xd_dd)  # an input's NaN is reported first
+            raise ValueError(f"t_s must be finite, got {t_s!r}")
+        t = float(t_s)
+        t_prev = est._t_prev
+        if t_prev is None:
+            dt = 0.0
+        else:
+            dt = t - t_prev
+            if not dt > 0.0:
+                _check_inputs(gyro, enc, xd, xd_d, xd_dd)
+                raise ValueError(f"t_s must increase: got {t!r} after {t_prev!r}")
+        t_enc = est._t_enc
+        enc_arr = self._zeros
+        enc_dt = 0.0
+        if enc is not None:
+            enc_arr = enc
+            if t_enc is None:
+                mode = _kern.ENC_FIRST
+            else:
+                mode = _kern.ENC_SAMPLE
+                enc_dt = t - t_enc
+        elif est.extrapolate and t_enc is not None:
+            mode = _kern.ENC_EXTRAPOLATE
+            enc_dt = t - t_enc
+        else:
+            mode = _kern.ENC_NONE
+        out = np.empty((_kern.O_SIZE, n, 2))
+        status = self._kernel(
+            self._par, self._state, gyro, enc_arr, xd, xd_d, xd_dd, out, dt, mode, enc_dt
+        )
+        if status:
+            if status < 6:
+                _check_inputs(gyro, enc, xd, xd_d, xd_dd)
+                raise ValueError(f"{self.kind}: non-finite input (status {status})")
+            est._t_prev = t  # the reference path has advanced the estimator too
+            if enc is not None:
+                est._t_enc = t
+            # Guard: finite inputs and validated gains should never get here.
+            raise ValueError(f"{self.kind}: non-finite torque from finite inputs: {out[0]!r}")
+        est._t_prev = t
+        if enc is not None:
+            est._t_enc = t
+        res: ControlOutput = object.__new__(ControlOutput)
+        # Filling __dict__ directly skips the frozen dataclass's per-field
+        # object.__setattr__; same object.
+        signals = dict(zip(SIGNAL_NAMES, out[2:], strict=True))
+        res.__dict__.update(torque_cmd_nm=out[0], torque_sat_nm=out[1], signals=signals)
+        return res
+
+    # -- kernel state -------------------------------------------------------------
+    def _kernel_fields(self) -> tuple[tuple[str, int], ...]:
+        """``(attribute, state column)`` of the subclass's numpy state (see ``_kern``)."""
+        return ()
+
+    def _kernel_params(self) -> FloatArray:
+        """The kernel's ``par`` from :attr:`params` (layout: ``isp_core._controller_kernels``)."""
+        k = _kern
+        p = self.params
+        g, bs, nn, sm, pid, ad = p.backstepping, p.bsmc, p.bsmc_nn, p.smc, p.pid, p.adrc
+        m = nn.n_neurons if self.kind == "bsmc_nn" else 0
+        par = np.zeros(k.P_SIZE + 3 * m)
+        par[k.P_KIND] = k.KIND_CODES[self.kind]
+        par[k.P_TLIM] = self._lim
+        par[k.P_NOM : k.P_NOM + 12] = p.nominal.components
+        par[k.P_COUPLING] = float(p.nominal.coupling_terms)
+        par[k.P_PAPER_GAIN] = float(p.nominal.azimuth_gain == "paper")
+        par[k.P_MIN_COS] = p.nominal.min_cos_elevation
+        par[k.P_K1] = g.k1
+        par[k.P_C1] = g.c1
+        par[k.P_H] = g.h
+        par[k.P_KLAM] = g.k_lambda
+        par[k.P_MU] = g.mu
+        par[k.P_INSIDE] = np.nextafter(g.mu, 0.0)
+        par[k.P_SW_GAIN] = bs.f_bar + g.h * bs.phi  # as BsmcController._robust_term
+        par[k.P_SW_SAT] = float(bs.switching == "saturation")
+        par[k.P_SW_BL] = bs.boundary_layer
+        par[k.P_M] = m
+        par[k.P_G1] = nn.gamma1
+        par[k.P_G2] = nn.gamma2
+        par[k.P_ROBUST] = _kern.ROBUST_CODES[nn.robust]
+        par[k.P_SIGMA] = nn.sigma
+        par[k.P_MAXN] = nn.max_weight_norm
+        if m:
+            # exactly BsmcNnController._apply_gains (the factorised Eq. 30)
+            from .rbf import rbf_centres
+
+            lo, hi = nn.centre_range
+            c = rbf_centres(m, lo, hi, 2)[:, 0]
+            inv_scale = 1.0 / np.asarray(nn.input_scale, dtype=np.float64)
+            inv_w2 = 1.0 / (nn.width * nn.width)
+            par[k.P_INV_S0] = inv_scale[0]
+            par[k.P_INV_S1] = inv_scale[1]
+            par[k.P_INV_W2] = inv_w2
+            c2 = 2.0 * c * inv_w2
+            lk2 = -2.0 * c * c * inv_w2
+            par[k.P_SIZE : k.P_SIZE + m] = c2
+            par[k.P_SIZE + m : k.P_SIZE + 2 * m] = lk2
+            first = (np.arange(m) // k.EXP_BLOCK) * k.EXP_BLOCK
+            par[k.P_SIZE + 2 * m :] = np.exp(lk2 - lk2[first])
+            par[k.P_D2] = (c2[-1] - c2[0]) / (m - 1)
+        par[k.P_SMC_C] = sm.c
+        par[k.P_SMC_K] = sm.k
+        par[k.P_SMC_ETA] = sm.eta
+        par[k.P_SMC_SAT] = float(sm.switching == "saturation")
+        par[k.P_SMC_BL] = sm.boundary_layer
+        par[k.P_PID_KPA : k.P_PID_KPA + 2] = pid.angle_kp
+        par[k.P_PID_KIA : k.P_PID_KIA + 2] = pid.angle_ki
+        par[k.P_PID_KP : k.P_PID_KP + 2] = pid.rate_kp
+        par[k.P_PID_KI : k.P_PID_KI + 2] = pid.rate_ki
+        par[k.P_PID_KD : k.P_PID_KD + 2] = pid.rate_kd
+        par[k.P_PID_TAU] = pid.derivative_filter_tau_s
+        par[k.P_PID_AW] = _kern.AW_CODES[pid.anti_windup]
+        par[k.P_PID_KB] = pid.back_calculation_gain
+        par[k.P_PID_FF] = float(pid.accel_feedforward)
+        # as adrc.eso_step / AdrcController._control write them (same rounding)
+        par[k.P_ADRC_L1] = 3.0 * ad.omega_o
+        par[k.P_ADRC_L2] = 3.0 * ad.omega_o**2
+        par[k.P_ADRC_L3] = ad.omega_o**3
+        par[k.P_ADRC_KP] = ad.omega_c**2
+        par[k.P_ADRC_KD] = 2.0 * ad.omega_c
+        par[k.P_ADRC_B0S] = ad.b0_scale
+        return par
+
+    def _all_fields(self) -> tuple[tuple[Any, str, int], ...]:
+        est = self._est
+        own: tuple[tuple[Any, str, int], ...] = (
+            (est, "los_rad", _kern.X_LOS),
+            (est, "los_rate_rad_s", _kern.X_LOS_D),
+            (est, "joint_rad", _kern.X_Q),
+            (est, "joint_rate_rad_s", _kern.X_QD),
+            (est, "_enc_last", _kern.X_ENC),
+        )
+        return own + tuple((self, name, col) for name, col in self._kernel_fields())
+
+    def _pack_state(self) -> FloatArray:
+        """The kernel's ``state`` from the numpy-side state (after a reset)."""
+        n = self._n
+        m = self.params.bsmc_nn.n_neurons if self.kind == "bsmc_nn" else 0
+        state = np.zeros((n, _kern.X_SIZE + 4 * m))
+        for obj, name, col in self._all_fields():
+            arr = getattr(obj, name, None)
+            if arr is not None:
+                flat = np.asarray(arr, dtype=np.float64).reshape(n, -1)
+                state[:, col : col + flat.shape[1]] = flat
+        return state
+
+    def sync_state(self) -> None:
+        """Copy the kernel's state into the numpy-side attributes (kernel backend only).
+
+        For inspection and tests; the kernel keeps running on its own copy.
+        """
+        if self.backend != "kernel":
+            return
+        for obj, name, col in self._all_fields():
+            arr = getattr(obj, name, None)
+            if arr is not None:
+                shape = np.shape(arr)
+                width = int(np.prod(shape[1:]))
+                setattr(obj, name, self._state[:, col : col + width].reshape(shape).copy())
+
     def set_gains(self, flat_params: Mapping[str, Any]) -> None:
         """Validate a full parameter set and adopt its gains; unchanged on refusal.
 
@@ -276,6 +497,8 @@ class ControllerBase:
         self._lim = float(new.torque_limit_nm)
         self._est.extrapolate = new.extrapolate_joints
         self._apply_gains()
+        if self.backend == "kernel":
+            self._par = self._kernel_params()
 
     # -- subclass hooks -------------------------------------------------------------
     def _reset_state(self) -> None:
@@ -301,6 +524,22 @@ class ControllerBase:
         return nominal_dynamics(
             self.params.nominal, gyro, self._est.joint_rad, self._est.joint_rate_rad_s
         )
+
+
+def _check_inputs(
+    gyro: FloatArray,
+    enc: FloatArray | None,
+    xd: FloatArray,
+    xd_d: FloatArray,
+    xd_dd: FloatArray,
+) -> None:
+    """The finite checks of :meth:`ControllerBase.step`, in its order (same messages)."""
+    check_finite(gyro, "gyro_rad_s")
+    if enc is not None:
+        check_finite(enc, "encoder_rad")
+    check_finite(xd, "reference.angle_rad")
+    check_finite(xd_d, "reference.rate_rad_s")
+    check_finite(xd_dd, "reference.accel_rad_s2")
 
 
 def switching(s: FloatArray, kind: str, boundary_layer: float) -> FloatArray:

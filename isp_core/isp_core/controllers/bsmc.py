@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _controller_kernels as _kern
 from .base import ControllerBase, switching
 
 __all__ = [
@@ -178,6 +179,14 @@ class BsmcController(ControllerBase):
     """Backstepping SMC of Eq. 42 on both axes, with the auxiliary system of Eq. 37."""
 
     kind = "bsmc"
+
+    def _kernel_fields(self) -> tuple[tuple[str, int], ...]:
+        return (
+            ("_zeta", _kern.X_ZETA),
+            ("_s", _kern.X_S),
+            ("_b", _kern.X_B),
+            ("_dtau", _kern.X_DTAU),
+        )
 
     def _reset_state(self) -> None:
         n = self._n

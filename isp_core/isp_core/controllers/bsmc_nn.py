@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _controller_kernels as _kern
 from .bsmc import BacksteppingErrors, BsmcController
 from .rbf import rbf_centres, update_weights
 
@@ -36,6 +37,15 @@ class BsmcNnController(BsmcController):
     """
 
     kind = "bsmc_nn"
+
+    def _kernel_fields(self) -> tuple[tuple[str, int], ...]:
+        m = self.params.bsmc_nn.n_neurons
+        return (
+            *super()._kernel_fields(),
+            ("_eps", _kern.X_EPS),
+            ("_w", _kern.X_SIZE),
+            ("_theta", _kern.X_SIZE + 2 * m),
+        )
 
     def _apply_gains(self) -> None:
         g = self.params.bsmc_nn

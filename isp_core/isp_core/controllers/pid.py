@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _controller_kernels as _kern
 from .base import ControllerBase
 
 __all__ = ["CascadedPidController"]
@@ -29,6 +30,18 @@ class CascadedPidController(ControllerBase):
     """Cascaded PID with derivative filter and anti-windup, both axes."""
 
     kind = "pid"
+
+    def _kernel_fields(self) -> tuple[tuple[str, int], ...]:
+        return (
+            ("_i_rate", _kern.X_IR),
+            ("_i_angle", _kern.X_IA),
+            ("_d", _kern.X_D),
+            ("_x2_prev", _kern.X_X2P),
+            ("_e_rate", _kern.X_ER),
+            ("_e_angle", _kern.X_EA),
+            ("_t_c", _kern.X_TC),
+            ("_t_u", _kern.X_TU),
+        )
 
     def _reset_state(self) -> None:
         n = self._n
@@ -80,3 +93,8 @@ class CascadedPidController(ControllerBase):
     def _after(self, t_c: FloatArray, t_u: FloatArray) -> None:
         self._t_c = t_c
         self._t_u = t_u
+
+    def sync_state(self) -> None:
+        super().sync_state()
+        if self.backend == "kernel" and self._est._t_prev is not None:
+            self._x2_prev = self._state[:, _kern.X_X2P : _kern.X_X2P + 2].copy()

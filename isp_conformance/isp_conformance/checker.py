@@ -1,0 +1,813 @@
+"""isp_conformance: check a node that claims the hardware side of docs/INTERFACES.md.
+
+    isp_conformance [--json] [--gyro-rate-hz 1000] [--rate-tolerance 0.05] ...
+                    [--ros-args -r __ns:=/robot1 ...]
+
+The checker plays the controller: it subscribes to ``isp/gyro`` and
+``isp/joint_states``, answers every gyro sample with a ``isp/torque_command``
+stamped like it (small, safe torques), and watches the applied-torque feedback and
+``/diagnostics``. It runs a fixed sequence of windows on the wall clock:
+
+1. zero torque for ``--measure-s``: rates, stamps, frames, covariances, topics, QoS;
+2. small torques of both signs per axis: the feedback follows them;
+3. commands beyond the torque limit: the feedback stays within it, same sign;
+4. a NaN, an Inf and a wrongly sized command (each for a window, between windows of
+   a safe torque): the safe torque (or zero) stays applied, ``commands_refused``
+   rises on /diagnostics;
+5. no commands: the torque is zero within the watchdog (+ tolerance), /diagnostics
+   reports the watchdog;
+6. commands again: the feedback follows them within ``--resume-ms``.
+
+Applied-torque feedback (the contract's hardware-side addition, docs/HARDWARE.md):
+``isp/drive/joint_states`` (sensor_msgs/JointState, ``effort`` = torque applied
+over the period that ended at the stamp). If the device does not publish it, the
+emulator's ``isp/truth`` row ``torque_applied_nm`` (same meaning) is used.
+
+Prints a table (item, PASS/FAIL, measured, limit); ``--json`` prints JSON instead.
+Exit code 0 only when every item passes, 1 when one fails, 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from isp_conformance.items import (
+    Feedback,
+    ItemResult,
+    Limits,
+    Phase,
+    format_table,
+    latency_item,
+    rate_item,
+    stamps_item,
+    window_errors,
+)
+
+__all__ = ["JOINT_NAMES", "TOPICS", "Checker", "contract_defaults", "main", "run_check"]
+
+#: Joint order of the contract (isp_core.kinematics.JOINT_NAMES).
+JOINT_NAMES: tuple[str, str] = ("elevation_joint", "azimuth_joint")
+GYRO_FRAME = "elevation_link"
+
+#: Relative topic names and types the device side must offer.
+TOPICS: dict[str, tuple[str, str]] = {
+    "gyro": ("isp/gyro", "sensor_msgs/msg/Imu"),
+    "encoder": ("isp/joint_states", "sensor_msgs/msg/JointState"),
+    "command": ("isp/torque_command", "sensor_msgs/msg/JointState"),
+    "effort": ("isp/drive/joint_states", "sensor_msgs/msg/JointState"),
+    "truth": ("isp/truth", "std_msgs/msg/Float64MultiArray"),
+    "diagnostics": ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+}
+
+EXIT_PASS, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+
+
+def contract_defaults() -> dict[str, float]:
+    """Contract values from the project's config/*.yaml (the plant's view), if found."""
+    try:
+        from isp_core.config import load_node_params
+
+        flat = load_node_params("isp_plant")
+        return {
+            "gyro_rate_hz": float(flat["timing.control_rate_hz"]),
+            "encoder_rate_hz": float(flat["timing.encoder_rate_hz"]),
+            "torque_limit_nm": float(flat["motor.torque_limit_nm"]),
+            "watchdog_ms": float(flat["ros.watchdog_ms"]),
+        }
+    except Exception:  # no isp_core / no config: the caller must pass the values
+        return {}
+
+
+def _phases(lim: Limits) -> list[Phase]:
+    t, o = lim.test_torque_nm, lim.over_limit_factor * lim.torque_limit_nm
+    safe = (t, -t)
+    return [
+        Phase("measure", "torque", (0.0, 0.0)),
+        Phase("follow_a", "torque", (t, -t)),
+        Phase("follow_b", "torque", (-t, t)),
+        # +, -, -, + so that the gimbal ends near where it started
+        Phase("limit_a", "torque", (o, -o)),
+        Phase("limit_b", "torque", (-o, o)),
+        Phase("limit_c", "torque", (-o, o)),
+        Phase("limit_d", "torque", (o, -o)),
+        Phase("hold_1", "torque", safe),
+        Phase("nan", "nan", (math.nan, t)),
+        Phase("hold_2", "torque", safe),
+        Phase("inf", "inf", (-t, math.inf)),
+        Phase("hold_3", "torque", safe),
+        Phase("size", "size", (-t, t)),
+        Phase("hold_4", "torque", safe),  # until /diagnostics shows the refusals
+        Phase("stop", "stop", (0.0, 0.0)),  # until /diagnostics shows the watchdog
+        Phase("resume", "torque", (-t, t)),
+        Phase("end", "torque", (0.0, 0.0)),
+    ]
+
+
+class Checker:
+    """The checking node and its window sequence (see module docstring)."""
+
+    def __init__(self, lim: Limits, node_name: str = "isp_conformance") -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import Imu, JointState
+        from std_msgs.msg import Float64MultiArray
+
+        self.lim = lim
+        self.dt_ns = lim.dt_ns
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=100,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE,
+        )
+        self.node = Node(node_name)
+        n = self.node
+        self._JointState = JointState
+        self.cmd_pub = n.create_publisher(JointState, TOPICS["command"][0], qos)
+        self.subs = {
+            "gyro": n.create_subscription(Imu, TOPICS["gyro"][0], self._on_gyro, qos),
+            "encoder": n.create_subscription(
+                JointState, TOPICS["encoder"][0], self._on_encoder, qos
+            ),
+            "effort": n.create_subscription(JointState, TOPICS["effort"][0], self._on_effort, qos),
+            "truth": n.create_subscription(
+                Float64MultiArray, TOPICS["truth"][0], self._on_truth, qos
+            ),
+            "diagnostics": n.create_subscription(
+                DiagnosticArray, TOPICS["diagnostics"][0], self._on_diag, qos
+            ),
+        }
+        self.phases = _phases(lim)
+        self.index = -1
+        self.phase: Phase | None = None
+        # records
+        self.gyro_recv: list[float] = []
+        self.gyro_ns: list[int] = []
+        self.gyro_frame_bad = 0
+        self.gyro_frame_seen = ""
+        self.gyro_cov_bad = 0
+        self.gyro_cov_example = ""
+        self.gyro_nonfinite = 0
+        self.enc_recv: list[float] = []
+        self.enc_ns: list[int] = []
+        self.enc_bad = 0
+        self.enc_example = ""
+        self.feedback = {"effort": Feedback(), "truth": Feedback()}
+        self.fb_source: str | None = None
+        self.diag: list[tuple[float, str, int, str, dict[str, str]]] = []
+        self.topic_info: dict[str, Any] = {}
+        self.done = False
+        self.started_wall = math.nan
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_gyro(self, msg: Any) -> None:
+        now = time.monotonic()
+        t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        self.gyro_recv.append(now)
+        self.gyro_ns.append(t_ns)
+        if msg.header.frame_id != GYRO_FRAME:
+            self.gyro_frame_bad += 1
+            self.gyro_frame_seen = msg.header.frame_id
+        oc, lc, ac = (
+            msg.orientation_covariance,
+            msg.linear_acceleration_covariance,
+            (msg.angular_velocity_covariance),
+        )
+        ok = oc[0] == -1.0 and lc[0] == -1.0
+        diag = [ac[0], ac[4], ac[8]]
+        ok = ok and all(math.isfinite(v) and v >= 0.0 for v in ac) and ac[0] != -1.0
+        ok = ok and all(math.isfinite(v) for v in diag)
+        if not ok:
+            self.gyro_cov_bad += 1
+            self.gyro_cov_example = (
+                f"orientation_cov[0]={oc[0]}, lin_acc_cov[0]={lc[0]}, ang_vel_cov diag={diag}"
+            )
+        w = msg.angular_velocity
+        if not (math.isfinite(w.x) and math.isfinite(w.y) and math.isfinite(w.z)):
+            self.gyro_nonfinite += 1
+        self._answer(msg.header.stamp, t_ns, now)
+
+    def _answer(self, stamp: Any, t_ns: int, now: float) -> None:
+        ph = self.phase
+        if ph is None or ph.kind == "stop" or self.done:
+            return
+        cmd = self._JointState()
+        cmd.header.stamp = stamp
+        cmd.name = list(JOINT_NAMES)
+        if ph.kind == "size":
+            cmd.effort = [ph.torque_nm[0], ph.torque_nm[1], 0.0]
+        else:
+            cmd.effort = [float(ph.torque_nm[0]), float(ph.torque_nm[1])]
+        self.cmd_pub.publish(cmd)
+        k = t_ns // self.dt_ns
+        if ph.first_k < 0:
+            ph.first_k, ph.first_pub_wall = k, now
+        ph.last_k, ph.last_pub_wall = k, now
+        ph.sent += 1
+
+    def _on_encoder(self, msg: Any) -> None:
+        now = time.monotonic()
+        t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        self.enc_recv.append(now)
+        self.enc_ns.append(t_ns)
+        pos = list(msg.position)
+        ok = (
+            list(msg.name) == list(JOINT_NAMES)
+            and len(pos) == 2
+            and all(math.isfinite(v) for v in pos)
+        )
+        if not ok:
+            self.enc_bad += 1
+            self.enc_example = f"name={list(msg.name)}, position={pos}"
+
+    def _on_effort(self, msg: Any) -> None:
+        now = time.monotonic()
+        t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        names, eff = list(msg.name), list(msg.effort)
+        if len(eff) != 2:
+            return
+        if names and names != list(JOINT_NAMES):
+            if sorted(names) != sorted(JOINT_NAMES):
+                return
+            eff = [eff[names.index(j)] for j in JOINT_NAMES]
+        fb = self.feedback["effort"]
+        fb.recv.append(now)
+        fb.k.append(t_ns // self.dt_ns)
+        fb.torque.append((float(eff[0]), float(eff[1])))
+
+    def _on_truth(self, msg: Any) -> None:
+        now = time.monotonic()
+        try:
+            dims = msg.layout.dim
+            names = dims[0].label.split(":", 1)[1].split("|")
+            row = names.index("torque_applied_nm")
+            na = int(dims[1].size)
+            off = int(msg.layout.data_offset)
+            data = msg.data
+            t_s = float(data[0])
+            vals = (float(data[off + row * na]), float(data[off + row * na + 1]))
+        except (IndexError, ValueError):
+            return
+        fb = self.feedback["truth"]
+        fb.recv.append(now)
+        fb.k.append(round(t_s * 1e9 / self.dt_ns))
+        fb.torque.append(vals)
+
+    def _on_diag(self, msg: Any) -> None:
+        now = time.monotonic()
+        for st in msg.status:
+            level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, "little")
+            self.diag.append(
+                (now, st.name, level, st.message, {kv.key: kv.value for kv in st.values})
+            )
+
+    # ------------------------------------------------------------------ sequence
+    def _next_phase(self, now: float) -> None:
+        if self.phase is not None:
+            self.phase.end_wall = now
+        self.index += 1
+        if self.index >= len(self.phases):
+            self.phase = None
+            self.done = True
+            return
+        self.phase = self.phases[self.index]
+        self.phase.start_wall = now
+        if self.phase.name == "follow_a":
+            self._after_measure()
+
+    def _after_measure(self) -> None:
+        """Graph facts and the feedback source, once the device has run a while."""
+        self.topic_info = self._graph_info()
+        if self.feedback["effort"].k:
+            self.fb_source = "effort"
+        elif self.feedback["truth"].k:
+            self.fb_source = "truth"
+        # drop the unused 1 kHz subscription: the machine running this may be small
+        for key in ("effort", "truth"):
+            if key != self.fb_source:
+                self.node.destroy_subscription(self.subs.pop(key))
+
+    def _refusals_seen(self) -> bool:
+        return self._refusal_increase()[0] >= 3
+
+    def _watchdog_seen(self) -> bool:
+        return self._watchdog_report() is not None
+
+    def _phase_due(self, now: float) -> bool:
+        ph = self.phase
+        assert ph is not None
+        elapsed = now - ph.start_wall
+        lim = self.lim
+        if ph.name == "measure":
+            return elapsed >= lim.measure_s
+        if ph.name in ("limit_a", "limit_d"):
+            return elapsed >= lim.window_s / 2
+        if ph.name == "hold_4":
+            return elapsed >= lim.window_s and (
+                self._refusals_seen() or elapsed >= lim.diagnostics_timeout_s
+            )
+        if ph.name == "stop":
+            floor = max(0.3, 5e-3 * lim.watchdog_ms)
+            return elapsed >= floor and (
+                self._watchdog_seen() or elapsed >= lim.diagnostics_timeout_s
+            )
+        if ph.name == "resume":
+            return elapsed >= 3 * lim.window_s
+        return elapsed >= lim.window_s
+
+    def service(self, now: float) -> None:
+        if self.done:
+            return
+        if self.phase is None:
+            if self.gyro_recv:
+                self.started_wall = now
+                self._next_phase(now)
+            return
+        if self._phase_due(now):
+            self._next_phase(now)
+
+    # ------------------------------------------------------------------ graph
+    def _graph_info(self) -> dict[str, Any]:
+        node = self.node
+        me = node.get_name()
+        out: dict[str, Any] = {}
+        for key, (name, typ) in TOPICS.items():
+            full = node.resolve_topic_name(name)
+            if key == "command":
+                infos = node.get_subscriptions_info_by_topic(full)
+            else:
+                infos = node.get_publishers_info_by_topic(full)
+            infos = [i for i in infos if i.node_name != me]
+            out[key] = {
+                "topic": full,
+                "endpoints": len(infos),
+                "types": sorted({i.topic_type for i in infos}),
+                "expected_type": typ,
+                "qos": [
+                    (str(i.qos_profile.reliability.name), str(i.qos_profile.durability.name))
+                    for i in infos
+                ],
+                "nodes": sorted({i.node_name for i in infos}),
+            }
+        return out
+
+    def records(self) -> dict[str, Any]:
+        """The raw records (for ``--dump``): phases, feedback, sensor stamps, diagnostics."""
+        fb = self.feedback.get(self.fb_source or "", Feedback())
+        return {
+            "phases": [asdict(p) for p in self.phases],
+            "feedback_source": self.fb_source,
+            "feedback": {"recv": fb.recv, "k": fb.k, "torque": fb.torque},
+            "gyro": {"recv": self.gyro_recv, "stamp_ns": self.gyro_ns},
+            "encoder": {"recv": self.enc_recv, "stamp_ns": self.enc_ns},
+            "diagnostics": [(t, n, lv, m, v) for t, n, lv, m, v in self.diag],
+            "graph": self.topic_info,
+        }
+
+    # ------------------------------------------------------------------ verdicts
+    def _refusal_increase(self) -> tuple[int, str]:
+        """Largest rise of ``commands_refused`` of one status across the refusal windows."""
+        start = next((p.start_wall for p in self.phases if p.name == "nan"), math.nan)
+        if not math.isfinite(start):
+            return (0, "")
+        base: dict[str, int] = {}
+        best, who = 0, ""
+        for t, name, _level, _msg, values in self.diag:
+            raw = values.get("commands_refused")
+            if raw is None:
+                continue
+            try:
+                count = int(float(raw))
+            except ValueError:
+                continue
+            if t < start:
+                base[name] = count
+            elif name in base and count - base[name] > best:
+                best, who = count - base[name], name
+            elif name not in base and count > best:
+                best, who = count, name  # first report after the start: counts from 0
+        return (best, who)
+
+    def _watchdog_report(self) -> tuple[float, str] | None:
+        stop = next(p for p in self.phases if p.name == "stop")
+        if not math.isfinite(stop.start_wall):
+            return None
+        for t, name, level, _msg, values in self.diag:
+            if t <= stop.start_wall + 1e-3 * self.lim.watchdog_ms:
+                continue
+            if values.get("watchdog", "").upper() == "TRIPPED" or level >= 2:
+                return (t - stop.start_wall, name)
+        return None
+
+    def results(self) -> list[ItemResult]:
+        lim = self.lim
+        res: list[ItemResult] = [self._topics_item(), self._qos_item()]
+        measure = self.phases[0]
+        if not math.isfinite(measure.start_wall):
+            res.append(ItemResult("device.started", False, "no gyro sample", "first sample"))
+            return res
+        t0, t1 = measure.start_wall, measure.end_wall if math.isfinite(measure.end_wall) else 1e18
+
+        def in_measure(recv: list[float], ns: list[int]) -> tuple[list[float], list[int]]:
+            sel = [i for i, t in enumerate(recv) if t0 <= t <= t1]
+            return [recv[i] for i in sel], [ns[i] for i in sel]
+
+        g_recv, g_ns = in_measure(self.gyro_recv, self.gyro_ns)
+        e_recv, e_ns = in_measure(self.enc_recv, self.enc_ns)
+        res.append(rate_item("gyro.rate", g_recv, lim.gyro_rate_hz, lim.rate_tolerance))
+        res.append(rate_item("encoder.rate", e_recv, lim.encoder_rate_hz, lim.rate_tolerance))
+        res.append(stamps_item("gyro.stamps", self.gyro_ns, self.dt_ns, 1))
+        res.append(stamps_item("encoder.stamps", self.enc_ns, self.dt_ns, lim.encoder_every))
+        res.append(latency_item("gyro.stamp_latency", g_recv, g_ns, lim.stamp_latency_ms))
+        res.append(latency_item("encoder.stamp_latency", e_recv, e_ns, lim.stamp_latency_ms))
+        n_g = len(self.gyro_ns)
+        res.append(
+            ItemResult(
+                "gyro.frame_id",
+                n_g > 0 and self.gyro_frame_bad == 0,
+                f"{self.gyro_frame_bad} of {n_g} wrong"
+                + (f" ({self.gyro_frame_seen!r})" if self.gyro_frame_bad else ""),
+                f"'{GYRO_FRAME}'",
+            )
+        )
+        res.append(
+            ItemResult(
+                "gyro.covariance",
+                n_g > 0 and self.gyro_cov_bad == 0 and self.gyro_nonfinite == 0,
+                f"{self.gyro_cov_bad} of {n_g} wrong",
+                "orient/lin_acc cov[0] = -1, ang_vel cov >= 0",
+                self.gyro_cov_example
+                + (f"; {self.gyro_nonfinite} non-finite rates" if self.gyro_nonfinite else ""),
+            )
+        )
+        n_e = len(self.enc_ns)
+        res.append(
+            ItemResult(
+                "encoder.fields",
+                n_e > 0 and self.enc_bad == 0,
+                f"{self.enc_bad} of {n_e} wrong",
+                f"name={list(JOINT_NAMES)}, 2 finite positions",
+                self.enc_example,
+            )
+        )
+        res += self._torque_items()
+        return res
+
+    def _topics_item(self) -> ItemResult:
+        info = self.topic_info or self._graph_info()
+        need = ["gyro", "encoder", "command", "diagnostics"]
+        missing = []
+        for key in need:
+            d = info[key]
+            if d["endpoints"] == 0 or d["types"] != [d["expected_type"]]:
+                missing.append(f"{d['topic']} ({d['types'] or 'absent'})")
+        if self.fb_source is None:
+            missing.append(f"{info['effort']['topic']} (applied-torque feedback)")
+        fb = "none"
+        if self.fb_source is not None:
+            fb = info[self.fb_source]["topic"]
+        return ItemResult(
+            "topics",
+            not missing,
+            f"{len(need) + 1 - len(missing)}/{len(need) + 1} present",
+            "all, standard types",
+            ("missing or wrong: " + ", ".join(missing) + "; " if missing else "")
+            + f"feedback from {fb}",
+        )
+
+    def _qos_item(self) -> ItemResult:
+        info = self.topic_info or self._graph_info()
+        bad = []
+        for key in ("gyro", "encoder") + ((self.fb_source,) if self.fb_source else ()):
+            for rel, dur in info[key]["qos"]:
+                if rel != "RELIABLE" or dur != "VOLATILE":
+                    bad.append(f"{info[key]['topic']}: {rel}/{dur}")
+        return ItemResult(
+            "topics.qos",
+            not bad,
+            "ok" if not bad else f"{len(bad)} wrong",
+            "publishers RELIABLE + VOLATILE",
+            ", ".join(bad),
+        )
+
+    def _torque_items(self) -> list[ItemResult]:
+        lim = self.lim
+        tol = lim.torque_tolerance_nm
+        if self.fb_source is None:
+            return [
+                ItemResult(n, False, "no feedback", "-", "no applied-torque feedback topic")
+                for n in (
+                    "torque.follows",
+                    "torque.limited",
+                    "refuse.nan",
+                    "refuse.inf",
+                    "refuse.size",
+                    "refuse.diagnostic",
+                    "watchdog.zero",
+                    "watchdog.diagnostic",
+                    "resume.follows",
+                )
+            ]
+        fb = self.feedback[self.fb_source]
+        by = {p.name: p for p in self.phases}
+        out: list[ItemResult] = []
+        # follows
+        errs, n = [], 0
+        for name in ("follow_a", "follow_b", "hold_1", "hold_2", "hold_3", "hold_4"):
+            _, tq = window_errors(fb, by[name], lim.settle_steps, 1e-3 * lim.settle_ms)
+            n += len(tq)
+            if len(tq):
+                errs.append(float(np.max(np.abs(tq - np.asarray(by[name].torque_nm)))))
+        worst = max(errs) if errs else math.nan
+        out.append(
+            ItemResult(
+                "torque.follows",
+                n > 0 and worst <= tol,
+                f"max err {worst:.4f} N m" if n else "no samples",
+                f"<= {tol:g} N m",
+                f"{n} samples in 6 windows",
+            )
+        )
+        # limited
+        mags, n, wrong_sign = [], 0, 0
+        for name in ("limit_a", "limit_b", "limit_c", "limit_d"):
+            _, tq = window_errors(fb, by[name], lim.settle_steps // 2, 1e-3 * lim.settle_ms)
+            n += len(tq)
+            if len(tq):
+                cmd = np.asarray(by[name].torque_nm)
+                mags.append(np.abs(tq))
+                wrong_sign += int(np.count_nonzero(np.sign(tq) != np.sign(cmd)))
+        if mags:
+            allm = np.concatenate(mags)
+            hi, lo = float(np.nanmax(allm)), float(np.nanmin(allm))
+            finite = bool(np.all(np.isfinite(allm)))
+        else:
+            hi = lo = math.nan
+            finite = False
+        L = lim.torque_limit_nm
+        out.append(
+            ItemResult(
+                "torque.limited",
+                n > 0 and finite and hi <= L + tol and lo >= 0.5 * L and wrong_sign == 0,
+                f"|T| in [{lo:.4f}, {hi:.4f}] N m" if n else "no samples",
+                f"<= {L + tol:g} N m, >= {0.5 * L:g}, sign kept",
+                f"commanded {lim.over_limit_factor:g} x limit; {n} samples"
+                + (f"; {wrong_sign} wrong sign" if wrong_sign else ""),
+            )
+        )
+        # refusals: the safe torque of the hold before, or zero
+        safe = np.asarray(by["hold_1"].torque_nm)
+        for kind in ("nan", "inf", "size"):
+            _, tq = window_errors(fb, by[kind], lim.settle_steps, 1e-3 * lim.settle_ms)
+            nonfinite = int(np.count_nonzero(~np.isfinite(tq).all(axis=1))) if len(tq) else 0
+            with np.errstate(invalid="ignore"):
+                dev = (
+                    np.minimum(np.max(np.abs(tq - safe), axis=1), np.max(np.abs(tq), axis=1))
+                    if len(tq)
+                    else np.zeros(0)
+                )
+            worst = float(np.nanmax(dev)) if len(dev) and np.isfinite(dev).any() else math.nan
+            ok = len(tq) > 0 and nonfinite == 0 and worst <= tol
+            out.append(
+                ItemResult(
+                    f"refuse.{kind}",
+                    ok,
+                    (f"{nonfinite} non-finite, " if nonfinite else "")
+                    + (f"max dev {worst:.4f} N m" if len(tq) else "no samples"),
+                    f"safe torque or 0 (+-{tol:g} N m)",
+                    f"{by[kind].sent} {kind} commands sent, {len(tq)} feedback samples",
+                )
+            )
+        rise, who = self._refusal_increase()
+        out.append(
+            ItemResult(
+                "refuse.diagnostic",
+                rise >= 3,
+                f"commands_refused +{rise}" + (f" ({who})" if who else ""),
+                ">= +3 on /diagnostics",
+                "" if rise else "no DiagnosticStatus with a rising commands_refused",
+            )
+        )
+        # watchdog
+        stop, hold = by["stop"], by["hold_4"]
+        recv, ks, tq = fb.arrays()
+        limit_ms = lim.watchdog_ms + lim.watchdog_tolerance_ms
+        t_stop = hold.last_pub_wall
+        if math.isfinite(t_stop) and math.isfinite(stop.end_wall):
+            sel = (recv > t_stop) & (ks > hold.last_k + 1) & (recv <= stop.end_wall)
+            rs, zs = recv[sel], np.max(np.abs(tq[sel]), axis=1) <= tol if sel.any() else []
+            first = int(np.argmax(zs)) if len(zs) and np.any(zs) else -1
+            if first >= 0:
+                t_zero_ms = (rs[first] - t_stop) * 1e3
+                relapse = int(np.count_nonzero(~np.asarray(zs)[first:]))
+                ok = t_zero_ms <= limit_ms and relapse == 0
+                meas = f"{t_zero_ms:.1f} ms"
+                detail = f"{relapse} non-zero samples after it" if relapse else ""
+            else:
+                ok, meas, detail = False, "never zero", f"{int(sel.sum())} samples after stop"
+        else:
+            ok, meas, detail = False, "not run", ""
+        out.append(
+            ItemResult(
+                "watchdog.zero",
+                ok,
+                meas,
+                f"<= {limit_ms:g} ms after the last command",
+                detail,
+            )
+        )
+        rep = self._watchdog_report()
+        out.append(
+            ItemResult(
+                "watchdog.diagnostic",
+                rep is not None,
+                f"after {rep[0]:.2f} s ({rep[1]})" if rep else "not reported",
+                f"watchdog TRIPPED or ERROR within {lim.diagnostics_timeout_s:g} s",
+            )
+        )
+        # resume
+        res = by["resume"]
+        target = np.asarray(res.torque_nm)
+        if math.isfinite(res.first_pub_wall):
+            sel = (ks > res.first_k) & (ks <= res.last_k + 1)
+            follows = np.max(np.abs(tq[sel] - target), axis=1) <= tol if sel.any() else []
+            first = int(np.argmax(follows)) if len(follows) and np.any(follows) else -1
+            _, steady = window_errors(fb, res, lim.settle_steps, 1e-3 * lim.settle_ms)
+            steady_err = float(np.max(np.abs(steady - target))) if len(steady) else math.nan
+            if first >= 0:
+                t_ms = (recv[sel][first] - res.first_pub_wall) * 1e3
+                ok = t_ms <= lim.resume_ms and steady_err <= tol
+                meas = f"{t_ms:.1f} ms, then err {steady_err:.4f} N m"
+            else:
+                ok, meas = False, "never followed"
+        else:
+            ok, meas = False, "not run"
+        out.append(
+            ItemResult(
+                "resume.follows",
+                ok,
+                meas,
+                f"<= {lim.resume_ms:g} ms, then err <= {tol:g} N m",
+            )
+        )
+        return out
+
+
+def run_check(lim: Limits, ros_args: Sequence[str] = (), timeout_s: float | None = None) -> Any:
+    """Run the whole sequence; returns ``(results, checker)``.
+
+    Every wait is bounded: the device's first sample by ``lim.start_timeout_s``, the
+    sequence by its own windows (+ the diagnostics timeouts).
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    rclpy.init(args=["isp_conformance", *ros_args])
+    checker = None
+    try:
+        checker = Checker(lim)
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            executor: Any = EventsExecutor()
+        except Exception:
+            executor = SingleThreadedExecutor()
+        executor.add_node(checker.node)
+        t_begin = time.monotonic()
+        budget = timeout_s or (
+            lim.start_timeout_s
+            + lim.measure_s
+            + 20 * lim.window_s
+            + 2 * lim.diagnostics_timeout_s
+            + 5.0
+        )
+        while not checker.done:
+            executor.spin_once(timeout_sec=0.002)
+            now = time.monotonic()
+            checker.service(now)
+            if checker.phase is None and now - t_begin > lim.start_timeout_s:
+                break
+            if now - t_begin > budget:
+                break
+        # the last feedback is still in flight
+        t_end = time.monotonic() + 0.1
+        while time.monotonic() < t_end:
+            executor.spin_once(timeout_sec=0.01)
+        results = checker.results()
+        executor.shutdown(timeout_sec=1.0)
+        return results, checker
+    finally:
+        if checker is not None:
+            checker.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _parser(defaults: dict[str, float]) -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="isp_conformance", description=__doc__.split("\n\n")[0] if __doc__ else None
+    )
+    ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    ap.add_argument("--dump", type=Path, help="write the raw records (phases, feedback) as JSON")
+    base = Limits(
+        gyro_rate_hz=1.0, encoder_rate_hz=1.0, torque_limit_nm=1.0, watchdog_ms=1.0
+    )  # only for the tolerance defaults
+    contract = {
+        "gyro_rate_hz": "nominal gyro rate [Hz]",
+        "encoder_rate_hz": "nominal encoder rate [Hz]",
+        "torque_limit_nm": "drive torque limit [N m]",
+        "watchdog_ms": "device watchdog [ms]",
+    }
+    for name, help_text in contract.items():
+        d = defaults.get(name)
+        ap.add_argument(
+            "--" + name.replace("_", "-"),
+            type=float,
+            default=d,
+            help=help_text + (f" (default from config/*.yaml: {d:g})" if d else " (required)"),
+        )
+    tolerances = {
+        "rate_tolerance": (float, "allowed relative rate deviation [-]"),
+        "stamp_latency_ms": (float, "p99 of receive - stamp above its minimum [ms]"),
+        "torque_tolerance_nm": (float, "allowed |applied - expected| [N m]"),
+        "test_torque_nm": (float, "magnitude of the small test torques [N m]"),
+        "over_limit_factor": (float, "limit item commands this times the limit [-]"),
+        "watchdog_tolerance_ms": (float, "extra time allowed on the watchdog [ms]"),
+        "resume_ms": (float, "first resumed command -> feedback showing it [ms]"),
+        "settle_steps": (int, "samples skipped at the start of each window [-]"),
+        "settle_ms": (float, "feedback skipped for this long after a window's start [ms]"),
+        "measure_s": (float, "zero-torque window measuring rates and stamps [s]"),
+        "window_s": (float, "length of each commanded window [s]"),
+        "diagnostics_timeout_s": (float, "longest wait for a /diagnostics report [s]"),
+        "start_timeout_s": (float, "longest wait for the first gyro sample [s]"),
+    }
+    for name, (typ, help_text) in tolerances.items():
+        d = getattr(base, name)
+        ap.add_argument(
+            "--" + name.replace("_", "-"),
+            type=typ,
+            default=d,
+            help=f"{help_text} (default {d:g})",
+        )
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point (``isp_conformance``)."""
+    raw = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if "--ros-args" in raw:
+        i = raw.index("--ros-args")
+        raw, ros_args = raw[:i], raw[i:]
+    ap = _parser(contract_defaults())
+    args = ap.parse_args(raw)
+    values = {k: v for k, v in vars(args).items() if k not in ("json", "dump")}
+    missing = [k for k, v in values.items() if v is None]
+    if missing:
+        ap.error("no default for " + ", ".join("--" + m.replace("_", "-") for m in missing))
+    try:
+        lim = Limits(**values)
+    except (TypeError, ValueError) as exc:
+        ap.error(str(exc))
+    t0 = time.monotonic()
+    results, checker = run_check(lim, ros_args)
+    passed = all(r.passed for r in results)
+    if args.dump is not None:
+        args.dump.write_text(json.dumps(checker.records(), default=str), encoding="utf-8")
+    if args.json:
+        doc = {
+            "passed": passed,
+            "items": [r.as_dict() for r in results],
+            "feedback_topic": (
+                checker.topic_info.get(checker.fb_source, {}).get("topic")
+                if checker.fb_source
+                else None
+            ),
+            "limits": asdict(lim),
+            "wall_s": time.monotonic() - t0,
+            "gyro_samples": len(checker.gyro_ns),
+            "encoder_samples": len(checker.enc_ns),
+        }
+        print(json.dumps(doc, indent=2, allow_nan=False, default=str))
+    else:
+        print(format_table(results))
+        n_fail = sum(not r.passed for r in results)
+        print(
+            f"\n{len(results) - n_fail} passed, {n_fail} failed "
+            f"({time.monotonic() - t0:.1f} s wall)"
+        )
+    return EXIT_PASS if passed else EXIT_FAIL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

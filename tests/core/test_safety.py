@@ -1,0 +1,236 @@
+"""Safety supervisor: every condition injected, the reaction and state checked; never NaN."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from isp_core.controllers import CONTROLLER_TYPES, make_controller
+from isp_core.controllers.estimator import los_axis_rates
+from isp_core.safety import SafetyParams, SafetyState, SafetySupervisor, ramp_factor
+from isp_core.simulation import Scenario, simulate
+from isp_core.trajectory import ReferenceSample
+
+from isp_core.config import ConfigError, load_node_params
+
+SCEN = Path(__file__).resolve().parents[2] / "config" / "scenarios"
+DT = 1e-3
+S = SafetyState
+
+
+def _flat(**over: Any) -> dict[str, Any]:
+    flat = load_node_params("isp_controller")
+    flat.update({f"safety.{k}": v for k, v in over.items()})
+    return flat
+
+
+def _sup(n: int = 1, kind: str = "bsmc_nn", **over: Any) -> SafetySupervisor:
+    flat = _flat(**over)
+    flat["type"] = kind
+    sup = SafetySupervisor.from_params(make_controller(flat, n), flat)
+    sup.reset(np.tile([0.1, 0.0], (n, 1)), np.tile([0.1, 0.0], (n, 1)))
+    return sup
+
+
+def _ref(n: int = 1) -> ReferenceSample:
+    z = np.zeros((n, 2))
+    return ReferenceSample(np.tile([0.1, 0.0], (n, 1)), z, z)
+
+
+def _gyro(n: int = 1, w: float = 0.01) -> np.ndarray:
+    return np.tile([w, 0.0, 0.002], (n, 1))
+
+
+def _run(sup: SafetySupervisor, k0: int, k1: int, **kw: Any) -> list[Any]:
+    outs = []
+    n = sup.n_batch
+    for k in range(k0, k1):
+        g = kw.get("gyro", _gyro(n))
+        enc = kw.get("enc", np.tile([0.1 + 1e-4 * k, 0.0], (n, 1))) if k % 8 == 0 else None
+        outs.append(sup.step(kw.get("t", k * DT), g(k) if callable(g) else g, enc, _ref(n)))
+    return outs
+
+
+def test_params_and_levels() -> None:
+    with pytest.raises(ConfigError, match="below"):
+        SafetyParams.from_params(_flat(encoder_min_rad=[1.0, 0.0], encoder_max_rad=[0.5, 1.0]))
+    assert [s.level for s in S] == [0, 0, 1, 1, 2]
+    np.testing.assert_allclose(
+        ramp_factor(1.0, np.array([0.9, 0.98, -np.inf]), 0.04), [1.0, 0.5, 1.0], rtol=1e-12
+    )
+
+
+def test_pass_through_bit_identical_in_closed_loop() -> None:
+    sc = Scenario.load([SCEN / "case1.yaml"]).with_overrides("/**", {"scenario.duration_s": 0.5})
+    a = simulate(sc)
+    b = simulate(sc.with_overrides("isp_controller", {"safety.enabled": True}))
+    np.testing.assert_array_equal(a.torque_sent_nm, b.torque_sent_nm)
+    assert b.safety_state is not None and not b.safety_state.any()
+
+
+def test_gyro_dropout_holds_then_recovers() -> None:
+    sup = _sup()
+    last = _run(sup, 0, 50)[-1].torque_sat_nm.copy()
+    for k in range(50, 53):  # 3 ms < gyro_timeout_s = 5 ms
+        gyro = None if k % 2 else np.full((1, 3), np.nan)
+        out = sup.step(k * DT, gyro, None, _ref())
+        assert sup.state == S.HOLDING and "gyro dropout" in sup.status.reason
+        np.testing.assert_array_equal(out.torque_sat_nm, last)
+    _run(sup, 53, 54)
+    assert sup.state == S.NORMAL and sup.status.gyro_dropouts == 1
+
+
+def test_gyro_lost_latches_fault_until_cleared_then_ramps() -> None:
+    sup = _sup(takeover_ramp_s=0.01)
+    _run(sup, 0, 50)
+    outs = _run(sup, 50, 60, gyro=None)
+    assert sup.state == S.FAULT and "gyro lost" in sup.status.reason
+    np.testing.assert_array_equal(outs[-1].torque_sat_nm, 0.0)
+    outs = _run(sup, 60, 70)  # the gyro is back, the fault stays latched
+    assert sup.state == S.FAULT and all(np.all(o.torque_sat_nm == 0.0) for o in outs)
+    sup.clear_fault()
+    outs = _run(sup, 70, 90)
+    assert sup.member_states[0] == S.NORMAL
+    t = np.array([o.torque_sat_nm[0] for o in outs])
+    np.testing.assert_array_equal(t[0], 0.0)  # the ramp starts at zero torque
+    assert np.abs(t[:10]).max() <= 0.5 and sup.status.faults_latched == 1
+
+
+def test_gyro_out_of_range_faults() -> None:
+    sup = _sup()
+    _run(sup, 0, 10)
+    out = sup.step(0.01, np.array([[9.0, 0.0, 0.0]]), None, _ref())
+    assert sup.state == S.FAULT and "out of range" in sup.status.reason
+    np.testing.assert_array_equal(out.torque_sat_nm, 0.0)
+
+
+def test_encoder_missing_falls_back_to_rate_damping_by_hand() -> None:
+    sup = _sup()
+    _run(sup, 0, 16)
+    g = np.array([[0.02, 0.01, -0.03]])
+    for k in range(16, 80):
+        out = sup.step(k * DT, g, None, _ref())
+    assert sup.state == S.FALLBACK and "no encoder sample" in sup.status.reason
+    kd = np.array(sup.params.fallback_damping_nm_s_rad)
+    want = -kd * los_axis_rates(g, np.array([0.1 + 1e-4 * 8]))
+    np.testing.assert_allclose(out.torque_sat_nm, want, rtol=1e-12)
+    _run(sup, 80, 81)  # k = 80 carries an encoder sample: back, ramping in
+    assert sup.state == S.RECOVERING
+    _run(sup, 81, 140)
+    assert sup.state == S.NORMAL and sup.status.encoder_fallbacks == 1
+
+
+def test_encoder_frozen_only_while_gyro_moves() -> None:
+    quiet = _sup()
+    _run(quiet, 0, 400, enc=np.array([[0.1, 0.0]]), gyro=_gyro(1, 1e-4))
+    assert quiet.state == S.NORMAL  # still base, still encoder: no alarm
+    moving = _sup()
+    _run(moving, 0, 400, enc=np.array([[0.1, 0.0]]), gyro=_gyro(1, 0.2))
+    assert moving.state == S.FALLBACK and "frozen" in moving.status.reason
+
+
+def test_encoder_out_of_range_faults() -> None:
+    sup = _sup()
+    _run(sup, 0, 8)
+    out = sup.step(8 * DT, _gyro(), np.array([[2.0, 0.0]]), _ref())
+    assert sup.state == S.FAULT and "encoder out of range" in sup.status.reason
+    np.testing.assert_array_equal(out.torque_sat_nm, 0.0)
+
+
+@pytest.mark.parametrize(("t_next", "word"), [(0.0, "back"), (0.049, "back"), (5.0, "forward")])
+def test_time_jump_reinitialises_and_ramps(t_next: float, word: str) -> None:
+    sup = _sup()
+    last = _run(sup, 0, 50)[-1].torque_sat_nm.copy()
+    out = sup.step(t_next, _gyro(), None, _ref())  # the controller itself would raise here
+    assert sup.state == S.RECOVERING and word in sup.status.reason
+    np.testing.assert_array_equal(out.torque_sat_nm, last)  # blend starts at the last torque
+    assert sup.status.time_jumps == 1
+    for k in range(1, 80):
+        enc = np.array([[0.1 + 1e-4 * k, 0.0]]) if k % 8 == 0 else None
+        sup.step(t_next + k * DT, _gyro(), enc, _ref())
+    assert sup.state == S.NORMAL
+
+
+def test_non_finite_time_and_reference_fault() -> None:
+    sup = _sup()
+    _run(sup, 0, 5)
+    out = sup.step(float("nan"), _gyro(), None, _ref())
+    assert sup.state == S.FAULT and "non-finite t" in sup.status.reason
+    assert np.all(out.torque_sat_nm == 0.0)
+    sup2 = _sup()
+    bad = ReferenceSample(np.full((1, 2), np.nan), np.zeros((1, 2)), np.zeros((1, 2)))
+    out = sup2.step(0.0, _gyro(), np.array([[0.1, 0.0]]), bad)
+    assert sup2.state == S.FAULT and "controller error" in sup2.status.reason
+    assert np.all(out.torque_sat_nm == 0.0)
+
+
+def test_per_member_states_and_reason() -> None:
+    sup = _sup(n=3)
+    _run(sup, 0, 10, gyro=_gyro(3))
+    g = _gyro(3)
+    g[1] = np.nan
+    sup.step(0.010, g, None, _ref(3))
+    assert list(sup.member_states) == [S.NORMAL, S.HOLDING, S.NORMAL]
+    assert sup.status.reason.startswith("member 1:")
+
+
+def test_bumpless_takeover_in_closed_loop() -> None:
+    """A restarted controller (takeover mid-run) starts from zero torque, no step."""
+    sc = Scenario.load([SCEN / "case1.yaml"]).with_overrides("/**", {"scenario.duration_s": 0.3})
+    ref = simulate(sc)
+    lim = ref.torque_limit_nm
+    sup = _sup(takeover_ramp_s=0.05)
+    _run(sup, 0, 100)
+    sup.takeover()
+    outs = _run(sup, 100, 200)
+    t = np.array([o.torque_sat_nm[0] for o in outs])
+    np.testing.assert_array_equal(t[0], 0.0)
+    assert np.abs(np.diff(t[:50], axis=0)).max() < 0.1 * lim  # no bump during the ramp
+    assert sup.state == S.NORMAL
+
+
+@pytest.mark.parametrize("kind", CONTROLLER_TYPES)
+def test_fuzz_never_nan_and_always_bounded(kind: str) -> None:
+    """Random sequences of every injected condition (numpy fuzzing, seeded)."""
+    rng = np.random.default_rng(1234 + len(kind))
+    n = 3
+    sup = _sup(n=n, kind=kind, takeover_ramp_s=0.01)
+    lim = 0.5
+    t = 0.0
+    q = np.tile([0.1, 0.0], (n, 1))
+    seen = set()
+    for k in range(1500):
+        r = rng.random()
+        if r < 0.02:
+            t = t - rng.uniform(0, 1.0)  # jump back
+        elif r < 0.03:
+            t = t + rng.uniform(0.06, 3.0)  # forward
+        elif r < 0.035:
+            t = float(rng.choice([np.nan, np.inf]))
+        else:
+            t = t + DT * rng.uniform(0.5, 1.5)  # jitter
+        gyro: np.ndarray | None = rng.normal(0, 0.05, (n, 3))
+        u = rng.random()
+        if u < 0.05:
+            gyro = None
+        elif u < 0.1 and gyro is not None:
+            gyro[rng.integers(n), rng.integers(3)] = rng.choice([np.nan, np.inf, 50.0, -1e300])
+        q = q + rng.normal(0, 1e-3, (n, 2))
+        enc: np.ndarray | None = q.copy() if k % 8 == 0 and rng.random() > 0.2 else None
+        if enc is not None and rng.random() < 0.05:
+            enc[rng.integers(n), rng.integers(2)] = rng.choice([np.nan, 3.0, -1e9])
+        xd = np.tile([0.1, 0.0], (n, 1)) + rng.normal(0, 0.01, (n, 2))
+        if rng.random() < 0.01:
+            xd[0, 0] = np.nan
+        out = sup.step(t, gyro, enc, ReferenceSample(xd, np.zeros((n, 2)), np.zeros((n, 2))))
+        assert np.isfinite(out.torque_sat_nm).all() and np.isfinite(out.torque_cmd_nm).all()
+        assert np.abs(out.torque_sat_nm).max() <= lim
+        assert out.torque_sat_nm.shape == (n, 2)
+        seen.update(int(m) for m in sup.member_states)
+        if not np.isfinite(t):
+            t = (k + 1) * DT
+        if rng.random() < 0.02:
+            sup.clear_fault()
+    assert {int(S.NORMAL), int(S.HOLDING), int(S.FAULT), int(S.RECOVERING)} <= seen

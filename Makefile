@@ -28,8 +28,12 @@ $(WS_STAMP): $(STAMP) $(PKG_SRCS)
 
 build: $(WS_STAMP)
 
+# The main job: the three-process node graph on the paper's Case 1 in lock-step (BSMC-NN),
+# recorded into a rosbag2 (MCAP) bag; prints the metrics table and where the bag is.
 demo: build
-	$(PY) -m isp_core.cli.sim config/scenarios/case1.yaml --out runs/demo
+	rm -rf runs/demo
+	source $(WS)/install/setup.bash && $(WS)/install/isp_bringup/lib/isp_bringup/isp-graph \
+		--scenario config/scenarios/case1.yaml --out runs/demo --record runs/demo/bag
 
 lint: venv
 	$(VENV)/bin/ruff check .

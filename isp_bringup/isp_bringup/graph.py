@@ -51,6 +51,9 @@ NODES: tuple[tuple[str, str, str], ...] = (
     ("isp_swing_table_node", "isp_swing_table", "isp_swing_table"),
 )
 
+#: Longest wait for isp_record to finish the bag once the last sample was published [s].
+BAG_CLOSE_TIMEOUT_S = 30.0
+
 REPO_ROOT = Path(__file__).resolve().parents[1]  # isp_bringup/ -> repository (source tree)
 
 
@@ -264,7 +267,9 @@ class Recording:
         return out
 
 
-def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> Any:
+def _make_recorder(
+    rec: Recording, dt_ns: int, depth: int, record_all: bool, wait_for_bag: bool = False
+) -> Any:
     from diagnostic_msgs.msg import DiagnosticArray
     from isp_core.kinematics import JOINT_NAMES
     from isp_ros_common.convert import joint_vector
@@ -341,7 +346,10 @@ def _make_recorder(rec: Recording, dt_ns: int, depth: int, record_all: bool) -> 
     def check_ready() -> None:
         # Announce readiness (a publisher the plant waits for) only once every
         # subscription matched its publisher: samples sent before would be lost.
-        if not ready and all(sub.get_publisher_count() > 0 for sub in subs):
+        # With a bag recorder (isp_record), also wait for its own ready publisher, so the
+        # plant, which waits for ours, starts only once the bag misses nothing either.
+        bag_ready = not wait_for_bag or node.count_publishers(topics.RECORDER_READY) > 0
+        if not ready and bag_ready and all(sub.get_publisher_count() > 0 for sub in subs):
             ready.append(node.create_publisher(Empty, topics.RECORDER_READY, 1))
 
     node.check_ready = check_ready  # type: ignore[attr-defined]
@@ -419,6 +427,8 @@ def run_graph(
     record_all: bool = False,
     no_plant: bool = False,
     external_driver_timeout_s: float = 30.0,
+    bag_dir: Path | None = None,
+    bag_compression: str = "zstd",
 ) -> GraphRun:
     """Start the graph, record until the plant's last sample, stop it.
 
@@ -449,6 +459,12 @@ def run_graph(
         when the driver's gyro stamp reaches the duration; there is no ground truth.
     external_driver_timeout_s : float
         With ``no_plant``: longest wait for the driver's first gyro sample [s].
+    bag_dir : path, optional
+        Also record every topic of the graph into this rosbag2 (MCAP) directory with
+        ``isp_record`` (a fourth process); the plant starts only once it is ready, and
+        the run waits for it to close the bag after the last ground-truth sample.
+    bag_compression : {"zstd", "lz4", "none"}
+        Chunk compression of the bag.
     """
     if "AMENT_PREFIX_PATH" not in os.environ:
         os.environ.update(workspace_env(_repo_install()))
@@ -459,6 +475,7 @@ def run_graph(
     from isp_ros_common.convert import dt_ns_of
     from isp_ros_common.spin import make_executor
     from isp_ros_common.topics import GYRO as GYRO_TOPIC
+    from isp_ros_common.topics import TRUTH as TRUTH_TOPIC
     from rclpy.signals import SignalHandlerOptions
 
     from isp_core.config import default_files
@@ -515,7 +532,34 @@ def run_graph(
     node = None
     executor = None
     try:
-        node = _make_recorder(rec, dt_ns, int(params["ros.qos.record_depth"]), record_all)
+        bag_proc = None
+        if bag_dir is not None:
+            if no_plant:
+                raise ValueError(
+                    "--record needs the simulated plant (its last truth sample ends it)"
+                )
+            bag_cmd = [str(find_executable("isp_recorder", "isp_record", env)), "-o", str(bag_dir)]
+            bag_cmd += ["--compression", bag_compression]
+            bag_cmd += ["--stop-after", f"{TRUTH_TOPIC}:{n_steps + 1}"]
+            for f in all_files:
+                bag_cmd += ["--params-file", str(f)]
+            bag_cmd += [
+                "--ros-args",
+                "-p",
+                f"use_sim_time:={'true' if mode == 'lockstep' else 'false'}",
+            ]
+            log = open(log_dir / "isp_record.log", "wb")
+            logs.append(log)
+            bag_proc = subprocess.Popen(
+                bag_cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+            )
+        node = _make_recorder(
+            rec,
+            dt_ns,
+            int(params["ros.qos.record_depth"]),
+            record_all,
+            wait_for_bag=bag_proc is not None,
+        )
         relay = _DriverRelay(node, dt_ns, int(params["ros.qos.sensor_depth"])) if no_plant else None
         executor = make_executor()
         executor.add_node(node)
@@ -555,6 +599,8 @@ def run_graph(
                 message = "interrupted"
                 break
             dead = {n: p.poll() for n, p in procs.items() if p.poll() is not None}
+            if bag_proc is not None and bag_proc.poll() not in (None, 0):
+                dead["isp_record"] = bag_proc.poll()
             if dead:
                 name, code = next(iter(dead.items()))
                 message = f"{name} exited early with code {code} (see {log_dir / (name + '.log')})"
@@ -566,7 +612,18 @@ def run_graph(
         t_drain = time.monotonic() + 0.5
         while ok and time.monotonic() < t_drain and len(rec.command) < n_steps:
             executor.spin_once(timeout_sec=0.05)
+        if ok and bag_proc is not None:
+            # isp_record closes the bag by itself after the last truth sample (--stop-after).
+            try:
+                bag_proc.wait(timeout=BAG_CLOSE_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                ok, message = (
+                    False,
+                    f"isp_record did not close the bag within {BAG_CLOSE_TIMEOUT_S:g} s",
+                )
     finally:
+        if bag_proc is not None:
+            codes["isp_record"] = stop_process(bag_proc)
         cpu = {name: cpu_seconds(proc.pid) for name, proc in procs.items()}
         for name, proc in procs.items():
             codes[name] = stop_process(proc)
@@ -697,6 +754,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=30.0,
         help="with --no-plant: longest wait for the driver's first gyro sample [s]",
     )
+    ap.add_argument(
+        "--record",
+        type=Path,
+        metavar="BAG_DIR",
+        help="also record the graph's topics into a rosbag2 (MCAP) bag (docs/BAGS.md)",
+    )
+    ap.add_argument(
+        "--compression",
+        choices=("zstd", "lz4", "none"),
+        default="zstd",
+        help="chunk compression of the --record bag",
+    )
     ap.add_argument("--log-level", help="ROS log level of the nodes (debug, info, warn, ...)")
     ap.add_argument(
         "--record-all",
@@ -737,12 +806,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             record_all=args.record_all or args.no_plant,
             no_plant=args.no_plant,
             external_driver_timeout_s=args.external_driver_timeout,
+            bag_dir=args.record,
+            bag_compression=args.compression,
         )
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         print(f"isp-graph: error: {exc}", file=sys.stderr)
         return 2
     np.savez(out / "recording.npz", **run.recording.arrays())
     print(_summary(run))
+    if args.record is not None and run.ok:
+        print(f"isp-graph: bag of the run: {args.record}")
     if run.message == "interrupted":
         return 130
     if not run.ok:

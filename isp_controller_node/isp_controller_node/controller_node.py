@@ -15,6 +15,17 @@ not used yet (if any) and the newest reference not after ``t_k``.
 Gains can be changed live (``ros2 param set``); the candidate full set is checked
 with ``isp_core.controllers.validate_gains`` first, and a refused change leaves the
 running controller untouched.
+
+Safety (``safety.enabled``, docs/SAFETY.md "In the nodes"): the controller runs inside
+``isp_core.safety.SafetySupervisor``, which gets every gyro sample as it arrives (a
+non-finite one too: that is a missing sample for it). In real time a steady-clock check
+steps it with ``gyro=None`` once no gyro sample arrived for ``safety.gyro_timeout_s``
+(gyro lost); a sample stamped before one already used (a bag looping, a plant restarted)
+is a time jump the supervisor handles; a controller that starts while the plant already
+runs (first sample ``k > 0``) takes over bumplessly (``SafetySupervisor.takeover``).
+The state goes to /diagnostics (entry ``isp_controller: safety``) and to the last row of
+``controller/signals``; ``isp/controller/clear_fault`` (std_srvs/Trigger) unlatches a
+fault. Whatever happens, a non-finite torque is never published (zero instead).
 """
 
 from __future__ import annotations
@@ -36,14 +47,20 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from isp_core import controllers, dynamics, motor
 from isp_core import plant as core_plant
+from isp_core import safety as core_safety
 from isp_core.config import ConfigError
+from isp_core.safety import SafetyState, SafetySupervisor, bumpless_reset
 from isp_ros_common import topics, wire
 
-__all__ = ["ControllerNode", "main"]
+__all__ = ["CLEAR_FAULT_SERVICE", "ControllerNode", "main"]
+
+#: std_srvs/Trigger service that unlatches a safety fault (relative name, like the topics).
+CLEAR_FAULT_SERVICE = "isp/controller/clear_fault"
 
 
 def _scenario_specs() -> tuple[Any, ...]:
@@ -70,9 +87,19 @@ class ControllerNode(IspNode):
             + tuple(dynamics.PARAM_SPECS)
             + tuple(motor.PARAM_SPECS)
             + tuple(core_plant.TIMING_PARAM_SPECS)
+            + tuple(core_safety.PARAM_SPECS)
             + _scenario_specs(),
         )
-        self.controller = controllers.make_controller(self.core_flat, 1)
+        #: The bare controller; ``self.controller`` is it or the supervisor around it.
+        self.inner = controllers.make_controller(self.core_flat, 1)
+        self.supervisor: SafetySupervisor | None = None
+        if SafetySupervisor.enabled_in(self.core_flat):
+            self.supervisor = SafetySupervisor.from_params(self.inner, self.core_flat)
+        self.controller: Any = self.inner if self.supervisor is None else self.supervisor
+        self.torque_limit_nm = float(motor.MotorParams.from_params(self.core_flat).torque_limit_nm)
+        self.gyro_timeout_s = (
+            None if self.supervisor is None else float(self.supervisor.params.gyro_timeout_s)
+        )
         self.kind = str(self.flat["type"])
         self.initial_los = np.asarray(
             self.flat["scenario.initial_los_rad"], dtype=np.float64
@@ -102,6 +129,7 @@ class ControllerNode(IspNode):
         self._cmd_w = wire.joint_state_writer(JOINT_NAMES, "effort")
         self._sig_w = wire.multiarray_writer(SIGNALS_LAYOUT, JOINT_NAMES)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._clear_srv = self.create_service(Trigger, CLEAR_FAULT_SERVICE, self._on_clear_fault)
 
         self.gyro: dict[int, np.ndarray] = {}
         self.gyro_wall: dict[int, float] = {}
@@ -110,6 +138,21 @@ class ControllerNode(IspNode):
         self.next_k = 0
         self.started = False
         self.pending_encoder: np.ndarray | None = None  # real time
+        self._last_real_k = -1  # newest gyro sample received (virtual steps excluded)
+        self._last_gyro_wall = 0.0
+        self._last_enc = np.zeros((1, 2))  # newest finite encoder sample used
+        self._last_los: np.ndarray | None = None
+        self._reinit_bare = False  # no supervisor: re-initialise at the next step
+        self.takeovers = 0
+        self.time_jumps_seen = 0
+        self.gyro_timeouts = 0
+        self.virtual_steps = 0
+        self.nonfinite_torques = 0
+        self.nonfinite_gyro_unsupervised = 0
+        self.fault_clears = 0
+        self._last_safety: SafetyState | None = None
+        self._last_ref: ReferenceSample | None = None
+        self._in_gyro_timeout = False
         # statistics
         self.rate = RateMeter()
         self.compute = LatencyStats()
@@ -119,8 +162,12 @@ class ControllerNode(IspNode):
         self.gain_refusals = 0
         self.last_refusal = ""
         self.start_diagnostics()
+        if self.diagnostics is not None:
+            self.diagnostics.extra = self._safety_statuses
+        sup = "on" if self.supervisor is not None else "off"
         self.get_logger().info(
-            f"isp_controller ready: type '{self.kind}', {self.flat['ros.time_mode']}"
+            f"isp_controller ready: type '{self.kind}', {self.flat['ros.time_mode']}, "
+            f"safety supervisor {sup}"
         )
 
     # ------------------------------------------------------------------ inputs
@@ -139,15 +186,44 @@ class ControllerNode(IspNode):
             self._bad("a malformed gyro sample")
             return
         k = self._step_of(msg.stamp_ns)
-        omega = np.array([msg.angular_velocity])
-        if k is None or not np.isfinite(omega).all():
-            self._bad("a gyro sample off the sample grid or not finite")
+        if k is None:
+            self._bad("a gyro sample off the sample grid")
             return
-        if k < self.next_k:
-            return  # duplicate or stale
+        # A non-finite sample is kept: it is a missing sample for the supervisor (and a
+        # zero-torque step without one), so lock-step goes on exactly as offline.
+        omega = np.array([msg.angular_velocity], dtype=np.float64)
+        if self.started and k < self._last_real_k:
+            self._time_jump_back(k)
+        elif k <= self._last_real_k or k < self.next_k:
+            return  # duplicate, or a sample a gyro-timeout step already stood in for
+        self._last_real_k = k
+        self._in_gyro_timeout = False
+        now = time.monotonic()
+        self._last_gyro_wall = now
         self.gyro[k] = omega
-        self.gyro_wall[k] = time.monotonic()
+        self.gyro_wall[k] = now
         self._try_steps()
+
+    def _time_jump_back(self, k: int) -> None:
+        """A sample stamped before one already used: time went back (bag loop, restart)."""
+        self.time_jumps_seen += 1
+        self.get_logger().warning(
+            f"time jump back: gyro sample {k} (t = {self.t_s(k):g} s) after sample "
+            f"{self._last_real_k}; "
+            + (
+                "the safety supervisor re-initialises the controller"
+                if self.supervisor is not None
+                else "controller re-initialised (bumpless_reset)"
+            )
+        )
+        self.gyro.clear()
+        self.gyro_wall.clear()
+        for j in [j for j in self.refs if j > k]:
+            del self.refs[j]  # from the old time line, "in the future" of the new one
+        self.next_k = k
+        self._last_real_k = k
+        if self.supervisor is None:
+            self._reinit_bare = True
 
     def _on_encoder(self, raw: bytes | JointState) -> None:
         try:
@@ -157,13 +233,16 @@ class ControllerNode(IspNode):
             return
         k = self._step_of(msg.stamp_ns)
         q = joint_vector(msg, "position", JOINT_NAMES)
+        if q is None and self.supervisor is not None:
+            q = _nonfinite_positions(msg)  # NaN: a missing sample for the supervisor
         if k is None or q is None:
             self._bad("an encoder sample off the sample grid, with wrong joints or not finite")
             return
         if self.lockstep:
-            if k >= self.next_k:
-                self.encoder[k] = q
-                self._try_steps()
+            # kept even if older than next_k: after a time jump back it may be the new
+            # time line's (stale ones are purged at every step)
+            self.encoder[k] = q
+            self._try_steps()
         else:
             self.pending_encoder = q
 
@@ -204,9 +283,10 @@ class ControllerNode(IspNode):
             if not older:
                 return None
             ref = self.refs[max(older)]
+        if self.n_stepped == 0 and self.pending_encoder is None:
+            return None  # the estimator needs a first encoder sample
         enc, self.pending_encoder = self.pending_encoder, None
-        if k == 0 and enc is None:
-            return None  # the estimator needs the first encoder sample
+        self._last_ref = ref
         return gyro, enc, ref
 
     def _try_steps(self) -> None:
@@ -234,25 +314,146 @@ class ControllerNode(IspNode):
                     return
                 self.started = True
             gyro, enc, ref = inputs
-            if k == 0:
-                q0 = enc if enc is not None else np.zeros((1, 2))
-                self.controller.reset(self.initial_los, q0)
-            out = self.controller.step(self.t_s(k), gyro, enc, ref)
-            t_ns = self.t_ns(k)
-            self._cmd_pub.publish(self._cmd_w.fill(t_ns, out.torque_sat_nm))
+            if self.n_stepped == 0:
+                self._first_step(k, enc, ref)
+            self._control(k, gyro, enc, ref)
             rx = self.gyro_wall.pop(k, None)
             if rx is not None:
                 self.compute.add(time.monotonic() - rx)
-            self._publish_signals(k, out)
             self.gyro.pop(k, None)
-            self.encoder.pop(k, None)
+            for j in [j for j in self.encoder if j <= k]:
+                del self.encoder[j]
             for j in [j for j in self.refs if j < k]:
                 del self.refs[j]
             self.next_k = k + 1
             self.rate.tick()
             self.progressed()
 
-    def _publish_signals(self, k: int, out: controllers.ControlOutput) -> None:
+    def _first_step(self, k: int, enc: np.ndarray | None, ref: ReferenceSample) -> None:
+        """Initialise at the first step: a clean start at k = 0, else a takeover."""
+        q0 = enc if enc is not None and np.isfinite(enc).all() else np.zeros((1, 2))
+        self._last_enc = q0.copy()
+        if k == 0:
+            self.controller.reset(self.initial_los, q0)
+            return
+        # The plant is already running (this controller was (re)started mid-run): start
+        # from what is measured now, LOS estimate = reference (z1 = 0), and ramp in.
+        self.takeovers += 1
+        if self.supervisor is not None:
+            self.supervisor.reset(np.asarray(ref.angle_rad, dtype=np.float64), q0)
+            self.supervisor.takeover()
+            how = f"torque ramps in over safety.takeover_ramp_s = "
+            how += f"{self.supervisor.params.takeover_ramp_s:g} s"
+        else:
+            bumpless_reset(self.inner, ref, q0)
+            how = "no ramp (safety.enabled is false)"
+        self.get_logger().info(
+            f"plant already running (first sample {k}): bumpless takeover, {how}"
+        )
+
+    @property
+    def n_stepped(self) -> int:
+        return self.rate.count
+
+    def _control(
+        self,
+        k: int,
+        gyro: np.ndarray | None,
+        enc: np.ndarray | None,
+        ref: ReferenceSample,
+    ) -> None:
+        """One control step ``k`` and its publications (command first, then signals)."""
+        t = self.t_s(k)
+        if enc is not None and np.isfinite(enc).all():
+            self._last_enc = enc.copy()
+        if self.supervisor is not None:
+            out = self.supervisor.step(t, gyro, enc, ref)
+            self._note_safety()
+        elif gyro is None or not np.isfinite(gyro).all():
+            # nothing can use a missing gyro sample without the supervisor: zero torque
+            self.nonfinite_gyro_unsupervised += 1
+            self.get_logger().error(
+                f"gyro sample {k} missing or not finite and safety.enabled is false: "
+                "zero torque sent",
+                throttle_duration_sec=1.0,
+            )
+            zero = np.zeros((1, 2))
+            out = controllers.ControlOutput(
+                torque_cmd_nm=zero,
+                torque_sat_nm=zero,
+                signals={name: np.zeros((1, 2)) for name in controllers.SIGNAL_NAMES},
+            )
+        else:
+            if self._reinit_bare:
+                self._reinit_bare = False
+                bumpless_reset(self.inner, ref, self._last_enc, self._last_los)
+            out = self.inner.step(t, gyro, enc, ref)
+        los = out.signals.get("los_est_rad")
+        if los is not None and np.isfinite(los).all():
+            self._last_los = np.array(los, dtype=np.float64)
+        torque = np.asarray(out.torque_sat_nm, dtype=np.float64)
+        if not np.isfinite(torque).all():
+            # belt and braces: the supervisor never returns one, a bare controller might
+            self.nonfinite_torques += 1
+            self.get_logger().error(
+                f"non-finite torque {torque.tolist()} at sample {k}: zero torque sent instead",
+                throttle_duration_sec=1.0,
+            )
+            torque = np.zeros((1, 2))
+        self._cmd_pub.publish(self._cmd_w.fill(self.t_ns(k), torque))
+        self._publish_signals(k, out, torque)
+
+    def _note_safety(self) -> None:
+        """Log state changes of the supervisor (throttled by nature: on change only)."""
+        assert self.supervisor is not None
+        st = self.supervisor.status
+        if st.state != self._last_safety:
+            self._last_safety = st.state
+            log = self.get_logger()
+            text = f"safety: {st.state.name}" + (f": {st.reason}" if st.reason else "")
+            if st.state.level >= 2:
+                log.error(text)
+            elif st.state.level == 1:
+                log.warning(text)
+            else:
+                log.info(text)
+
+    def _gyro_timeout_check(self, now_s: float) -> float:
+        """Real time: step with ``gyro=None`` when no sample came for gyro_timeout_s.
+
+        The stand-in step is sample ``last + elapsed / dt`` (the one due now), so the
+        supervisor sees the real gap and latches "gyro lost"; while the silence lasts a
+        stand-in step follows every period (zero torque keeps flowing). Returns the
+        seconds until the next check is due.
+        """
+        assert self.gyro_timeout_s is not None
+        elapsed = now_s - self._last_gyro_wall
+        if elapsed <= self.gyro_timeout_s:
+            return max(self.gyro_timeout_s - elapsed, 0.0) + 1e-4
+        k = self._last_real_k + int(elapsed / self.dt_s)
+        if k < self.next_k or k >= self.n_steps:
+            return self.dt_s
+        ref = self.refs.get(k)
+        if ref is None:
+            older = [j for j in self.refs if j <= k]
+            ref = self.refs[max(older)] if older else self._last_ref
+        if ref is None:
+            return self.dt_s
+        if not self._in_gyro_timeout:
+            self._in_gyro_timeout = True
+            self.gyro_timeouts += 1
+            self.get_logger().warning(
+                f"no gyro sample for {elapsed * 1e3:.1f} ms (safety.gyro_timeout_s = "
+                f"{self.gyro_timeout_s * 1e3:g} ms): stepping the supervisor without one"
+            )
+        self.virtual_steps += 1
+        self._control(k, None, None, ref)
+        self.next_k = k + 1
+        return self.dt_s
+
+    def _publish_signals(
+        self, k: int, out: controllers.ControlOutput, torque_sent: np.ndarray
+    ) -> None:
         if bool(np.any(out.torque_cmd_nm != out.torque_sat_nm)):
             self.saturated_steps += 1
         # Analysis-only topic: nothing is built or sent while no one subscribes
@@ -265,7 +466,10 @@ class ControllerNode(IspNode):
             if name == "torque_cmd_nm":
                 rows.append(out.torque_cmd_nm)
             elif name == "torque_sat_nm":
-                rows.append(out.torque_sat_nm)
+                rows.append(torque_sent)
+            elif name == "safety_state":
+                code = -1.0 if self.supervisor is None else float(self.supervisor.state)
+                rows.append(np.full((1, 2), code))
             else:
                 rows.append(sig[name])
         self._sig_pub.publish(self._sig_w.fill(self.t_s(k), rows))
@@ -274,6 +478,15 @@ class ControllerNode(IspNode):
         return all(sub.get_publisher_count() > 0 for sub in self._subs)
 
     def service(self, now_s: float) -> float:
+        wait = 0.05
+        if (
+            not self.lockstep
+            and self.gyro_timeout_s is not None
+            and self.started
+            and self.n_stepped > 0
+            and self.next_k < self.n_steps
+        ):
+            wait = self._gyro_timeout_check(now_s)
         if self._cmd_pub is None:
             if not self._inputs_matched():
                 self.wait_note("inputs", "waiting for the gyro, encoder and reference publishers")
@@ -292,13 +505,38 @@ class ControllerNode(IspNode):
             self.check_peer(now_s, what)
         elif self.next_k == 0:
             self.wait_note("start", "waiting for the first gyro, encoder and reference samples")
-        return 0.05
+        return min(wait, 0.05)
+
+    # ------------------------------------------------------------------ clear fault
+    def _on_clear_fault(self, _request: Any, response: Any) -> Any:
+        """std_srvs/Trigger: unlatch a safety fault (the controller ramps back in)."""
+        if self.supervisor is None:
+            response.success = False
+            response.message = "safety.enabled is false: no supervisor, nothing to clear"
+            return response
+        before = self.supervisor.status
+        self.supervisor.clear_fault()
+        self.fault_clears += 1
+        response.success = True
+        response.message = (
+            f"cleared (was {before.state.name}"
+            + (f": {before.reason}" if before.reason else "")
+            + "); the controller is re-initialised at the next step and ramps in; "
+            "a condition still present faults again"
+        )
+        self.get_logger().info(f"clear_fault: {response.message}")
+        return response
 
     # ------------------------------------------------------------------ parameters
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         refusal = reject_invalid(self.specs, params)
         if refusal is not None:
             return self._refused(refusal.reason)
+        fixed = [p.name for p in params if p.name.startswith("safety.")]
+        if fixed:
+            return self._refused(
+                f"{', '.join(fixed)}: safety.* is fixed at start (restart the node to change it)"
+            )
         candidate = node_flat_params(self, self.flat.keys())
         for p in params:
             value = p.value
@@ -331,12 +569,27 @@ class ControllerNode(IspNode):
             level, msg = WARN, "waiting for peers"
         elif self.next_k >= self.n_steps:
             msg = "run finished"
+        safety_state = "disabled"
+        if self.supervisor is not None:
+            st = self.supervisor.status
+            safety_state = st.state.name
+            if st.state.level > 0 and self.started:
+                level = max(level, bytes([st.state.level]))
+                msg = f"{msg}; safety {st.state.name}"
+        if self.nonfinite_torques:
+            level = max(level, WARN)
         med, worst = self.compute.summary()
         steps = max(self.next_k, 1)
         return (
             level,
             msg,
             [
+                ("safety", safety_state),
+                ("takeovers", self.takeovers),
+                ("time_jumps_back_seen", self.time_jumps_seen),
+                ("gyro_timeouts", self.gyro_timeouts),
+                ("nonfinite_torques_replaced", self.nonfinite_torques),
+                ("nonfinite_gyro_without_supervisor", self.nonfinite_gyro_unsupervised),
                 ("type", self.kind),
                 ("time_mode", self.flat["ros.time_mode"]),
                 ("step", self.next_k),
@@ -350,6 +603,43 @@ class ControllerNode(IspNode):
                 ("last_refusal", self.last_refusal),
             ],
         )
+
+
+    def _safety_statuses(self) -> list[tuple[str, bytes, str, list[tuple[str, object]]]]:
+        """The ``safety`` entry of /diagnostics (docs/SAFETY.md)."""
+        if self.supervisor is None:
+            return []
+        st = self.supervisor.status
+        return [
+            (
+                "safety",
+                bytes([st.state.level]),
+                f"{st.state.name}: {st.reason}",
+                [
+                    ("state", st.state.name),
+                    ("reason", st.reason),
+                    ("time_jumps", st.time_jumps),
+                    ("faults_latched", st.faults_latched),
+                    ("gyro_dropouts", st.gyro_dropouts),
+                    ("encoder_fallbacks", st.encoder_fallbacks),
+                    ("gyro_timeouts", self.gyro_timeouts),
+                    ("fault_clears", self.fault_clears),
+                    ("takeovers", self.takeovers),
+                ],
+            )
+        ]
+
+
+def _nonfinite_positions(msg: Any) -> np.ndarray | None:
+    """(1, 2) positions of a well-formed JointState whose values are not all finite."""
+    names = list(msg.name)
+    pos = list(msg.position)
+    if len(pos) != len(JOINT_NAMES):
+        return None
+    if names and sorted(names) != sorted(JOINT_NAMES):
+        return None
+    order = [names.index(n) for n in JOINT_NAMES] if names else [0, 1]
+    return np.array([[pos[i] for i in order]], dtype=np.float64)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -11,7 +11,7 @@ Offers the hardware side of docs/INTERFACES.md as docs/HARDWARE.md describes it:
 
 Each fault breaks one thing on purpose:
 
-* ``gyro_rate``: the gyro is published on every second tick (500 Hz, stamps honest);
+* ``gyro_rate``: the gyro is published on every fourth tick (250 Hz, stamps honest);
 * ``covariance``: ``orientation_covariance[0] = 0`` (claims an orientation);
 * ``nan``: commands are not checked: NaN / Inf / wrongly sized efforts are applied
   (clipped to the limit, NaN stays NaN, the first two values of a longer list), and
@@ -164,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         if k % 8 == 0:
             enc.header.stamp.sec, enc.header.stamp.nanosec = stamp_s, stamp_ns
             enc_pub.publish(enc)
-        if "gyro_rate" not in faults or k % 2 == 0:
+        if "gyro_rate" not in faults or k % 4 == 0:
             imu.header.stamp.sec, imu.header.stamp.nanosec = stamp_s, stamp_ns
             gyro_pub.publish(imu)
         quiet = now - state["last_cmd"] > wd

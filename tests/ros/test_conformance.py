@@ -32,7 +32,7 @@ FAKE = Path(__file__).resolve().parent / "fake_driver.py"
 
 #: Device watchdog used in these tests [ms]: 10 ms (and even 100 ms) trips on this loaded machine
 #: whenever a process is descheduled for a moment.
-WATCHDOG_MS = 250.0
+WATCHDOG_MS = 400.0
 
 #: Checker options every test uses (see the module docstring for why).
 LOOSE = [
@@ -149,7 +149,8 @@ def test_fake_driver_without_faults_passes(
 ) -> None:
     cmd = [sys.executable, str(FAKE), "--watchdog-ms", str(WATCHDOG_MS), "--duration-s", "90"]
     procs.append(_start(cmd, ros_env, tmp_path / "fake.log"))
-    code, report = run_checker(ros_env, ["--rate-tolerance", "0.3"])
+    # 0.5: a sound fake reaches 55-100 % of 1 kHz here, depending on the load
+    code, report = run_checker(ros_env, ["--rate-tolerance", "0.5"])
     assert report["feedback_topic"] == "/isp/drive/joint_states"
     assert code == 0 and report["passed"], _table(report)
 
@@ -169,8 +170,9 @@ def test_fake_driver_faults_fail_exactly_their_items(
         "90",
     ]
     procs.append(_start(cmd, ros_env, tmp_path / "fake.log"))
-    # 0.3: the faulty gyro runs at 500 Hz, 50 % off; a sound one here is within ~20 %
-    code, report = run_checker(ros_env, ["--rate-tolerance", "0.3"])
+    # 0.5: the faulty gyro runs at 250 Hz (or less), 75 % off; a sound one here is
+    # within 45 % (the encoder is, in this very run)
+    code, report = run_checker(ros_env, ["--rate-tolerance", "0.5"])
     expected = set().union(*FAULT_ITEMS.values())
     assert code == 1 and not report["passed"]
     assert _failed(report) == expected, _table(report)

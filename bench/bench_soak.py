@@ -1,0 +1,303 @@
+"""Soak run of the real-time graph (benchmark, not CI): losses, deadlines, latency, memory.
+
+    python bench/bench_soak.py [--duration 600] [--scenario config/scenarios/case1.yaml]
+                               [--rss-growth-mb 16]
+
+Starts ``isp_plant``, ``isp_controller`` and ``isp_swing_table`` in real time in an
+isolated ROS domain, with an observer that announces itself on
+``isp/recorder/ready`` (so it sees every sample from k = 0, as isp-graph's recorder
+does) and counts every message on every data topic from raw CDR (no
+deserialisation: the observer shares the two cores). After ``--duration`` wall
+seconds it prints:
+
+* messages sent and received per topic (sent = the sample indices that must exist
+  up to the last gyro sample minus an in-flight margin), and the lost ones: all
+  topics are reliable, so anything lost is a finding (but reliable + KEEP_LAST
+  depth 10 on the writer still drops samples for a reader lagging more than 10
+  behind); the controller's topics are per controller step, so only counted;
+* deadline misses, late commands and on-time share (the plant's /diagnostics);
+* command latency percentiles: the plant's (sample published -> command received)
+  and the observer's (gyro received -> command received);
+* resident memory (``VmRSS`` of ``/proc/<pid>/status``) of each node 5 s into the
+  run and at the end, the growth and its rate, against ``--rss-growth-mb``.
+
+Exit code 1 when a reliable topic lost a message or a node grew beyond the bound.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "isp_bringup"))
+
+from isp_bringup.graph import (  # noqa: E402
+    NODES,
+    _repo_install,
+    find_executable,
+    node_command,
+    stop_process,
+    workspace_env,
+    write_overrides,
+)
+
+#: In-flight margin at the end [samples]: what was still on the wire at the stop.
+MARGIN = 200
+#: Topics published per controller step (not per sample of the plant).
+CONTROLLER_TOPICS = ("isp/torque_command", "isp/controller/signals")
+
+
+def rss_kb(pid: int) -> int:
+    """``VmRSS`` of a process [kB] (-1 if gone)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return -1
+
+
+def stamp_ns(raw: bytes) -> int:
+    """Header stamp of a raw CDR message whose first field is std_msgs/Header."""
+    sec, nsec = struct.unpack_from("<iI", raw, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def multiarray_t(raw: bytes) -> float:
+    """``data[0]`` of a raw CDR std_msgs/Float64MultiArray (the sample time [s])."""
+    off = 4
+    (n,) = struct.unpack_from("<I", raw, off)
+    off += 4
+    for _ in range(n):
+        (length,) = struct.unpack_from("<I", raw, off)
+        off += 4 + length
+        off = 4 + ((off - 4 + 3) & ~3)
+        off += 8  # size, stride
+    off += 4  # data_offset
+    off += 4  # data length
+    off = 4 + ((off - 4 + 7) & ~7)
+    return float(struct.unpack_from("<d", raw, off)[0])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=600.0, help="wall seconds of soak")
+    ap.add_argument("--scenario", type=Path, default=REPO / "config/scenarios/case1.yaml")
+    ap.add_argument("--rss-growth-mb", type=float, default=16.0, help="allowed RSS growth [MB]")
+    ap.add_argument("--out", type=Path, help="directory for node logs (default: a temp dir)")
+    args = ap.parse_args(argv)
+    if args.duration <= 0:
+        ap.error("--duration must be > 0")
+    env = workspace_env(_repo_install())
+    env["ROS_DOMAIN_ID"] = str(150 + os.getpid() % 80)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.update(env)
+    for entry in reversed(env.get("PYTHONPATH", "").split(os.pathsep)):
+        if entry and entry not in sys.path:
+            sys.path.insert(1, entry)
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Imu, JointState
+    from std_msgs.msg import Empty, Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    from isp_core.config import default_files
+
+    out = args.out or Path(tempfile.mkdtemp(prefix="isp-soak-"))
+    out.mkdir(parents=True, exist_ok=True)
+    sim_s = args.duration + 120.0  # the plant must not finish before the soak does
+    over = {
+        "scenario.duration_s": sim_s,
+        "ros.time_mode": "realtime",
+        "use_sim_time": False,
+        "ros.wait_for_recorder": True,
+    }
+    over_file = write_overrides(out / "soak_overrides.yaml", {n: over for _, _, n in NODES})
+    files = [*default_files(), args.scenario.resolve(), over_file]
+
+    rclpy.init()
+    node = Node("isp_soak_observer")
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=5000,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+    dt_ns = 1_000_000
+    seen: dict[str, dict[int, float]] = {}
+    diag: dict[str, dict[str, str]] = {}
+
+    def header_cb(topic: str) -> Any:
+        store = seen.setdefault(topic, {})
+
+        def cb(raw: bytes) -> None:
+            store[stamp_ns(raw) // dt_ns] = time.monotonic()
+
+        return cb
+
+    def array_cb(topic: str) -> Any:
+        store = seen.setdefault(topic, {})
+
+        def cb(raw: bytes) -> None:
+            store[round(multiarray_t(raw) * 1e9 / dt_ns)] = time.monotonic()
+
+        return cb
+
+    def on_diag(msg: Any) -> None:
+        for st in msg.status:
+            diag[st.name.split(":")[0]] = {kv.key: kv.value for kv in st.values}
+
+    topics = {
+        "isp/gyro": (Imu, header_cb),
+        "isp/joint_states": (JointState, header_cb),
+        "isp/torque_command": (JointState, header_cb),
+        "isp/base/imu": (Imu, header_cb),
+        "isp/reference": (JointTrajectory, header_cb),
+        "isp/truth": (Float64MultiArray, array_cb),
+        "isp/controller/signals": (Float64MultiArray, array_cb),
+    }
+    subs = [
+        node.create_subscription(typ, name, make(name), qos, raw=True)
+        for name, (typ, make) in topics.items()
+    ]
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+    from isp_ros_common.spin import make_executor
+
+    executor = make_executor()
+    executor.add_node(node)
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    logs = []
+    ready = None
+    rss0: dict[str, int] = {}
+    rss1: dict[str, int] = {}
+    t_start = t_rss0 = float("nan")
+    try:
+        for pkg, exe, name in NODES:
+            log = open(out / f"{name}.log", "wb")
+            logs.append(log)
+            procs[name] = subprocess.Popen(
+                node_command(find_executable(pkg, exe, env), files),
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        t_launch = time.monotonic()
+        print(f"soak: {args.duration:g} s wall, logs in {out}", flush=True)
+        while True:
+            executor.spin_once(timeout_sec=0.02)
+            now = time.monotonic()
+            if ready is None and all(s.get_publisher_count() > 0 for s in subs):
+                ready = node.create_publisher(Empty, "isp/recorder/ready", 1)
+            if t_start != t_start and seen["isp/gyro"]:  # NaN: not started yet
+                t_start = now
+            if t_start == t_start and t_rss0 != t_rss0 and now - t_start >= 5.0:
+                t_rss0 = now
+                rss0 = {n: rss_kb(p.pid) for n, p in procs.items()}
+                rss0["observer"] = rss_kb(os.getpid())
+            if t_start == t_start and now - t_start >= args.duration:
+                break
+            if now - t_launch > args.duration + 120.0:
+                print("soak: the graph never started (see the logs)", file=sys.stderr)
+                return 1
+            dead = [n for n, p in procs.items() if p.poll() is not None]
+            if dead:
+                print(f"soak: {dead} exited early (see {out})", file=sys.stderr)
+                return 1
+        rss1 = {n: rss_kb(p.pid) for n, p in procs.items()}
+        rss1["observer"] = rss_kb(os.getpid())
+        t_rss1 = time.monotonic()
+        t_drain = time.monotonic() + 0.5
+        while time.monotonic() < t_drain:
+            executor.spin_once(timeout_sec=0.02)
+    finally:
+        for p in procs.values():
+            stop_process(p, grace_s=2.0, term_s=2.0)
+        for log in logs:
+            log.close()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+    k_end = max(seen["isp/gyro"]) - MARGIN
+    expected = {
+        "isp/gyro": range(0, k_end + 1),
+        "isp/joint_states": range(0, k_end + 1, 8),
+        "isp/torque_command": range(0, k_end + 1),
+        "isp/base/imu": range(0, k_end + 1),
+        "isp/reference": range(0, k_end + 1),
+        "isp/truth": range(0, k_end + 1),
+        "isp/controller/signals": range(0, k_end + 1),
+    }
+    print(f"\nmessages up to sample {k_end} (last gyro sample - {MARGIN} in flight):")
+    print(f"{'topic':26s} {'sent':>9s} {'received':>9s} {'lost':>7s}")
+    lost_any = False
+    p = diag.get("isp_plant", {})
+    for name, ks in expected.items():
+        got = seen[name]
+        rx = sum(1 for k in ks if k in got)
+        if name in CONTROLLER_TOPICS:
+            # the controller publishes only for the gyro samples it received and stepped
+            # on: "sent" per sample is unknown, so gaps are not counted as losses here
+            print(f"{name:26s} {'-':>9s} {rx:9d} {'-':>7s}  ({len(ks) - rx} samples unanswered)")
+            continue
+        lost = len(ks) - rx
+        lost_any |= lost > 0
+        print(f"{name:26s} {len(ks):9d} {rx:9d} {lost:7d}")
+    print(f"(the plant itself received {p.get('commands_received', '?')} commands)")
+    gyro, cmd = seen["isp/gyro"], seen["isp/torque_command"]
+    lat = np.array([cmd[k] - gyro[k] for k in range(k_end + 1) if k in cmd and k in gyro])
+    wall = max(t_rss1 - t_start, 1e-9)
+    print(f"\nplant: {k_end + MARGIN + 1} samples in {wall:.1f} s wall "
+          f"({(k_end + MARGIN + 1) / wall:.0f} Hz of 1000)")  # fmt: skip
+    for key in ("deadline_misses", "commands_on_time", "commands_late", "on_time_share",
+                "watchdog_trips", "commands_refused", "base_samples_late"):  # fmt: skip
+        print(f"  {key:32s} {p.get(key, '?')}")
+    print(
+        "command latency, plant (sample published -> command received): median "
+        f"{p.get('command_latency_run_median_ms', '?')} ms, p99 "
+        f"{p.get('command_latency_run_p99_ms', '?')} ms"
+    )
+    if lat.size:
+        q = np.percentile(lat * 1e3, [50, 90, 99, 99.9])
+        print(
+            "command latency, observer (gyro received -> command received): "
+            f"p50 {q[0]:.2f}  p90 {q[1]:.2f}  p99 {q[2]:.2f}  p99.9 {q[3]:.2f}  "
+            f"max {lat.max() * 1e3:.2f} ms"
+        )
+    print(f"\nresident memory (VmRSS) over {t_rss1 - t_rss0:.0f} s:")
+    grew = False
+    for name in rss1:
+        a, b = rss0.get(name, -1), rss1[name]
+        growth_mb = (b - a) / 1024.0
+        rate = growth_mb / max((t_rss1 - t_rss0) / 60.0, 1e-9)
+        # the observer keeps every stamp it saw (for the table above): it grows by design
+        flag = growth_mb > args.rss_growth_mb and name != "observer"
+        grew |= flag
+        print(
+            f"  {name:18s} start {a / 1024:7.1f} MB  end {b / 1024:7.1f} MB  growth "
+            f"{growth_mb:+6.1f} MB ({rate:+.2f} MB/min)  "
+            + ("(stores all stamps)" if name == "observer" else "OVER" if flag else "ok")
+            + f" (bound {args.rss_growth_mb:g} MB)"
+        )
+    verdict = "FAIL" if (lost_any or grew) else "ok"
+    why = [w for w, bad in (("messages lost", lost_any), ("memory grew", grew)) if bad]
+    print(f"\nsoak {verdict}" + (": " + ", ".join(why) if why else ""))
+    return 1 if (lost_any or grew) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -21,11 +21,13 @@
       # N > 1 saves every use_sim_time node one message per step. Must be < the window.
       clock_every_steps: 1
       qos:
-        # gyro, encoder, torque command [messages]
+        # gyro, encoder, torque command: subscription depth [messages] (their publishers
+        # keep record_depth, so a lagging recorder loses nothing)
         sensor_depth: 10
         # base motion and reference; must exceed lockstep_window_steps + 2
         stream_depth: 100
-        # ground truth and controller signals, for recorders that may lag [messages]
+        # ground truth and controller signals, and the writer history of every per-step
+        # publisher, for recorders that may lag [messages]
         record_depth: 2000
       # /diagnostics period on the wall (steady) clock [s]
       diagnostics_period_s: 1.0

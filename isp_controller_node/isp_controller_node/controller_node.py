@@ -30,12 +30,14 @@ fault. Whatever happens, a non-finite torque is never published (zero instead).
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from typing import Any
 
 import numpy as np
 from isp_core.kinematics import JOINT_NAMES
+from isp_core.safety import SafetyState, SafetySupervisor, bumpless_reset
 from isp_core.trajectory import ReferenceSample
 from isp_ros_common.convert import SIGNALS_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import OK, WARN, LatencyStats, RateMeter, Status
@@ -54,7 +56,6 @@ from isp_core import controllers, dynamics, motor
 from isp_core import plant as core_plant
 from isp_core import safety as core_safety
 from isp_core.config import ConfigError
-from isp_core.safety import SafetyState, SafetySupervisor, bumpless_reset
 from isp_ros_common import topics, wire
 
 __all__ = ["CLEAR_FAULT_SERVICE", "ControllerNode", "main"]
@@ -194,12 +195,14 @@ class ControllerNode(IspNode):
         omega = np.array([msg.angular_velocity], dtype=np.float64)
         if self.started and k < self._last_real_k:
             self._time_jump_back(k)
-        elif k <= self._last_real_k or k < self.next_k:
-            return  # duplicate, or a sample a gyro-timeout step already stood in for
-        self._last_real_k = k
-        self._in_gyro_timeout = False
+        elif k <= self._last_real_k:
+            return  # duplicate
         now = time.monotonic()
+        self._last_real_k = k
+        self._in_gyro_timeout = False  # samples are back: no more stand-in steps
         self._last_gyro_wall = now
+        if k < self.next_k:
+            return  # a gyro-timeout stand-in step already took this sample's place
         self.gyro[k] = omega
         self.gyro_wall[k] = now
         self._try_steps()
@@ -342,7 +345,7 @@ class ControllerNode(IspNode):
         if self.supervisor is not None:
             self.supervisor.reset(np.asarray(ref.angle_rad, dtype=np.float64), q0)
             self.supervisor.takeover()
-            how = f"torque ramps in over safety.takeover_ramp_s = "
+            how = "torque ramps in over safety.takeover_ramp_s = "
             how += f"{self.supervisor.params.takeover_ramp_s:g} s"
         else:
             bumpless_reset(self.inner, ref, q0)
@@ -361,6 +364,7 @@ class ControllerNode(IspNode):
         gyro: np.ndarray | None,
         enc: np.ndarray | None,
         ref: ReferenceSample,
+        publish: bool = True,
     ) -> None:
         """One control step ``k`` and its publications (command first, then signals)."""
         t = self.t_s(k)
@@ -400,8 +404,9 @@ class ControllerNode(IspNode):
                 throttle_duration_sec=1.0,
             )
             torque = np.zeros((1, 2))
-        self._cmd_pub.publish(self._cmd_w.fill(self.t_ns(k), torque))
-        self._publish_signals(k, out, torque)
+        if publish:
+            self._cmd_pub.publish(self._cmd_w.fill(self.t_ns(k), torque))
+            self._publish_signals(k, out, torque)
 
     def _note_safety(self) -> None:
         """Log state changes of the supervisor (throttled by nature: on change only)."""
@@ -421,23 +426,19 @@ class ControllerNode(IspNode):
     def _gyro_timeout_check(self, now_s: float) -> float:
         """Real time: step with ``gyro=None`` when no sample came for gyro_timeout_s.
 
-        The stand-in step is sample ``last + elapsed / dt`` (the one due now), so the
-        supervisor sees the real gap and latches "gyro lost"; while the silence lasts a
-        stand-in step follows every period (zero torque keeps flowing). Returns the
-        seconds until the next check is due.
+        The stand-in steps are the samples due since the last one received, one by one
+        (as offline with missing samples): the supervisor holds the torque for
+        ``gyro_timeout_s`` of stamps and then latches "gyro lost". The newest stand-in's
+        command is published (zero once faulted), and while the silence lasts every later
+        check steps the samples due since. Returns the seconds until the next check.
         """
         assert self.gyro_timeout_s is not None
         elapsed = now_s - self._last_gyro_wall
         if elapsed <= self.gyro_timeout_s:
             return max(self.gyro_timeout_s - elapsed, 0.0) + 1e-4
-        k = self._last_real_k + int(elapsed / self.dt_s)
-        if k < self.next_k or k >= self.n_steps:
-            return self.dt_s
-        ref = self.refs.get(k)
-        if ref is None:
-            older = [j for j in self.refs if j <= k]
-            ref = self.refs[max(older)] if older else self._last_ref
-        if ref is None:
+        # ceil: the stand-ins reach at least the wall gap, beyond the timeout
+        k_due = min(self._last_real_k + math.ceil(elapsed / self.dt_s), self.n_steps - 1)
+        if k_due < self.next_k:
             return self.dt_s
         if not self._in_gyro_timeout:
             self._in_gyro_timeout = True
@@ -446,9 +447,16 @@ class ControllerNode(IspNode):
                 f"no gyro sample for {elapsed * 1e3:.1f} ms (safety.gyro_timeout_s = "
                 f"{self.gyro_timeout_s * 1e3:g} ms): stepping the supervisor without one"
             )
-        self.virtual_steps += 1
-        self._control(k, None, None, ref)
-        self.next_k = k + 1
+        for k in range(self.next_k, k_due + 1):
+            ref = self.refs.get(k)
+            if ref is None:
+                older = [j for j in self.refs if j <= k]
+                ref = self.refs[max(older)] if older else self._last_ref
+            if ref is None:
+                return self.dt_s
+            self.virtual_steps += 1
+            self._control(k, None, None, ref, publish=k == k_due)
+            self.next_k = k + 1
         return self.dt_s
 
     def _publish_signals(
@@ -491,7 +499,10 @@ class ControllerNode(IspNode):
             if not self._inputs_matched():
                 self.wait_note("inputs", "waiting for the gyro, encoder and reference publishers")
                 return 0.01
-            self._cmd_pub = self.create_publisher(JointState, topics.TORQUE_COMMAND, self._sq)
+            # deep writer history: a lagging recorder must not lose commands (see plant_node)
+            self._cmd_pub = self.create_publisher(
+                JointState, topics.TORQUE_COMMAND, reliable_qos(self.record_depth)
+            )
             self.get_logger().info("inputs matched: torque command publisher created")
             return 0.01
         if self.next_k > 0 and self.next_k < self.n_steps:
@@ -588,6 +599,7 @@ class ControllerNode(IspNode):
                 ("takeovers", self.takeovers),
                 ("time_jumps_back_seen", self.time_jumps_seen),
                 ("gyro_timeouts", self.gyro_timeouts),
+                ("gyro_standin_steps", self.virtual_steps),
                 ("nonfinite_torques_replaced", self.nonfinite_torques),
                 ("nonfinite_gyro_without_supervisor", self.nonfinite_gyro_unsupervised),
                 ("type", self.kind),
@@ -603,7 +615,6 @@ class ControllerNode(IspNode):
                 ("last_refusal", self.last_refusal),
             ],
         )
-
 
     def _safety_statuses(self) -> list[tuple[str, bytes, str, list[tuple[str, object]]]]:
         """The ``safety`` entry of /diagnostics (docs/SAFETY.md)."""

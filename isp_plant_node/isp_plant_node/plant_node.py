@@ -16,6 +16,12 @@ when it holds the command of sample ``k`` and the base samples ``k`` and ``k+1``
 exactly the offline order of docs/DESIGN.md. Real time: a steady-clock tick every
 ``dt`` integrates with the command held (the newest received), and a watchdog sets
 the torque to zero when commands stop for ``ros.watchdog_ms``.
+
+Fault injection (``faults.*``, docs/SAFETY.md): an ``isp_core.faults.FaultInjector``
+alters the gyro and encoder samples before they are published and the command and
+plant factors before each step, with the calls and order of ``isp_core.simulation``
+(``on_gyro``, ``on_encoder``; then ``on_params`` / ``set_perturbation`` and
+``on_command``), so a lock-step run with faults equals the offline one.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
+from isp_core import faults as core_faults
 from isp_core import plant as core_plant
 from isp_core import sensors
 from isp_core.config import ParamSpec
@@ -90,20 +97,50 @@ class PlantCore:
             1, 2
         )
         self.encoder_every = encoder_every
+        self.dt_s = float(dt_s)
         self.torque_limit_nm = float(self.params.motor.torque_limit_nm)
+        #: None when no fault is enabled (the loop is then the plain one).
+        self.faults = core_faults.make_fault_injector(flat, 1, dt_s, seed)
+        self._pert0 = self.plant.perturbation
+        lim = self.params.travel_limits
+        lo = np.full((1, 2), -np.inf)
+        hi = np.full((1, 2), np.inf)
+        for j in np.flatnonzero(lim.active):  # TravelLimits.active: joints with stops
+            lo[0, j] = lim.min_rad[j]
+            hi[0, j] = lim.max_rad[j]
+        #: Stop angles per joint for the truth topic (+-inf: no stop on that joint).
+        self.travel_min_rad, self.travel_max_rad = lo, hi
 
     def reset(self, base_0: BaseSample) -> None:
         q0 = joint_angles_for_los(base_0.quat_gb_xyzw, self.initial_los)
         self.plant.reset(q0, None, base_0)
 
+    def t_s(self, k: int) -> float:
+        """``t_k`` as the offline loop computes it (``isp_core.simulation.step_time_s``)."""
+        return k * self.dt_s
+
     def sample(self, k: int) -> tuple[np.ndarray, np.ndarray | None]:
-        """Gyro (1, 3) and, on encoder steps, encoder (1, 2) readings at ``t_k``."""
+        """Gyro (1, 3) and, on encoder steps, encoder (1, 2) readings at ``t_k``.
+
+        With faults, as delivered to the controller (after ``on_gyro`` / ``on_encoder``).
+        """
         truth = self.plant.truth
         enc = self.encoder.sample(truth.joint_angles_rad) if k % self.encoder_every == 0 else None
         gyro = self.gyro.sample(truth.omega_p_rad_s)
+        if self.faults is not None:
+            t = self.t_s(k)
+            gyro = self.faults.on_gyro(k, t, gyro)
+            enc = self.faults.on_encoder(k, t, enc)
         return gyro, enc
 
-    def advance(self, cmd: np.ndarray, base_k: BaseSample, base_k1: BaseSample) -> None:
+    def advance(self, k: int, cmd: np.ndarray, base_k: BaseSample, base_k1: BaseSample) -> None:
+        """Integrate ``[t_k, t_{k+1})`` with the command received for sample ``k``."""
+        if self.faults is not None:
+            t = self.t_s(k)
+            pert = self.faults.on_params(t, self._pert0)
+            if pert is not None:
+                self.plant.set_perturbation(pert)
+            cmd = self.faults.on_command(k, t, cmd)
         self.plant.step(cmd, base_k, base_k1)
 
 
@@ -115,6 +152,7 @@ class PlantNode(IspNode):
             "isp_plant",
             tuple(core_plant.PARAM_SPECS)
             + tuple(sensors.PARAM_SPECS)
+            + tuple(core_faults.PARAM_SPECS)
             + SCENARIO_SPECS
             + PLANT_ROS_SPECS,
         )
@@ -123,8 +161,11 @@ class PlantNode(IspNode):
         sq = reliable_qos(self.sensor_depth)
         # per-step topics carry CDR bytes (isp_ros_common.wire; ISP_ROS_CODEC=messages: objects)
         raw = wire.use_fast()
-        self._gyro_pub = self.create_publisher(Imu, topics.GYRO, sq)
-        self._enc_pub = self.create_publisher(JointState, topics.ENCODER, sq)
+        # Writer history as deep as a recorder may lag: a reliable KEEP_LAST writer drops
+        # what a slow reader has not acknowledged once its history is full.
+        pq = reliable_qos(self.record_depth)
+        self._gyro_pub = self.create_publisher(Imu, topics.GYRO, pq)
+        self._enc_pub = self.create_publisher(JointState, topics.ENCODER, pq)
         # /clock is created once the plant's own inputs have matched (see _peers_ready):
         # the swing table waits for it, so no base sample is lost to discovery.
         self._clock_pub: Any = None
@@ -171,7 +212,11 @@ class PlantNode(IspNode):
         self._last_cmd_wall = 0.0
         self._t0_wall = 0.0
         self._latest_cmd_k = -1
+        self.at_stop_steps = 0
         self.start_diagnostics()
+        if self.core.faults is not None:
+            on = [n for n in core_faults.FAULT_NAMES if self.core.faults.params.enabled(n)]
+            self.get_logger().info("fault injection on: " + ", ".join(on))
         self.get_logger().info(
             f"isp_plant ready ({self.flat['ros.time_mode']}, {self.n_steps} steps of "
             f"{self.dt_s * 1e3:g} ms, scenario '{self.flat['scenario.name']}')"
@@ -304,18 +349,23 @@ class PlantNode(IspNode):
                     tr.joint_rates_rad_s,
                     tr.applied_torque_nm,
                     tr.friction_torque_nm,
+                    tr.at_stop.astype(np.float64),
+                    self.core.travel_min_rad,
+                    self.core.travel_max_rad,
                 ),
             )
         )
         if k > 0 and bool(np.any(tr.saturated)):
             self.saturated_steps += 1
+        if k > 0 and bool(np.any(tr.at_stop)):
+            self.at_stop_steps += 1
         self.sample_sent = True
         if k >= self.n_steps:
             self.phase = "finished"
             self.get_logger().info(f"run finished at t = {self.t_s(k):g} s ({k} steps)")
 
     def _step(self, torque: np.ndarray, base_k: BaseSample, base_k1: BaseSample) -> None:
-        self.core.advance(torque, base_k, base_k1)
+        self.core.advance(self.k, torque, base_k, base_k1)
         self.base.pop(self.k, None)
         self.k += 1
         self.sim_rate.tick()
@@ -426,6 +476,22 @@ class PlantNode(IspNode):
             ("watchdog", "TRIPPED" if self.watchdog_active else "ok"),
             ("watchdog_trips", self.watchdog_trips),
         ]
+        if self.phase != "waiting":  # the plant has a state once it started
+            tr = self.core.plant.truth
+            values += [
+                ("torque_applied_nm", self._fmt_vec(tr.applied_torque_nm)),
+                ("at_stop", self._fmt_vec(tr.at_stop.astype(int))),
+                ("at_stop_time_share", self.at_stop_steps / steps),
+            ]
+        inj = self.core.faults
+        if inj is not None:
+            t = self.t_s(self.k)
+            on = [n for n in core_faults.FAULT_NAMES if inj.params.enabled(n)]
+            values += [
+                ("faults_enabled", ",".join(on)),
+                ("faults_active", ",".join(n for n in on if inj.active(n, t))),
+                *((f"faults_{name}", count) for name, count in inj.counts.items()),
+            ]
         if not self.lockstep:
             p50, p99 = self.latency.run_quantiles()
             values += [
@@ -440,6 +506,10 @@ class PlantNode(IspNode):
                 ("base_samples_late", self.base_late),
             ]
         return (level, msg, values)
+
+    @staticmethod
+    def _fmt_vec(v: np.ndarray) -> str:
+        return "[" + ", ".join(f"{x:.6g}" for x in np.asarray(v).reshape(-1)) + "]"
 
 
 def main(args: list[str] | None = None) -> int:

@@ -56,6 +56,10 @@ TRUTH_LAYOUT: tuple[str, ...] = (
     "joint_velocity_rad_s",
     "torque_applied_nm",
     "torque_friction_nm",
+    # appended (docs/INTERFACES.md): mechanical stops
+    "at_stop",
+    "travel_min_rad",
+    "travel_max_rad",
 )
 
 #: Quantities of the controller-signal topic, each a 2-vector [elevation, azimuth].
@@ -70,6 +74,8 @@ SIGNALS_LAYOUT: tuple[str, ...] = (
     "eps_hat",
     "disturbance_est",
     "los_est_rad",
+    # appended (docs/INTERFACES.md): isp_core.safety.SafetyState code, -1 without supervisor
+    "safety_state",
 )
 
 

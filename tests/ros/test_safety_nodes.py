@@ -1,0 +1,548 @@
+"""Safety in the nodes (docs/SAFETY.md "In the nodes"): each condition injected into real
+node processes in an isolated ROS domain.
+
+* Lock-step: a fault scenario (command link + a 3 ms gyro dropout) through the whole graph
+  equals ``simulate()`` to 1e-9 rad, safety states included.
+* Real time, a test process plays the plant (gyro, encoder, reference at ~1 kHz wall)
+  against the real ``isp_controller`` with the supervisor on: gyro dropout (publishing
+  stops), stale encoder, time jump back (stamps restart), gyro out of range (+ the
+  clear_fault service). Every torque command must stay finite and within the limit, and
+  /diagnostics must show the documented reaction.
+* Real time, the real plant: the controller is killed and restarted; meanwhile the
+  plant's watchdog holds the torque at zero (truth and /diagnostics), and the new
+  controller takes over from zero torque without a jump beyond its normal steps.
+
+Every wait is bounded; pacing the fake sensor stream by the wall clock is the data
+source's rate, not synchronisation (every check waits for an observable condition).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import REPO, write_params
+
+pytestmark = pytest.mark.ros
+
+SCENARIO = REPO / "config" / "scenarios" / "case1.yaml"
+DT_S = 1e-3
+DT_NS = 1_000_000
+JOINTS = ["elevation_joint", "azimuth_joint"]
+
+#: Real-time overrides of every test here. The wall-clock gyro timeout is raised from
+#: 5 ms to 50 ms: a Python test publisher on a shared 2-core machine can stall for a few
+#: ms, and these tests must see only the faults they inject.
+RT = {
+    "ros.time_mode": "realtime",
+    "use_sim_time": False,
+    "scenario.duration_s": 300.0,
+    "safety.enabled": True,
+    "safety.gyro_timeout_s": 0.05,
+    "ros.diagnostics_period_s": 0.1,
+}
+#: For the tests that inject no gyro dropout: a stalled test publisher must not look like one.
+NO_DROPOUT = pytest.mark.parametrize("fake", [{"safety.gyro_timeout_s": 0.5}], indirect=True)
+
+
+def _limit_nm() -> float:
+    from isp_core.motor import MotorParams
+
+    from isp_core.config import load_node_params
+
+    return float(MotorParams.from_params(load_node_params("isp_controller")).torque_limit_nm)
+
+
+# ----------------------------------------------------------------------------- fake plant
+class FakePlant:
+    """The plant side of the interface, played by the test process (no physics)."""
+
+    def __init__(self, node: Any) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from isp_ros_common.qos import reliable_qos
+        from sensor_msgs.msg import Imu, JointState
+        from std_msgs.msg import Float64MultiArray
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+        self.node = node
+        self.next_k = 0  # the next sample stamp of the stream
+        self._Imu, self._JS, self._JT, self._JTP = Imu, JointState, JointTrajectory, None
+        self._JTP = JointTrajectoryPoint
+        self.gyro_pub = node.create_publisher(Imu, "isp/gyro", reliable_qos(10))
+        self.enc_pub = node.create_publisher(JointState, "isp/joint_states", reliable_qos(10))
+        self.ref_pub = node.create_publisher(JointTrajectory, "isp/reference", reliable_qos(100))
+        #: (arrival wall time, k, [el, az]) of every torque command
+        self.commands: list[tuple[float, int, list[float]]] = []
+        #: (k, safety state code) from controller/signals, in arrival order
+        self.states: list[tuple[int, int]] = []
+        #: latest /diagnostics entries by name: (level, message, {key: value})
+        self.diag: dict[str, tuple[int, str, dict[str, str]]] = {}
+        node.create_subscription(JointState, "isp/torque_command", self._on_cmd, reliable_qos(100))
+        node.create_subscription(
+            Float64MultiArray, "isp/controller/signals", self._on_sig, reliable_qos(2000)
+        )
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
+
+    def _on_cmd(self, msg: Any) -> None:
+        k = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // DT_NS
+        self.commands.append((time.monotonic(), int(k), [float(v) for v in msg.effort]))
+
+    def _on_sig(self, msg: Any) -> None:
+        from isp_ros_common.convert import read_multiarray
+
+        t_s, rows = read_multiarray(msg)
+        self.states.append((round(t_s / DT_S), int(rows["safety_state"][0])))
+
+    def _on_diag(self, msg: Any) -> None:
+        for st in msg.status:
+            self.diag[st.name] = (
+                st.level[0] if isinstance(st.level, bytes) else int(st.level),
+                st.message,
+                {kv.key: kv.value for kv in st.values},
+            )
+
+    def safety(self) -> tuple[int, str, dict[str, str]] | None:
+        return self.diag.get("isp_controller: safety")
+
+    def publish(
+        self, k: int, gyro: tuple[float, float, float], enc: tuple[float, float] | None
+    ) -> None:
+        sec, nsec = divmod(k * DT_NS, 1_000_000_000)
+        if enc is not None:
+            m = self._JS()
+            m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+            m.name = JOINTS
+            m.position = list(enc)
+            self.enc_pub.publish(m)
+        g = self._Imu()
+        g.header.stamp.sec, g.header.stamp.nanosec = sec, nsec
+        g.header.frame_id = "elevation_link"
+        g.angular_velocity.x, g.angular_velocity.y, g.angular_velocity.z = gyro
+        g.orientation_covariance[0] = -1.0
+        g.linear_acceleration_covariance[0] = -1.0
+        self.gyro_pub.publish(g)
+        r = self._JT()
+        r.header.stamp.sec, r.header.stamp.nanosec = sec, nsec
+        r.joint_names = JOINTS
+        p = self._JTP()
+        p.positions, p.velocities, p.accelerations = [0.1, 0.0], [0.0, 0.0], [0.0, 0.0]
+        r.points = [p]
+        self.ref_pub.publish(r)
+
+    def spin_for(self, wall_s: float) -> None:
+        """Take callbacks for ``wall_s`` (a pause of the data source, not a wait on state)."""
+        import rclpy
+
+        end = time.monotonic() + wall_s
+        while (left := end - time.monotonic()) > 0:
+            rclpy.spin_once(self.node, timeout_sec=min(left, 0.01))
+
+    def stream(
+        self,
+        k0: int,
+        n: int,
+        gyro: Callable[[int], tuple[float, float, float]] = lambda k: (0.0, 0.0, 0.0),
+        encoder: bool = True,
+    ) -> int:
+        """Publish samples ``k0 .. k0+n-1`` paced at 1 kHz wall; returns the next k."""
+        import rclpy
+
+        t0 = time.monotonic()
+        for i in range(n):
+            k = k0 + i
+            self.publish(k, gyro(k), (0.1, 0.0) if encoder and k % 8 == 0 else None)
+            due = t0 + (i + 1) * DT_S
+            while (left := due - time.monotonic()) > 0:
+                rclpy.spin_once(self.node, timeout_sec=left)
+            rclpy.spin_once(self.node, timeout_sec=0.0)
+        return k0 + n
+
+    def until(self, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
+        """Spin until ``cond()`` (bounded), keeping no sensor stream going."""
+        import rclpy
+
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+            if cond():
+                return
+        pytest.fail(f"{what} within {timeout_s} s; diagnostics: {self.safety()}")
+
+    def stream_until(
+        self, k: int, cond: Callable[[], bool], timeout_s: float, what: str, **kw: Any
+    ) -> int:
+        """Keep streaming (chunks of 50 samples) until ``cond()``; returns the next k."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            k = self.stream(k, 50, **kw)
+            if cond():
+                return k
+        pytest.fail(f"{what} within {timeout_s} s; diagnostics: {self.safety()}")
+
+    def signals_up_to(self, k: int, timeout_s: float = 10.0) -> None:
+        """Wait (bounded) until controller/signals of stamp >= ``k`` arrived.
+
+        /diagnostics and the signals are separate topics: a state seen on one may not
+        have been taken from the other yet.
+        """
+        self.until(
+            lambda: bool(self.states) and self.states[-1][0] >= k,
+            timeout_s,
+            f"no controller signals up to sample {k}",
+        )
+
+    def check_commands(self, limit_nm: float) -> None:
+        assert self.commands, "no torque command received"
+        eff = np.array([c[2] for c in self.commands])
+        assert eff.shape[1] == 2
+        assert np.isfinite(eff).all(), "a non-finite torque command was published"
+        assert np.abs(eff).max() <= limit_nm + 1e-12, f"torque beyond +-{limit_nm} N m"
+
+
+@pytest.fixture
+def ros_node(ros_env: dict[str, str]) -> Iterator[Any]:
+    import rclpy
+    from rclpy.node import Node
+
+    rclpy.init()
+    node = Node("safety_test")
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+@pytest.fixture
+def fake(
+    launch: Any, ros_node: Any, tmp_path: Path, request: pytest.FixtureRequest
+) -> Iterator[tuple[FakePlant, Any]]:
+    """The real controller (supervisor on, real time) fed by the test's fake plant.
+
+    Tests that do not inject a gyro dropout raise the wall-clock gyro timeout to 0.5 s
+    (``@pytest.mark.parametrize("fake", [...], indirect=True)`` sets the overrides).
+    """
+    over = write_params(tmp_path / "rt.yaml", {**RT, **getattr(request, "param", {})})
+    ctrl = launch("isp_controller", SCENARIO, over)
+    plant = FakePlant(ros_node)
+    ctrl.wait_for(r"isp_controller ready: .*safety supervisor on", timeout_s=60.0)
+    # the controller creates its command publisher once our publishers matched, and
+    # steps once it sees us subscribed to it: stream until commands come back
+    plant.next_k = plant.stream_until(
+        0, lambda: len(plant.commands) > 20, 60.0, "no torque commands"
+    )
+    yield plant, ctrl
+    plant.check_commands(_limit_nm())
+    assert ctrl.proc.poll() is None, ctrl.output()[-3000:]
+
+
+def _normal(plant: FakePlant) -> bool:
+    s = plant.safety()
+    return s is not None and s[2].get("state") == "NORMAL"
+
+
+# ----------------------------------------------------------------------------- real time
+def test_gyro_dropout_latches_fault_and_zero_torque(fake: tuple[FakePlant, Any]) -> None:
+    plant, ctrl = fake
+    k = plant.stream_until(plant.next_k, lambda: _normal(plant), 30.0, "safety not NORMAL")
+    n_before = len(plant.commands)
+    # the gyro stops (encoder and reference too: the plant is gone) for 0.6 s > 50 ms
+    plant.until(
+        lambda: (s := plant.safety()) is not None and s[2]["state"] == "FAULT",
+        10.0,
+        "no FAULT after the gyro stopped",
+    )
+    level, message, values = plant.safety()  # type: ignore[misc]
+    assert level == 2 and message.startswith("FAULT: gyro lost"), message
+    assert int(values["faults_latched"]) >= 1 and int(values["gyro_timeouts"]) >= 1
+    # the stand-in steps published zero torque, stamped on the sample grid after the gap
+    during = [c for c in plant.commands[n_before:] if c[1] >= k]
+    assert during, "no command during the dropout"
+    assert all(c[2] == [0.0, 0.0] for c in during), (k, during[:5], plant.states[-80:])
+    assert "stepping the supervisor without one" in ctrl.output()
+    # the gyro comes back: the fault stays latched (zero torque) until clear_fault
+    n_back = len(plant.commands)
+    plant.stream(k + 2000, 100)
+    back = plant.commands[n_back:]
+    assert back and all(c[2] == [0.0, 0.0] for c in back)
+
+
+@NO_DROPOUT
+def test_stale_encoder_falls_back_then_recovers(fake: tuple[FakePlant, Any]) -> None:
+    plant, _ = fake
+    k = plant.stream_until(plant.next_k, lambda: _normal(plant), 30.0, "safety not NORMAL")
+    gyro = lambda k: (0.05, 0.0, 0.0)  # noqa: E731  (a moving gimbal: damping shows)
+    n0 = len(plant.states)
+    k = plant.stream_until(
+        k,
+        lambda: (s := plant.safety()) is not None and s[2]["state"] == "FALLBACK",
+        10.0,
+        "no FALLBACK without encoder samples",
+        gyro=gyro,
+        encoder=False,
+    )
+    level, message, values = plant.safety()  # type: ignore[misc]
+    assert level == 1 and message.startswith("FALLBACK: no encoder sample for"), message
+    assert int(values["encoder_fallbacks"]) >= 1
+    # the fallback law T = -K [omega_Px, omega_Az] opposes the measured rate
+    fallback = [c for c in plant.commands if c[1] >= k - 50]
+    assert fallback and all(c[2][0] < 0.0 for c in fallback), fallback[:3]
+    # encoder back: RECOVERING (ramp) then NORMAL, seen per step in controller/signals
+    k = plant.stream_until(k, lambda: _normal(plant), 10.0, "not NORMAL again", gyro=gyro)
+    plant.signals_up_to(k - 1)
+    seq = [s for _, s in plant.states[n0:]]
+    assert 2 in seq and 1 in seq, sorted(set(seq))
+    assert seq.index(1, seq.index(2)) > seq.index(2)  # fallback, then the ramp
+
+
+@NO_DROPOUT
+def test_time_jump_back_reinitialises_and_ramps(fake: tuple[FakePlant, Any]) -> None:
+    plant, ctrl = fake
+    k = plant.stream_until(plant.next_k, lambda: _normal(plant), 30.0, "safety not NORMAL")
+    k = plant.stream(k, 300)
+    jumps0 = int(plant.safety()[2]["time_jumps"])  # type: ignore[index]
+    # the stamps start again at 1 (a bag looping / a plant restarted)
+    k = plant.stream_until(
+        1,
+        lambda: (s := plant.safety()) is not None and int(s[2]["time_jumps"]) > jumps0,
+        10.0,
+        "time jump not counted",
+    )
+    assert "time jump back" in ctrl.output()
+    seq = plant.states
+
+    def backs() -> list[int]:
+        return [i for i in range(1, len(seq)) if seq[i][0] < seq[i - 1][0]]
+
+    plant.until(lambda: bool(backs()), 10.0, "no signals of the new time line")
+    assert len(backs()) == 1, backs()
+    i = backs()[0]
+    # RECOVERING at the first step on the new time line (real time may skip samples
+    # that a newer one overtook, so it need not be stamp 1), NORMAL before
+    assert seq[i][1] == 1 and seq[i][0] < k, seq[i - 2 : i + 3]
+    assert seq[i - 1][1] == 0, seq[i - 2 : i + 3]
+    plant.stream_until(400, lambda: _normal(plant), 10.0, "not NORMAL after the jump")
+    # exactly one jump back (a controller falling behind on a loaded machine may add a
+    # forward jump of its own: skipped samples, which the supervisor counts too)
+    main = plant.diag["isp_controller: /isp_controller"][2]
+    assert main["time_jumps_back_seen"] == "1", main
+    assert int(plant.safety()[2]["time_jumps"]) >= jumps0 + 1  # type: ignore[index]
+    # the controller kept answering on the new time line
+    cmds = plant.commands
+    jump = [i for i in range(1, len(cmds)) if cmds[i][1] < cmds[i - 1][1]]
+    assert len(jump) == 1 and cmds[jump[0]][1] < 400, jump
+    assert len(cmds) - jump[0] > 50
+
+
+@NO_DROPOUT
+def test_gyro_out_of_range_faults_until_cleared(fake: tuple[FakePlant, Any]) -> None:
+    from std_srvs.srv import Trigger
+
+    plant, ctrl = fake
+    k = plant.stream_until(plant.next_k, lambda: _normal(plant), 30.0, "safety not NORMAL")
+    # one clipped gyro reading (9 rad/s > safety.gyro_max_rad_s = 8.5), then valid ones
+    k = plant.stream(k, 1, gyro=lambda k: (9.0, 0.0, 0.0))
+    k = plant.stream_until(
+        k,
+        lambda: (s := plant.safety()) is not None and s[2]["state"] == "FAULT",
+        10.0,
+        "no FAULT after an out-of-range gyro sample",
+    )
+    level, message, _ = plant.safety()  # type: ignore[misc]
+    assert level == 2 and message.startswith("FAULT: gyro out of range"), message
+    n = len(plant.commands)
+    k = plant.stream(k, 50)
+    assert all(c[2] == [0.0, 0.0] for c in plant.commands[n:])  # latched: zero torque
+    client = plant.node.create_client(Trigger, "isp/controller/clear_fault")
+    assert client.wait_for_service(timeout_sec=10.0)
+    future = client.call_async(Trigger.Request())
+    plant.until(future.done, 10.0, "clear_fault did not answer")
+    assert future.result().success, future.result().message
+    plant.stream_until(k, lambda: _normal(plant), 10.0, "not NORMAL after clear_fault")
+    assert int(plant.safety()[2]["fault_clears"]) == 1  # type: ignore[index]
+    assert "clear_fault: cleared (was FAULT" in ctrl.output()
+
+
+# ----------------------------------------------------------------------------- restart
+def test_controller_restart_watchdog_then_bumpless_takeover(
+    launch: Any, ros_node: Any, tmp_path: Path
+) -> None:
+    from isp_ros_common.qos import reliable_qos
+    from std_msgs.msg import Float64MultiArray
+
+    over = write_params(tmp_path / "rt.yaml", RT)
+    plant_p = launch("isp_plant", SCENARIO, over)
+    ctrl = launch("isp_controller", SCENARIO, over)
+    launch("isp_swing_table", SCENARIO, over)
+    plant_p.wait_for(r"peers present: running", timeout_s=60.0)
+    obs = FakePlant.__new__(FakePlant)  # only the subscriptions: the real plant publishes
+    obs.node, obs.commands, obs.states, obs.diag = ros_node, [], [], {}
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+
+    ros_node.create_subscription(JointState, "isp/torque_command", obs._on_cmd, reliable_qos(100))
+    ros_node.create_subscription(DiagnosticArray, "/diagnostics", obs._on_diag, 50)
+    truth: list[tuple[float, float, list[float]]] = []  # (wall, t_s, torque applied)
+
+    def on_truth(msg: Any) -> None:
+        from isp_ros_common.convert import read_multiarray
+
+        t_s, rows = read_multiarray(msg)
+        truth.append((time.monotonic(), t_s, rows["torque_applied_nm"].tolist()))
+
+    ros_node.create_subscription(Float64MultiArray, "isp/truth", on_truth, reliable_qos(2000))
+    plant_diag = "isp_plant: /isp_plant"
+    obs.until(lambda: len(obs.commands) > 500, 30.0, "no commands from the first controller")
+    first = np.array([c[2] for c in obs.commands])
+    ctrl.signal(signal.SIGKILL)
+    assert ctrl.wait_exit(timeout_s=10.0) != 0
+    obs.until(
+        lambda: obs.diag.get(plant_diag, (0, "", {}))[2].get("watchdog") == "TRIPPED",
+        10.0,
+        "the plant's watchdog did not trip",
+    )
+    assert obs.diag[plant_diag][0] == 2
+    # held safe: the truth shows zero applied torque from some sample on (the ones in
+    # flight when the watchdog tripped may still show the last command) ...
+    obs.until(lambda: bool(truth) and truth[-1][2] == [0.0, 0.0], 10.0, "no zero torque in truth")
+    i_zero = len(truth) - 1
+    obs.until(lambda: len(truth) > i_zero + 100, 10.0, "truth stopped")
+    obs.until(
+        lambda: obs.diag[plant_diag][2].get("torque_applied_nm") == "[0, 0]",
+        10.0,
+        "plant diagnostics do not show zero torque",
+    )
+    # ... and keeps it until a controller is back
+    held = truth[i_zero:]
+    assert all(tr[2] == [0.0, 0.0] for tr in held), [tr for tr in held if tr[2] != [0.0, 0.0]][:3]
+    # restart: the new controller finds the plant running and takes over
+    n_old = len(obs.commands)
+    ctrl2 = launch("isp_controller", SCENARIO, over)
+    ctrl2.wait_for(r"bumpless takeover", timeout_s=60.0)
+    obs.until(lambda: len(obs.commands) > n_old + 300, 30.0, "no commands after the restart")
+    obs.until(
+        lambda: obs.diag.get(plant_diag, (0, "", {}))[2].get("watchdog") == "ok",
+        10.0,
+        "the plant's watchdog did not recover",
+    )
+    new = np.array([c[2] for c in obs.commands[n_old:]])
+    limit = _limit_nm()
+    assert np.isfinite(new).all() and np.abs(new).max() <= limit + 1e-12
+    # the takeover ramps in from zero: the first command is zero, and within the ramp
+    # the torque stays inside the envelope limit * (t - t_takeover) / takeover_ramp_s
+    # (the first controller's normal range is the full +-limit: it saturates at times)
+    assert np.abs(first).max() <= limit + 1e-12
+    assert np.abs(new[0]).max() == 0.0, new[:3]
+    from isp_core.config import load_node_params
+
+    ramp_s = float(load_node_params("isp_controller")["safety.takeover_ramp_s"])
+    k_new = np.array([c[1] for c in obs.commands[n_old:]])
+    t_rel = (k_new - k_new[0]) * 1e-3
+    inside = t_rel < ramp_s
+    envelope = limit * t_rel[inside] / ramp_s
+    assert inside.sum() >= 2
+    assert (np.abs(new[inside]).max(axis=1) <= envelope + 1e-12).all()
+    assert ctrl2.proc.poll() is None and plant_p.proc.poll() is None
+
+
+# ----------------------------------------------------------------------------- lock-step
+FAULT_SCENARIO = REPO / "config" / "scenarios" / "faults_command_link.yaml"
+FAULT_DURATION_S = 0.5
+#: A 3 ms gyro dropout (NaN samples: HOLDING) on top of the command-link fault.
+DROPOUT = {
+    "faults.gyro_dropout.enabled": True,
+    "faults.gyro_dropout.start_s": 0.2,
+    "faults.gyro_dropout.duration_s": 0.003,
+    "faults.gyro_dropout.probability": 1.0,
+    "faults.gyro_dropout.mode": "nan",
+}
+
+
+def _fault_scenario(path: Path) -> Path:
+    """faults_command_link.yaml with DROPOUT merged into its isp_plant section.
+
+    A file rather than launcher ``-p`` overrides: those are written unquoted, and rcl
+    reads a bare ``nan`` (``faults.gyro_dropout.mode``) as a double.
+    """
+    import yaml
+
+    class Quoted(yaml.SafeDumper):
+        pass
+
+    Quoted.add_representer(
+        str, lambda d, v: d.represent_scalar("tag:yaml.org,2002:str", v, style='"')
+    )
+    doc = yaml.safe_load(FAULT_SCENARIO.read_text())
+    tree = doc["isp_plant"]["ros__parameters"]
+    for name, value in DROPOUT.items():
+        *parents, leaf = name.split(".")
+        cur = tree
+        for part in parents:
+            cur = cur.setdefault(part, {})
+        cur[leaf] = value
+    path.write_text(yaml.dump(doc, Dumper=Quoted, sort_keys=True), encoding="utf-8")
+    return path
+
+
+def test_lockstep_fault_scenario_equals_offline(ros_env: dict[str, str], tmp_path: Path) -> None:
+    import os
+
+    from isp_core.safety import SafetyState
+    from isp_core.simulation import Scenario, simulate
+
+    from isp_bringup.graph import run_graph
+
+    scenario = _fault_scenario(tmp_path / "faults_command_link_dropout.yaml")
+    saved = {k: os.environ.get(k) for k in ("PYTHONPATH",)}
+    os.environ["PYTHONPATH"] = ros_env.get("PYTHONPATH", "")
+    try:
+        run = run_graph(
+            scenario,
+            mode="lockstep",
+            duration_s=FAULT_DURATION_S,
+            log_dir=tmp_path / "graph",
+            record_all=True,
+            timeout_s=120.0,
+        )
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    assert run.ok, run.message
+    arr = run.recording.arrays()
+    scen = Scenario.load([scenario]).with_overrides(
+        "/**", {"scenario.duration_s": FAULT_DURATION_S}
+    )
+    off = simulate(scen)
+    n = off.t_s.shape[0]
+    err = np.abs(arr["los_rad"][:n] - off.los_angle_rad[0]).max()
+    assert err <= 1e-9, f"graph LOS differs from the offline simulation by {err:.3g} rad"
+    # the commands that crossed the topic are the offline T_u (compared on the stamps the
+    # recorder got: its torque_command reader keeps only ros.qos.sensor_depth messages,
+    # and it may fall behind on a loaded machine)
+    ck = arr["command_k"]
+    sel = ck < n
+    assert sel.sum() > n // 2
+    np.testing.assert_allclose(
+        arr["command_nm"][sel], off.torque_sent_nm[0][ck[sel]], rtol=0, atol=1e-12
+    )
+    # the applied torque differs from the sent one (the link delays and loses commands)
+    assert np.abs(arr["torque_applied_nm"][1 : n + 1] - off.torque_sent_nm[0]).max() > 1e-6
+    # the supervisor's states, step by step, as offline: HOLDING during the dropout
+    assert off.safety_state is not None
+    sk = arr["signals_k"]
+    states = arr["signal_safety_state"][sk < n, 0].astype(int)
+    assert len(states) > n // 2
+    np.testing.assert_array_equal(states, off.safety_state[0][sk[sk < n]])
+    assert int(SafetyState.HOLDING) in states.tolist()
+    assert math.isfinite(float(np.abs(arr["command_nm"]).max()))
+    # the new truth rows: no stop reached, elevation stops at the configured angles
+    assert not arr["at_stop"].any()
+    assert np.isfinite(arr["travel_min_rad"][:, 0]).all()
+    assert np.isinf(arr["travel_max_rad"][:, 1]).all()  # azimuth on a slip ring

@@ -344,8 +344,10 @@ def test_gyro_out_of_range_faults_until_cleared(fake: tuple[FakePlant, Any]) -> 
 
     plant, ctrl = fake
     k = plant.stream_until(plant.next_k, lambda: _normal(plant), 30.0, "safety not NORMAL")
-    # one clipped gyro reading (9 rad/s > safety.gyro_max_rad_s = 8.5), then valid ones
-    k = plant.stream(k, 1, gyro=lambda k: (9.0, 0.0, 0.0))
+    # 20 ms of clipped gyro readings (9 rad/s > safety.gyro_max_rad_s = 8.5), then valid
+    # ones: a controller that falls behind in real time takes the newest sample and may skip
+    # a single one, so the condition lasts a few samples, as a real saturated gyro does.
+    k = plant.stream(k, 20, gyro=lambda k: (9.0, 0.0, 0.0))
     k = plant.stream_until(
         k,
         lambda: (s := plant.safety()) is not None and s[2]["state"] == "FAULT",

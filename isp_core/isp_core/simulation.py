@@ -382,5 +382,6 @@ def simulate(
 
 
 def _member_major(time_major: FloatArray) -> FloatArray:
-    """(T, N, ...) recording -> contiguous (N, T, ...)."""
-    return np.ascontiguousarray(np.moveaxis(time_major, 0, 1))
+    """(T, N, ...) recording -> (N, T, ...) view (no copy: a strided transpose of a large
+    Monte Carlo batch would cost as much as the simulation itself)."""
+    return np.moveaxis(time_major, 0, 1)

@@ -207,6 +207,7 @@ class PlantNode(IspNode):
         self.base_late = 0
         self._last_base: BaseSample | None = None
         self.watchdog_active = False
+        self.base_stale = 0  # base samples that arrived after their period was integrated
         self._pub_wall: dict[int, float] = {}  # real time: samples not yet answered
         self._late_wall: dict[int, float] = {}  # ... and those answered after their deadline
         self._last_cmd_wall = 0.0
@@ -235,6 +236,11 @@ class PlantNode(IspNode):
             self.get_logger().error(f"base motion sample {k} is not finite: ignored")
             return
         q, w, f = parsed
+        if k < self.k:
+            # late (real time): that period is already integrated; keeping it would grow
+            # the buffer for the rest of the run (the soak benchmark caught it).
+            self.base_stale += 1
+            return
         self.base[k] = BaseSample(self.t_s(k), q, w, f)
         if self.lockstep:
             self._advance_lockstep()
@@ -504,6 +510,7 @@ class PlantNode(IspNode):
                 ("deadline_misses", self.missed),
                 ("on_time_share", self.on_time / steps),
                 ("base_samples_late", self.base_late),
+                ("base_samples_stale_dropped", self.base_stale),
             ]
         return (level, msg, values)
 

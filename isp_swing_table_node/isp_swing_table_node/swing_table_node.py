@@ -54,11 +54,12 @@ class SwingTableNode(IspNode):
         self.base_series = self.profile.samples(self.n_steps + 1, self.dt_s, 1)
         t_all = np.arange(self.n_steps + 1, dtype=np.float64) * self.dt_s
         self.ref_series = self.reference.evaluate(t_all)
+        # Writer history of record_depth: a lagging recorder loses nothing (see plant_node).
         self._base_pub = self.create_publisher(
-            Imu, topics.BASE_IMU, reliable_qos(self.stream_depth)
+            Imu, topics.BASE_IMU, reliable_qos(self.record_depth)
         )
         self._ref_pub = self.create_publisher(
-            JointTrajectory, topics.REFERENCE, reliable_qos(self.stream_depth)
+            JointTrajectory, topics.REFERENCE, reliable_qos(self.record_depth)
         )
         # per-step topics carry CDR bytes (isp_ros_common.wire; ISP_ROS_CODEC=messages: objects)
         self._clock_sub = self.create_subscription(

@@ -4,7 +4,7 @@
 isp_swing_table:
   ros__parameters:
     profile:
-      # still | case1 | case2 | swing_table | sweep | road | csv
+      # still | case1 | case2 | swing_table | sweep | road | csv | bag | csv_rates
       type: "case1"
       # Base axis of the single-axis ("pitch") disturbance. The elevation gimbal axis is
       # x_A (= x_B at zero azimuth, docs/DESIGN.md), so a base rotation about x is the
@@ -99,6 +99,26 @@ isp_swing_table:
       csv:
         # Base-attitude CSV (t_s, roll/pitch/yaw _rad or _deg, optional accel_z_m_s2).
         path: ""
+      bag:
+        # Replay the base IMU of a rosbag2 MCAP bag (isp_record, or any bag with a
+        # sensor_msgs/Imu stream of a real swing table / vehicle): docs/BAGS.md.
+        # Bag directory (or .mcap file); relative to the working directory.
+        path: ""
+        # sensor_msgs/Imu topic in the bag (the graph's base motion).
+        topic: "/isp/base/imu"
+        # Bag time after the topic's first stamp played at run time 0 [s].
+        start_time_s: 0.0
+        # Start over after the last sample (periodic recordings); false: a bag shorter
+        # than the run is an error.
+        loop: false
+        # A stamp spacing above this times the median spacing is a lost sample: refused.
+        max_gap_factor: 1.5
+      csv_rates:
+        # CSV of base inertial rates in B (t_s, omega_x/y/z _rad_s or _deg_s, optional
+        # accel_z_m_s2); the attitude is integrated from initial_rpy_rad.
+        path: ""
+        # Z-Y-X Euler angles [roll, pitch, yaw] of the base at the first row [rad].
+        initial_rpy_rad: [0.0, 0.0, 0.0]
     reference:
       # quartic (paper Eq. 54) | hold (constant final_rad)
       type: "quartic"

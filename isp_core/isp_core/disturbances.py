@@ -75,7 +75,17 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         "profile.type",
         "string",
         "base-motion profile",
-        choices=("still", "case1", "case2", "swing_table", "sweep", "road", "csv"),
+        choices=(
+            "still",
+            "case1",
+            "case2",
+            "swing_table",
+            "sweep",
+            "road",
+            "csv",
+            "bag",
+            "csv_rates",
+        ),
         read_only=True,
     ),
     ParamSpec(
@@ -277,6 +287,53 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         "profile.csv.path",
         "string",
         "CSV file (t_s, roll/pitch/yaw in _rad or _deg, optional accel_z_m_s2); relative to cwd",
+    ),
+    # recorded profiles (isp_core.recorded_motion, docs/DISTURBANCES.md)
+    ParamSpec(
+        "profile.bag.path",
+        "string",
+        "rosbag2 MCAP directory (or .mcap file) whose base IMU is replayed; relative to cwd",
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.bag.topic",
+        "string",
+        "fully qualified sensor_msgs/Imu topic of the base motion in the bag",
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.bag.start_time_s",
+        "double",
+        "bag time after the topic's first stamp that is played at run time 0 [s]",
+        min_value=0.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.bag.loop",
+        "bool",
+        "start over at the first sample after the last (else a bag shorter than the run "
+        "is an error)",
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.bag.max_gap_factor",
+        "double",
+        "stamp spacing above this times the median spacing is a gap, refused [-]",
+        min_value=1.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.csv_rates.path",
+        "string",
+        "CSV file (t_s, omega_x/y/z in _rad_s or _deg_s, optional accel_z_m_s2); relative to cwd",
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.csv_rates.initial_rpy_rad",
+        "double_array",
+        "Z-Y-X Euler angles [roll, pitch, yaw] of the base at the first row [rad]",
+        length=3,
+        read_only=True,
     ),
 )
 
@@ -1082,6 +1139,10 @@ def make_profile(flat: Mapping[str, Any], first_member: int = 0) -> BaseMotionPr
                 p["scenario.seed"],
                 first_member,
             )
+        if kind in ("bag", "csv_rates"):
+            from .recorded_motion import make_recorded_profile
+
+            return make_recorded_profile(kind, p, flat.get("scenario.duration_s"))
         return CsvProfile(g("path"))
     except ValueError as exc:
         raise ConfigError(f"profile.{kind}: {exc}") from exc

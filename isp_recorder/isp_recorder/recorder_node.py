@@ -45,6 +45,12 @@ __all__ = [
 ]
 
 
+#: With --stop-after: close once no message arrived on any topic for this long [s] ...
+STOP_QUIET_S = 0.3
+#: ... or this long after the stop count was reached, whichever comes first [s].
+STOP_DRAIN_MAX_S = 3.0
+
+
 def _default_topics() -> tuple[str, ...]:
     from isp_ros_common import topics as t
 
@@ -141,6 +147,8 @@ def make_recorder_node(opts: argparse.Namespace) -> Any:
             self._next_flush = time.monotonic() + opts.flush_period
             self._bad_types: set[str] = set()
             self._clock = self.get_clock()
+            self._stop_seen: float | None = None  # steady time the stop count was reached
+            self._drain_total, self._drain_quiet_since = -1, 0.0
             self._stop_topic = (
                 None if opts.stop_topic is None else self.resolve_topic_name(opts.stop_topic)
             )
@@ -237,9 +245,25 @@ def make_recorder_node(opts: argparse.Namespace) -> Any:
             if self._stop_topic is not None and self.counts.get(self._stop_topic, 0) >= (
                 opts.stop_count
             ):
-                self.get_logger().info(f"{opts.stop_count} messages on {self._stop_topic}: done")
-                self.exit_code = 0
-                return 0.0
+                # Other topics' last messages may still be in flight (no order across
+                # topics): drain until every topic was quiet for STOP_QUIET_S, at most
+                # STOP_DRAIN_MAX_S, then close.
+                total = sum(self.counts.values())
+                if self._stop_seen is None:
+                    self._stop_seen = now_s
+                    self.get_logger().info(
+                        f"{opts.stop_count} messages on {self._stop_topic}: draining"
+                    )
+                if total != self._drain_total:
+                    self._drain_total, self._drain_quiet_since = total, now_s
+                if (
+                    now_s - self._drain_quiet_since >= STOP_QUIET_S
+                    or now_s - self._stop_seen >= STOP_DRAIN_MAX_S
+                ):
+                    self.get_logger().info("done")
+                    self.exit_code = 0
+                    return 0.0
+                return 0.02
             if opts.flush_period > 0 and now_s >= self._next_flush:
                 self._next_flush = now_s + opts.flush_period
                 self.writer.flush()

@@ -158,9 +158,22 @@ def bag_params(reader: BagReader, overlays: Sequence[Path]) -> dict[str, Any]:
     record = reader.metadata_record("isp_params")
     if record is not None:
         try:
-            merged = {k: json.loads(v) for k, v in record.items()}
+            recorded = {k: json.loads(v) for k, v in record.items()}
         except ValueError:
             raise BagError(f"{reader.path}: isp_params metadata is not JSON") from None
+        # A bag recorded before a parameter existed lacks it: take the default files' value
+        # and say so (never silently).
+        for node in ("isp_swing_table", "isp_controller", "isp_plant"):
+            merged.update(load_node_params(node))
+        added = sorted(set(merged) - set(recorded))
+        if added:
+            shown = ", ".join(added[:6]) + (" ..." if len(added) > 6 else "")
+            print(
+                f"note: {reader.path}: {len(added)} parameter(s) not in the bag's record, "
+                f"taken from the default files: {shown}",
+                file=sys.stderr,
+            )
+        merged.update(recorded)
         for path in overlays:
             for node in ("isp_swing_table", "isp_controller", "isp_plant"):
                 merged.update(load_node_params(node, [], [path]))

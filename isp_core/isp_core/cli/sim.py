@@ -6,6 +6,7 @@
     isp-sim config/scenarios/sweep.yaml --controllers all --no-plots
     isp-sim config/scenarios/case1.yaml --set isp_controller:backstepping.k1=40 --seed 3
     isp-sim config/scenarios/case1.yaml --monte-carlo 200 --spread-file my_spreads.yaml
+    isp-sim --from-bag runs/graph/bag --no-plots       # re-run a recorded run (docs/BAGS.md)
 
 Scenario files are overlays on the default parameter files (``config/*.yaml``), merged
 in order. The run directory (``isp_core.cli.rundir``) holds the time series per
@@ -92,9 +93,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--controllers",
-        default=",".join(DEFAULT_CONTROLLERS),
+        default=None,
         help=f"comma-separated, from {', '.join(CONTROLLER_TYPES)}, or 'all' "
-        f"(default {','.join(DEFAULT_CONTROLLERS)})",
+        f"(default {','.join(DEFAULT_CONTROLLERS)}; with --from-bag the bag's controller)",
+    )
+    p.add_argument(
+        "--from-bag",
+        type=Path,
+        metavar="BAG",
+        help="re-run a recorded run: the parameters stored in the bag (isp_params, "
+        "isp_record --params-file) replace the default files; SCENARIO files overlay them",
     )
     p.add_argument("--out", type=Path, help="run directory (default runs/<scenario.name>)")
     p.add_argument(
@@ -388,11 +396,18 @@ def _run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(msg, flush=True)
 
-    controllers = parse_controllers(args.controllers)
     for path in [*args.scenarios, *args.spread_file]:
         if not Path(path).is_file():
             raise ConfigError(f"{path}: no such parameter file")
-    scenario = Scenario.load([*args.scenarios, *args.spread_file])
+    if args.from_bag is not None:
+        from ..recorded_motion import scenario_from_bag
+
+        scenario = scenario_from_bag(args.from_bag, [*args.scenarios, *args.spread_file])
+        default_ctrl = str(scenario.controller.get("type", ",".join(DEFAULT_CONTROLLERS)))
+    else:
+        scenario = Scenario.load([*args.scenarios, *args.spread_file])
+        default_ctrl = ",".join(DEFAULT_CONTROLLERS)
+    controllers = parse_controllers(args.controllers or default_ctrl)
     scenario = apply_sets(scenario, args.sets)
     top: dict[str, Any] = {}
     if args.duration is not None:

@@ -320,7 +320,9 @@ def test_2_recorded_sensors_replayed_into_another_controller(
     assert rec.wait(timeout=WAIT_S) == 0, (tmp_path / "rec.log").read_text()[-2000:]
     assert ctrl.proc.poll() is None, ctrl.output()[-2000:]
     got = _stream(cmds, "/isp/torque_command", lambda m: list(m.effort))
-    assert sorted(got) == [k * 1_000_000 for k in range(N_STEPS)]
+    # every replayed step answered (the recorder drains after its stop count, so it may
+    # also hold answers to the bag's later samples)
+    assert sorted(got)[:N_STEPS] == [k * 1_000_000 for k in range(N_STEPS)]
     replayed = np.array([got[k * 1_000_000] for k in range(N_STEPS)])
     offline = _open_loop(bag1, other)
     np.testing.assert_allclose(replayed, offline, rtol=0, atol=1e-9)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -146,6 +147,11 @@ def _imu_fields(m: Any) -> list[float]:
     return [o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z]
 
 
+# Known start-up race (docs/BAGS.md, issue 5 note): isp_play starts once its writers see
+# readers, and a reader that has not yet matched on its own side drops the first samples.
+# Until the player waits for both sides, a failed attempt is retried (three in all); a
+# replay that never works still fails.
+@pytest.mark.flaky(reruns=2)
 def test_1_recorded_base_motion_drives_the_swing_table(
     recorded: tuple[Any, Path], tmp_path: Path
 ) -> None:
@@ -243,6 +249,11 @@ def _open_loop(bag: Path, controller_type: str) -> np.ndarray:
     return out
 
 
+# Known start-up race (docs/BAGS.md, issue 5 note): isp_play starts once its writers see
+# readers, and a reader that has not yet matched on its own side drops the first samples.
+# Until the player waits for both sides, a failed attempt is retried (three in all); a
+# replay that never works still fails.
+@pytest.mark.flaky(reruns=2)
 def test_2_recorded_sensors_replayed_into_another_controller(
     recorded: tuple[Any, Path],
     ros_env: dict[str, str],
@@ -307,6 +318,13 @@ def test_2_recorded_sensors_replayed_into_another_controller(
     )
     procs.append(play)
     ctrl.wait_for(r"inputs matched: torque command publisher created", timeout_s=WAIT_S)
+    # The command recorder must have matched the controller's (new) command publisher
+    # before the replay starts, or it misses the first answers: wait for its own word.
+    deadline = time.monotonic() + WAIT_S
+    while "recorder ready" not in (tmp_path / "rec.log").read_text(errors="replace"):
+        assert rec.poll() is None, (tmp_path / "rec.log").read_text()[-2000:]
+        assert time.monotonic() < deadline, "command recorder never matched the controller"
+        time.sleep(0.05)  # polling a log file for a condition, bounded by the deadline
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 

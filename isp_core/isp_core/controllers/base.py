@@ -266,23 +266,14 @@ class ControllerBase:
     ) -> ControlOutput:
         """The reference step: the subclasses' vectorised ``_control``."""
         n = self._n
-        gyro = check_shape(gyro_rad_s, n, 3, "gyro_rad_s")
-        enc = None if encoder_rad is None else check_shape(encoder_rad, n, 2, "encoder_rad")
-        xd = check_shape(reference.angle_rad, n, 2, "reference.angle_rad")
-        xd_d = check_shape(reference.rate_rad_s, n, 2, "reference.rate_rad_s")
-        xd_dd = check_shape(reference.accel_rad_s2, n, 2, "reference.accel_rad_s2")
+        gyro, enc, xd, xd_d, xd_dd = _shaped_inputs(n, gyro_rad_s, encoder_rad, reference)
         add = np.add.reduce  # the ufunc directly: .sum() costs a Python-level wrapper
         total = float(add(gyro, None) + add(xd, None) + add(xd_d, None) + add(xd_dd, None))
         if enc is not None:
             total += float(add(enc, None))
         if not math.isfinite(total):
             # Some input is NaN/Inf (or the sum overflowed): name the culprit.
-            check_finite(gyro, "gyro_rad_s")
-            if enc is not None:
-                check_finite(enc, "encoder_rad")
-            check_finite(xd, "reference.angle_rad")
-            check_finite(xd_d, "reference.rate_rad_s")
-            check_finite(xd_dd, "reference.accel_rad_s2")
+            _check_inputs(gyro, enc, xd, xd_d, xd_dd)
         if not math.isfinite(t_s):
             raise ValueError(f"t_s must be finite, got {t_s!r}")
         dt = self._est.update(float(t_s), gyro, enc)
@@ -307,11 +298,7 @@ class ControllerBase:
     ) -> ControlOutput:
         """The compiled step: same checks, messages and numbers as :meth:`_step_numpy`."""
         n = self._n
-        gyro = check_shape(gyro_rad_s, n, 3, "gyro_rad_s")
-        enc = None if encoder_rad is None else check_shape(encoder_rad, n, 2, "encoder_rad")
-        xd = check_shape(reference.angle_rad, n, 2, "reference.angle_rad")
-        xd_d = check_shape(reference.rate_rad_s, n, 2, "reference.rate_rad_s")
-        xd_dd = check_shape(reference.accel_rad_s2, n, 2, "reference.accel_rad_s2")
+        gyro, enc, xd, xd_d, xd_dd = _shaped_inputs(n, gyro_rad_s, encoder_rad, reference)
         est = self._est
         if not math.isfinite(t_s):
             _check_inputs(gyro, enc, xd, xd_d, xd_dd)  # an input's NaN is reported first
@@ -524,6 +511,18 @@ class ControllerBase:
         return nominal_dynamics(
             self.params.nominal, gyro, self._est.joint_rad, self._est.joint_rate_rad_s
         )
+
+
+def _shaped_inputs(
+    n: int, gyro_rad_s: FloatArray, encoder_rad: FloatArray | None, reference: Reference
+) -> tuple[FloatArray, FloatArray | None, FloatArray, FloatArray, FloatArray]:
+    """The shape checks of :meth:`ControllerBase.step` (both backends), in its order."""
+    gyro = check_shape(gyro_rad_s, n, 3, "gyro_rad_s")
+    enc = None if encoder_rad is None else check_shape(encoder_rad, n, 2, "encoder_rad")
+    xd = check_shape(reference.angle_rad, n, 2, "reference.angle_rad")
+    xd_d = check_shape(reference.rate_rad_s, n, 2, "reference.rate_rad_s")
+    xd_dd = check_shape(reference.accel_rad_s2, n, 2, "reference.accel_rad_s2")
+    return gyro, enc, xd, xd_d, xd_dd
 
 
 def _check_inputs(

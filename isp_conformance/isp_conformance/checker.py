@@ -425,8 +425,8 @@ class Checker:
 
         g_recv, g_ns = in_measure(self.gyro_recv, self.gyro_ns)
         e_recv, e_ns = in_measure(self.enc_recv, self.enc_ns)
-        res.append(rate_item("gyro.rate", g_recv, lim.gyro_rate_hz, lim.rate_tolerance))
-        res.append(rate_item("encoder.rate", e_recv, lim.encoder_rate_hz, lim.rate_tolerance))
+        res.append(rate_item("gyro.rate", g_recv, g_ns, lim.gyro_rate_hz, lim.rate_tolerance))
+        res.append(rate_item("encoder.rate", e_recv, e_ns, lim.encoder_rate_hz, lim.rate_tolerance))
         res.append(stamps_item("gyro.stamps", self.gyro_ns, self.dt_ns, 1))
         res.append(stamps_item("encoder.stamps", self.enc_ns, self.dt_ns, lim.encoder_every))
         res.append(latency_item("gyro.stamp_latency", g_recv, g_ns, lim.stamp_latency_ms))

@@ -181,15 +181,28 @@ class Feedback:
         )
 
 
-def rate_item(name: str, recv: Sequence[float], nominal_hz: float, tol: float) -> ItemResult:
-    """Rate over the receive times (``(n - 1) / span``) within ``tol`` of nominal."""
+def rate_item(
+    name: str, recv: Sequence[float], stamps_ns: Sequence[int], nominal_hz: float, tol: float
+) -> ItemResult:
+    """Sample rate over the stamps (``(n - 1) / stamp span``) within ``tol`` of nominal.
+
+    Judged on the device's stamps, not on the receive times: the checker's own executor
+    takes one topic's backlog in bursts when it is descheduled (a 125 Hz encoder once
+    measured 473 Hz over receive times on a loaded machine). Missing samples lower the
+    stamp rate; a device that keeps the rate in its stamps but falls behind the wall
+    clock shows in ``*.stamp_latency``. The receive-time rate is reported alongside.
+    """
     limit = f"{nominal_hz:g} Hz +-{tol * 100:g}%"
-    if len(recv) < 3:
-        return ItemResult(name, False, f"{len(recv)} samples", limit, "too few samples")
-    span = recv[-1] - recv[0]
-    rate = (len(recv) - 1) / span if span > 0 else math.inf
+    if len(stamps_ns) < 3:
+        return ItemResult(name, False, f"{len(stamps_ns)} samples", limit, "too few samples")
+    span_s = (max(stamps_ns) - min(stamps_ns)) * 1e-9
+    rate = (len(stamps_ns) - 1) / span_s if span_s > 0 else math.inf
+    recv_span = recv[-1] - recv[0]
+    recv_rate = (len(recv) - 1) / recv_span if recv_span > 0 else math.inf
     ok = abs(rate - nominal_hz) <= tol * nominal_hz
-    return ItemResult(name, ok, f"{rate:.1f} Hz", limit)
+    return ItemResult(
+        name, ok, f"{rate:.1f} Hz", limit, f"over receive times {recv_rate:.1f} Hz (not judged)"
+    )
 
 
 def stamps_item(name: str, stamps_ns: Sequence[int], dt_ns: int, every: int) -> ItemResult:

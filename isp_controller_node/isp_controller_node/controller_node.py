@@ -505,6 +505,11 @@ class ControllerNode(IspNode):
             )
             self.get_logger().info("inputs matched: torque command publisher created")
             return 0.01
+        if not self.started:
+            # The inputs may all be here while the writer side of the command topic had
+            # not matched yet; no further sample comes in lock-step until we answer, so
+            # retry from here (a missed retry deadlocked the graph once).
+            self._try_steps()
         if self.next_k > 0 and self.next_k < self.n_steps:
             k = self.next_k
             if k not in self.gyro:

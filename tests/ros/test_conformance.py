@@ -137,7 +137,7 @@ def test_simulated_plant_realtime_passes(
     # Measured here: ~450-650 Hz, stamps up to ~0.8 s behind the wall clock after it
     # fell behind; and while it runs missed periods back-to-back it applies a command
     # answered up to ~150 samples earlier, hence the long settle (the later options win).
-    plant_opts = ["--rate-tolerance", "0.7", "--stamp-latency-ms", "1500"]
+    plant_opts = ["--stamp-latency-ms", "1500"]
     plant_opts += ["--settle-steps", "200", "--window-s", "0.6"]
     code, report = run_checker(ros_env, plant_opts)
     assert report["feedback_topic"] == "/isp/truth", report["feedback_topic"]

@@ -74,22 +74,6 @@ def stamp_ns(raw: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
-def multiarray_t(raw: bytes) -> float:
-    """``data[0]`` of a raw CDR std_msgs/Float64MultiArray (the sample time [s])."""
-    off = 4
-    (n,) = struct.unpack_from("<I", raw, off)
-    off += 4
-    for _ in range(n):
-        (length,) = struct.unpack_from("<I", raw, off)
-        off += 4 + length
-        off = 4 + ((off - 4 + 3) & ~3)
-        off += 8  # size, stride
-    off += 4  # data_offset
-    off += 4  # data length
-    off = 4 + ((off - 4 + 7) & ~7)
-    return float(struct.unpack_from("<d", raw, off)[0])
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=600.0, help="wall seconds of soak")
@@ -108,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             sys.path.insert(1, entry)
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    from isp_core.kinematics import JOINT_NAMES
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
@@ -115,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     from trajectory_msgs.msg import JointTrajectory
 
     from isp_core.config import default_files
+    from isp_ros_common import wire
 
     out = args.out or Path(tempfile.mkdtemp(prefix="isp-soak-"))
     out.mkdir(parents=True, exist_ok=True)
@@ -152,7 +138,20 @@ def main(argv: list[str] | None = None) -> int:
         store = seen.setdefault(topic, {})
 
         def cb(raw: bytes) -> None:
-            store[round(multiarray_t(raw) * 1e9 / dt_ns)] = time.monotonic()
+            now = time.monotonic()
+            for t_s, _rows in wire.read_multiarray(raw):  # a block of samples
+                store[round(t_s * 1e9 / dt_ns)] = now
+
+        return cb
+
+    def reference_cb(topic: str) -> Any:
+        store = seen.setdefault(topic, {})
+
+        def cb(raw: bytes) -> None:
+            now = time.monotonic()
+            d = wire.read_joint_trajectory(raw)
+            for t_ns, *_ in wire.reference_samples(d, JOINT_NAMES) or ():
+                store[t_ns // dt_ns] = now
 
         return cb
 
@@ -165,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         "isp/joint_states": (JointState, header_cb),
         "isp/torque_command": (JointState, header_cb),
         "isp/base/imu": (Imu, header_cb),
-        "isp/reference": (JointTrajectory, header_cb),
+        "isp/reference": (JointTrajectory, reference_cb),
         "isp/truth": (Float64MultiArray, array_cb),
         "isp/controller/signals": (Float64MultiArray, array_cb),
     }

@@ -18,8 +18,15 @@
       # Control steps the swing table publishes ahead of /clock (off the critical path).
       lockstep_window_steps: 50
       # /clock every N control steps (1 = every step). Data stamps are exact either way;
-      # N > 1 saves every use_sim_time node one message per step. Must be < the window.
-      clock_every_steps: 1
+      # N > 1 saves every use_sim_time node one message per step (10: lock-step graph
+      # 0.88x -> 1.13x real time here). Must be < the window.
+      clock_every_steps: 10
+      # Samples per message on isp/truth, isp/controller/signals and isp/reference
+      # (analysis and feed-forward topics, off the control loop); the gyro, encoder,
+      # base motion and torque commands stay one sample per message. Each publish costs
+      # ~100 us of CPU here whatever its size. block_steps + clock_every_steps must not
+      # exceed lockstep_window_steps.
+      block_steps: 10
       qos:
         # gyro, encoder, torque command: subscription depth [messages] (their publishers
         # keep record_depth, so a lagging recorder loses nothing)

@@ -287,14 +287,20 @@ def _make_recorder(
     read_multiarray = wire.read_multiarray
 
     def on_truth(msg: Float64MultiArray) -> None:
-        t_s, rows = read_multiarray(msg)
-        k = round(t_s * 1e9 / dt_ns)
-        rec.truth[k] = (t_s, rows)
-        rec.truth_wall[k] = time.monotonic()
+        now = time.monotonic()
+        for t_s, rows in read_multiarray(msg):  # a block of samples
+            k = round(t_s * 1e9 / dt_ns)
+            rec.truth[k] = (t_s, rows)
+            rec.truth_wall[k] = now
 
     def on_signals(msg: Float64MultiArray) -> None:
-        t_s, rows = read_multiarray(msg)
-        rec.signals[round(t_s * 1e9 / dt_ns)] = (t_s, rows)
+        for t_s, rows in read_multiarray(msg):
+            k = round(t_s * 1e9 / dt_ns)
+            rec.signals[k] = (t_s, rows)
+            if not record_all:
+                # torque_sat_nm is the command as sent, the same doubles: one reader less
+                # on the command topic, whose publish is on the control step's path
+                rec.command[k] = rows["torque_sat_nm"]
 
     def on_command(msg: JointState) -> None:
         data = wire.read_joint_state(msg)
@@ -303,10 +309,9 @@ def _make_recorder(
             rec.command[data.stamp_ns // dt_ns] = effort.reshape(2)
 
     def on_reference(msg: JointTrajectory) -> None:
-        data = wire.read_joint_trajectory(msg)
-        parsed = wire.reference_arrays(data, JOINT_NAMES)
-        if parsed is not None:
-            rec.reference[data.stamp_ns // dt_ns] = parsed[0].reshape(2)
+        samples = wire.reference_samples(wire.read_joint_trajectory(msg), JOINT_NAMES)
+        for t_ns, angle, _rate, _accel in samples or ():
+            rec.reference[t_ns // dt_ns] = angle.reshape(2)
 
     def on_base(msg: Imu) -> None:
         rec.base_rate[wire.stamp_ns(msg) // dt_ns] = np.array(wire.read_imu(msg).angular_velocity)
@@ -329,7 +334,6 @@ def _make_recorder(
         node.create_subscription(JointTrajectory, topics.REFERENCE, on_reference, qos, raw=raw),
         node.create_subscription(Imu, topics.BASE_IMU, on_base, qos, raw=raw),
         node.create_subscription(Float64MultiArray, topics.TRUTH, on_truth, qos, raw=raw),
-        node.create_subscription(JointState, topics.TORQUE_COMMAND, on_command, qos, raw=raw),
     ]
     subs.append(
         node.create_subscription(
@@ -338,6 +342,7 @@ def _make_recorder(
     )
     if record_all:
         subs += [
+            node.create_subscription(JointState, topics.TORQUE_COMMAND, on_command, qos, raw=raw),
             node.create_subscription(Imu, topics.GYRO, on_gyro, qos, raw=raw),
             node.create_subscription(JointState, topics.ENCODER, on_encoder, qos, raw=raw),
         ]
@@ -452,7 +457,8 @@ def run_graph(
     echo : text stream, optional
         Progress lines go there.
     record_all : bool
-        Also record the gyro and encoder stamps.
+        Also subscribe to the torque commands (else they come from the controller
+        signals' ``torque_sat_nm``, the same values) and record the gyro and encoder stamps.
     no_plant : bool
         Real time only: do not start ``isp_plant``; an external driver provides
         gyro, encoder and takes the torque commands (docs/HARDWARE.md). The run ends
@@ -540,7 +546,9 @@ def run_graph(
                 )
             bag_cmd = [str(find_executable("isp_recorder", "isp_record", env)), "-o", str(bag_dir)]
             bag_cmd += ["--compression", bag_compression]
-            bag_cmd += ["--stop-after", f"{TRUTH_TOPIC}:{n_steps + 1}"]
+            # truth goes in blocks of ros.block_steps samples (the last one may be short)
+            block = int(params["ros.block_steps"])
+            bag_cmd += ["--stop-after", f"{TRUTH_TOPIC}:{-(-(n_steps + 1) // block)}"]
             for f in all_files:
                 bag_cmd += ["--params-file", str(f)]
             bag_cmd += [

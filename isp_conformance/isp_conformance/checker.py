@@ -131,18 +131,27 @@ class Checker:
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.VOLATILE,
         )
+        # The readers keep 5 s of samples: a checker descheduled for a moment must not
+        # drop what the device sent (a 100-deep reader once cost 13 % of the gyro samples
+        # on a loaded machine, and the rate item counts them).
+        rq = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=5 * round(lim.gyro_rate_hz),
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE,
+        )
         self.node = Node(node_name)
         n = self.node
         self._JointState = JointState
         self.cmd_pub = n.create_publisher(JointState, TOPICS["command"][0], qos)
         self.subs = {
-            "gyro": n.create_subscription(Imu, TOPICS["gyro"][0], self._on_gyro, qos),
+            "gyro": n.create_subscription(Imu, TOPICS["gyro"][0], self._on_gyro, rq),
             "encoder": n.create_subscription(
-                JointState, TOPICS["encoder"][0], self._on_encoder, qos
+                JointState, TOPICS["encoder"][0], self._on_encoder, rq
             ),
-            "effort": n.create_subscription(JointState, TOPICS["effort"][0], self._on_effort, qos),
+            "effort": n.create_subscription(JointState, TOPICS["effort"][0], self._on_effort, rq),
             "truth": n.create_subscription(
-                Float64MultiArray, TOPICS["truth"][0], self._on_truth, qos
+                Float64MultiArray, TOPICS["truth"][0], self._on_truth, rq
             ),
             "diagnostics": n.create_subscription(
                 DiagnosticArray, TOPICS["diagnostics"][0], self._on_diag, qos
@@ -247,22 +256,34 @@ class Checker:
         fb.torque.append((float(eff[0]), float(eff[1])))
 
     def _on_truth(self, msg: Any) -> None:
+        # a block of samples: dims [sample (n), quantity, axis], data[0:n] the times
+        # (docs/INTERFACES.md); the single-sample layout without "sample" is read too
         now = time.monotonic()
         try:
-            dims = msg.layout.dim
-            names = dims[0].label.split(":", 1)[1].split("|")
+            dims = list(msg.layout.dim)
+            n = int(dims[0].size) if len(dims) == 3 and dims[0].label == "sample" else 1
+            qdim, adim = dims[-2], dims[-1]
+            names = qdim.label.split(":", 1)[1].split("|")
             row = names.index("torque_applied_nm")
-            na = int(dims[1].size)
-            off = int(msg.layout.data_offset)
+            nq, na = len(names), int(adim.size)
             data = msg.data
-            t_s = float(data[0])
-            vals = (float(data[off + row * na]), float(data[off + row * na + 1]))
+            if len(data) != n + n * nq * na:
+                return
+            samples = [
+                (
+                    float(data[j]),
+                    float(data[n + (j * nq + row) * na]),
+                    float(data[n + (j * nq + row) * na + 1]),
+                )
+                for j in range(n)
+            ]
         except (IndexError, ValueError):
             return
         fb = self.feedback["truth"]
-        fb.recv.append(now)
-        fb.k.append(round(t_s * 1e9 / self.dt_ns))
-        fb.torque.append(vals)
+        for t_s, t_el, t_az in samples:
+            fb.recv.append(now)
+            fb.k.append(round(t_s * 1e9 / self.dt_ns))
+            fb.torque.append((t_el, t_az))
 
     def _on_diag(self, msg: Any) -> None:
         now = time.monotonic()

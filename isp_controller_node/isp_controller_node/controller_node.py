@@ -5,7 +5,8 @@ encoders, every ``control_rate / encoder_rate`` samples) and ``reference``
 (trajectory_msgs/JointTrajectory). For each gyro sample ``k`` it publishes
 ``torque_command`` (sensor_msgs/JointState, effort = saturated torque ``T_u`` per
 named joint, stamped with the stamp of sample ``k``) and then ``controller/signals``
-(std_msgs/Float64MultiArray, layout convert.SIGNALS_LAYOUT).
+(std_msgs/Float64MultiArray, layout convert.SIGNALS_LAYOUT, in blocks of
+``ros.block_steps`` samples). The reference arrives in blocks too (one point per sample).
 
 Lock-step: step ``k`` runs as soon as gyro ``k``, reference ``k`` and, on encoder
 steps, encoder ``k`` are all in (they arrive on separate topics in any order).
@@ -128,7 +129,7 @@ class ControllerNode(IspNode):
             ),
         ]
         self._cmd_w = wire.joint_state_writer(JOINT_NAMES, "effort")
-        self._sig_w = wire.multiarray_writer(SIGNALS_LAYOUT, JOINT_NAMES)
+        self._sig_w = wire.multiarray_writer(SIGNALS_LAYOUT, JOINT_NAMES, self.block)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._clear_srv = self.create_service(Trigger, CLEAR_FAULT_SERVICE, self._on_clear_fault)
 
@@ -255,14 +256,18 @@ class ControllerNode(IspNode):
         except ValueError:
             self._bad("a malformed reference")
             return
-        k = self._step_of(msg.stamp_ns)
-        parsed = wire.reference_arrays(msg, JOINT_NAMES)
-        if k is None or parsed is None:
+        samples = wire.reference_samples(msg, JOINT_NAMES)
+        if samples is None:
             self._bad("a malformed reference")
             return
-        if k >= self.next_k or not self.lockstep:
-            self.refs[k] = ReferenceSample(*parsed)
-            self._try_steps()
+        for t_ns, angle, rate, accel in samples:
+            k = self._step_of(t_ns)
+            if k is None:
+                self._bad("a reference point off the sample grid")
+                return
+            if k >= self.next_k or not self.lockstep:
+                self.refs[k] = ReferenceSample(angle, rate, accel)
+        self._try_steps()
 
     # ------------------------------------------------------------------ stepping
     def _inputs(self, k: int) -> tuple[np.ndarray, np.ndarray | None, ReferenceSample] | None:
@@ -306,12 +311,12 @@ class ControllerNode(IspNode):
             if inputs is None:
                 return
             if not self.started:
-                # plant (+ recorder, when one is expected) matched on the writer side too
-                need = 2 if self.wait_for_recorder else 1
+                # the plant (and the recorder's signal reader, when one is expected: it
+                # takes the commands from torque_sat_nm) matched on the writer side too
                 if (
                     self._cmd_pub is None
-                    or self._cmd_pub.get_subscription_count() < need
-                    or self._sig_pub.get_subscription_count() < need - 1
+                    or not self.readers_matched(self._cmd_pub)
+                    or not self.readers_matched(self._sig_pub, int(self.wait_for_recorder))
                 ):
                     self.wait_note("plant", "waiting for the plant to subscribe to torque commands")
                     return
@@ -480,7 +485,17 @@ class ControllerNode(IspNode):
                 rows.append(np.full((1, 2), code))
             else:
                 rows.append(sig[name])
-        self._sig_pub.publish(self._sig_w.fill(self.t_s(k), rows))
+        block = self._sig_w.add(self.t_s(k), rows)
+        if block is None and k >= self.n_steps - 1:
+            block = self._sig_w.flush()  # the run's last samples
+        if block is not None:
+            self._sig_pub.publish(block)
+
+    def close(self) -> None:
+        """At shutdown (run_node): send the signals of a partly filled block."""
+        block = self._sig_w.flush()
+        if block is not None:
+            self._sig_pub.publish(block)
 
     def _inputs_matched(self) -> bool:
         return all(sub.get_publisher_count() > 0 for sub in self._subs)

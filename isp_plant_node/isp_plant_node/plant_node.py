@@ -5,7 +5,9 @@ Per control sample ``k`` (stamp ``k * dt``) it publishes, in this order:
 1. ``joint_states`` (sensor_msgs/JointState, encoder positions) on encoder steps;
 2. ``gyro`` (sensor_msgs/Imu, inner-gimbal rate in ``elevation_link``);
 3. ``/clock`` = ``t_k``;
-4. ``truth`` (std_msgs/Float64MultiArray, ground truth, layout in convert.TRUTH_LAYOUT).
+4. ``truth`` (std_msgs/Float64MultiArray, ground truth, layout in convert.TRUTH_LAYOUT),
+   in blocks of ``ros.block_steps`` samples (the last block of a run, or at shutdown,
+   may be shorter).
 
 It applies the ``torque_command`` (sensor_msgs/JointState effort) stamped with the
 sample it was computed from; a NaN/Inf/wrong-size command is refused and the last
@@ -183,7 +185,7 @@ class PlantNode(IspNode):
         self._gyro_w = wire.gyro_writer(self.core.gyro.angular_velocity_variance())
         self._enc_w = wire.joint_state_writer(JOINT_NAMES, "position", frame_id="")
         self._clock_w = wire.clock_writer()
-        self._truth_w = wire.multiarray_writer(TRUTH_LAYOUT, JOINT_NAMES)
+        self._truth_w = wire.multiarray_writer(TRUTH_LAYOUT, JOINT_NAMES, self.block)
 
         self.base: dict[int, BaseSample] = {}
         self.commands: dict[int, np.ndarray] = {}
@@ -298,14 +300,14 @@ class PlantNode(IspNode):
         missing = []
         if self._clock_pub is None and self._base_sub.get_publisher_count() > 0:
             self._clock_pub = self.create_publisher(Clock, topics.CLOCK, clock_qos())
-        if self._gyro_pub.get_subscription_count() == 0:
-            missing.append("a gyro subscriber (isp_controller)")
-        if self._enc_pub.get_subscription_count() == 0:
-            missing.append("an encoder subscriber (isp_controller)")
+        if not self.readers_matched(self._gyro_pub):
+            missing.append("a gyro subscriber (isp_controller) and every known gyro reader")
+        if not self.readers_matched(self._enc_pub):
+            missing.append("an encoder subscriber (isp_controller) and every known reader")
         if self._cmd_sub.get_publisher_count() == 0:
             missing.append("a torque command publisher (isp_controller)")
         if self.wait_for_recorder and (
-            self._truth_pub.get_subscription_count() == 0 or not self.recorder_ready()
+            not self.readers_matched(self._truth_pub) or not self.recorder_ready()
         ):
             missing.append("the recorder (ros.wait_for_recorder)")
         if self._clock_pub is None or self._clock_pub.get_subscription_count() == 0:
@@ -345,28 +347,29 @@ class PlantNode(IspNode):
         if k % self.clock_every == 0 or k >= self.n_steps:
             self._clock_pub.publish(self._clock_w.fill(t_ns))
         tr = self.core.plant.truth
-        self._truth_pub.publish(
-            self._truth_w.fill(
-                self.t_s(k),
-                (
-                    tr.los_angles_rad,
-                    tr.los_rates_rad_s,
-                    tr.joint_angles_rad,
-                    tr.joint_rates_rad_s,
-                    tr.applied_torque_nm,
-                    tr.friction_torque_nm,
-                    tr.at_stop.astype(np.float64),
-                    self.core.travel_min_rad,
-                    self.core.travel_max_rad,
-                ),
-            )
+        block = self._truth_w.add(
+            self.t_s(k),
+            (
+                tr.los_angles_rad,
+                tr.los_rates_rad_s,
+                tr.joint_angles_rad,
+                tr.joint_rates_rad_s,
+                tr.applied_torque_nm,
+                tr.friction_torque_nm,
+                tr.at_stop.astype(np.float64),
+                self.core.travel_min_rad,
+                self.core.travel_max_rad,
+            ),
         )
+        if block is not None:
+            self._truth_pub.publish(block)
         if k > 0 and bool(np.any(tr.saturated)):
             self.saturated_steps += 1
         if k > 0 and bool(np.any(tr.at_stop)):
             self.at_stop_steps += 1
         self.sample_sent = True
         if k >= self.n_steps:
+            self._flush_truth()
             self.phase = "finished"
             self.get_logger().info(f"run finished at t = {self.t_s(k):g} s ({k} steps)")
 
@@ -454,6 +457,15 @@ class PlantNode(IspNode):
                 self.check_peer(now_s, f"base motion sample {k + 1} from isp_swing_table")
             return 0.05
         return self._tick_realtime(now_s)
+
+    def _flush_truth(self) -> None:
+        block = self._truth_w.flush()
+        if block is not None:
+            self._truth_pub.publish(block)
+
+    def close(self) -> None:
+        """At shutdown (run_node): send the truth samples of a partly filled block."""
+        self._flush_truth()
 
     # ------------------------------------------------------------------ diagnostics
     def status(self) -> Status:

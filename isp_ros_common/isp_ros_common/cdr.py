@@ -247,24 +247,31 @@ class JointStateEncoder:
 
 
 class JointTrajectoryEncoder:
-    """trajectory_msgs/JointTrajectory with one point: positions, velocities, accelerations.
+    """trajectory_msgs/JointTrajectory with ``n_points`` points: positions, velocities, accels.
 
-    ``effort`` is empty and ``time_from_start`` zero, as the ISP reference carries.
+    ``effort`` is empty, as the ISP reference carries; point ``i``'s ``time_from_start``
+    is its offset from the header stamp.
     """
 
-    def __init__(self, joint_names: Sequence[str], frame_id: str = "") -> None:
+    def __init__(self, joint_names: Sequence[str], frame_id: str = "", n_points: int = 1) -> None:
+        if n_points < 1:
+            raise ValueError(f"n_points = {n_points} must be >= 1")
         n = len(joint_names)
         w = CdrWriter()
         self._stamp_off = w.put_stamp(0)
         w.put_string(frame_id)
         w.put_strings(joint_names)
-        w.put_u32(1)  # one point
+        w.put_u32(n_points)
         zeros = (0.0,) * n
-        self._offs = (w.put_f64_seq(zeros), w.put_f64_seq(zeros), w.put_f64_seq(zeros))
-        w.put_f64_seq(())  # effort
-        w.put_stamp(0)  # time_from_start (builtin_interfaces/Duration: int32, uint32)
+        self._offs: list[tuple[int, int, int, int]] = []
+        for _ in range(n_points):
+            p, v, a = w.put_f64_seq(zeros), w.put_f64_seq(zeros), w.put_f64_seq(zeros)
+            w.put_f64_seq(())  # effort
+            # time_from_start (builtin_interfaces/Duration: int32, uint32)
+            self._offs.append((p, v, a, w.put_stamp(0)))
         self._vals = struct.Struct(f"<{n}d")
         self.n = n
+        self.n_points = n_points
         self.buf = w.buf
         self.padding = w.padding
 
@@ -275,13 +282,25 @@ class JointTrajectoryEncoder:
         velocities: Sequence[float],
         accelerations: Sequence[float],
     ) -> bytes:
+        """One point (``n_points == 1``), ``time_from_start`` zero."""
+        return self.encode_points(t_ns, [(0, positions, velocities, accelerations)])
+
+    def encode_points(
+        self,
+        t_ns: int,
+        points: Sequence[tuple[int, Sequence[float], Sequence[float], Sequence[float]]],
+    ) -> bytes:
+        """``points``: ``n_points`` of (time from ``t_ns`` [ns], positions, velocities, accels)."""
+        if len(points) != self.n_points:
+            raise ValueError(f"{len(points)} points for an encoder of {self.n_points}")
         buf = self.buf
         _STAMP.pack_into(buf, self._stamp_off, *_split_ns(t_ns))
-        p, v, a = self._offs
         pack = self._vals.pack_into
-        pack(buf, p, *positions)
-        pack(buf, v, *velocities)
-        pack(buf, a, *accelerations)
+        for (p, v, a, d), (dt_ns, pos, vel, acc) in zip(self._offs, points, strict=True):
+            pack(buf, p, *pos)
+            pack(buf, v, *vel)
+            pack(buf, a, *acc)
+            _STAMP.pack_into(buf, d, *_split_ns(dt_ns))
         return bytes(buf)
 
 

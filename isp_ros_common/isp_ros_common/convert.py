@@ -7,13 +7,19 @@ offline loop. Writers keep one pre-built message each and refill it (rclpy
 serialises on ``publish``, so reusing the object is safe).
 
 Layouts of the Float64MultiArray topics are fixed here and documented in
-``docs/INTERFACES.md``: ``data[0]`` is the sample time [s] (``layout.data_offset
-= 1``), then a row-major ``(quantity, axis)`` block with axis ``[elevation,
-azimuth]``; ``layout.dim[0].label`` lists the quantity names.
+``docs/INTERFACES.md``: a block of ``n`` consecutive samples, ``layout.dim =
+[sample (n), quantity (Q), axis (A)]`` with ``dim[1].label`` listing the quantity
+names; ``data[0:n]`` are the sample times [s] (``layout.data_offset = n``), then the
+row-major ``(sample, quantity, axis)`` values, axis ``[elevation, azimuth]``. The
+reference is a JointTrajectory of ``n`` points, point ``i`` at header stamp +
+``time_from_start``. Blocks of ``ros.block_steps`` samples cut the per-message cost
+of the analysis and feed-forward topics (docs/INTERFACES.md "Blocks"). Readers also
+take the single-sample layout without the sample dimension (older bags).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -38,10 +44,10 @@ __all__ = [
     "ReferenceWriter",
     "dt_ns_of",
     "joint_vector",
+    "multiarray_samples",
     "ns_of",
     "read_base_imu",
-    "read_multiarray",
-    "read_reference",
+    "reference_samples",
     "set_stamp",
     "step_of",
 ]
@@ -115,13 +121,15 @@ def joint_vector(msg: JointState, field: str, names: Sequence[str]) -> FloatArra
     values = getattr(msg, field)
     if len(values) != len(names):
         return None
-    if msg.name and list(msg.name) != list(names):
-        if sorted(msg.name) != sorted(names) or len(msg.name) != len(names):
+    if not msg.name or tuple(msg.name) == tuple(names):
+        # the usual case, on the control step's path: no reordering
+        if not all(math.isfinite(v) for v in values):
             return None
-        order = [list(msg.name).index(n) for n in names]
-        arr = np.asarray([values[i] for i in order], dtype=np.float64)
-    else:
-        arr = np.asarray(values, dtype=np.float64)
+        return np.array(values, dtype=np.float64).reshape(1, len(names))
+    if sorted(msg.name) != sorted(names) or len(msg.name) != len(names):
+        return None
+    order = [list(msg.name).index(n) for n in names]
+    arr = np.asarray([values[i] for i in order], dtype=np.float64)
     if not np.all(np.isfinite(arr)):
         return None
     return arr.reshape(1, len(names))
@@ -222,79 +230,187 @@ def read_base_imu(msg: Imu) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     return q, om, sf
 
 
-class ReferenceWriter:
-    """trajectory_msgs/JointTrajectory with one point: the reference at its stamp."""
+#: One reference sample: (stamp [ns], angle, rate, accel), each (1, n_joints).
+ReferenceSampleT = tuple[int, FloatArray, FloatArray, FloatArray]
 
-    def __init__(self, names: Sequence[str]) -> None:
-        self.msg = JointTrajectory()
-        self.msg.joint_names = list(names)
-        self._point = JointTrajectoryPoint()
-        self._point.time_from_start = Duration(sec=0, nanosec=0)
-        self.msg.points = [self._point]
+
+class _Block:
+    """Collects up to ``block`` samples; ``add`` returns them once full, ``flush`` any rest."""
+
+    def __init__(self, block: int) -> None:
+        if block < 1:
+            raise ValueError(f"block = {block} samples must be >= 1")
+        self.block = int(block)
+        self.pending: list[Any] = []
+
+    def _add(self, item: Any) -> list[Any] | None:
+        self.pending.append(item)
+        if len(self.pending) < self.block:
+            return None
+        return self._take()
+
+    def _take(self) -> list[Any] | None:
+        out, self.pending = self.pending, []
+        return out or None
+
+
+class ReferenceWriter(_Block):
+    """trajectory_msgs/JointTrajectory: a block of reference samples as points.
+
+    ``fill`` writes one sample (one point); ``add`` collects ``block`` samples and
+    returns their message when full (else None); ``flush`` returns the rest.
+    """
+
+    def __init__(self, names: Sequence[str], block: int = 1) -> None:
+        super().__init__(block)
+        self.names = list(names)
 
     def fill(self, t_ns: int, angle: FloatArray, rate: FloatArray, accel: FloatArray) -> Any:
-        set_stamp(self.msg.header.stamp, t_ns)
-        p = self._point
-        p.positions = angle.reshape(-1).tolist()
-        p.velocities = rate.reshape(-1).tolist()
-        p.accelerations = accel.reshape(-1).tolist()
-        self.msg.points = [p]
-        return self.msg
+        return self._message([(t_ns, angle, rate, accel)])
+
+    def add(self, t_ns: int, angle: FloatArray, rate: FloatArray, accel: FloatArray) -> Any:
+        items = self._add((int(t_ns), angle, rate, accel))
+        return None if items is None else self._message(items)
+
+    def flush(self) -> Any:
+        items = self._take()
+        return None if items is None else self._message(items)
+
+    def _message(self, items: Sequence[tuple[int, FloatArray, FloatArray, FloatArray]]) -> Any:
+        msg = JointTrajectory()
+        msg.joint_names = self.names
+        t0 = items[0][0]
+        set_stamp(msg.header.stamp, t0)
+        points = []
+        for t_ns, angle, rate, accel in items:
+            p = JointTrajectoryPoint()
+            p.positions = np.asarray(angle, dtype=np.float64).reshape(-1).tolist()
+            p.velocities = np.asarray(rate, dtype=np.float64).reshape(-1).tolist()
+            p.accelerations = np.asarray(accel, dtype=np.float64).reshape(-1).tolist()
+            sec, nsec = divmod(t_ns - t0, 1_000_000_000)
+            p.time_from_start = Duration(sec=sec, nanosec=nsec)
+            points.append(p)
+        msg.points = points
+        return msg
 
 
-def read_reference(
-    msg: JointTrajectory, names: Sequence[str]
-) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-    """(angle, rate, accel), each (1, 2) in ``names`` order; None if malformed."""
-    if len(msg.points) != 1 or list(msg.joint_names) != list(names):
+def reference_samples(
+    stamp_ns: int, joint_names: Sequence[str], points: Sequence[Any], names: Sequence[str]
+) -> list[ReferenceSampleT] | None:
+    """Samples of a reference message, or None if malformed or not finite.
+
+    ``points``: objects with ``positions``, ``velocities``, ``accelerations`` and
+    ``time_from_start`` (a Duration), or :class:`cdr.TrajectoryPointData`.
+    """
+    if not points or list(joint_names) != list(names):
         return None
-    p = msg.points[0]
     n = len(names)
-    if len(p.positions) != n or len(p.velocities) != n or len(p.accelerations) != n:
-        return None
-    out = tuple(
-        np.asarray(v, dtype=np.float64).reshape(1, n)
-        for v in (p.positions, p.velocities, p.accelerations)
-    )
-    if not all(np.isfinite(a).all() for a in out):
-        return None
-    return out[0], out[1], out[2]
+    out: list[ReferenceSampleT] = []
+    for p in points:
+        if len(p.positions) != n or len(p.velocities) != n or len(p.accelerations) != n:
+            return None
+        vals = np.array((p.positions, p.velocities, p.accelerations), dtype=np.float64)
+        if not np.isfinite(vals).all():
+            return None
+        dt = getattr(p, "time_from_start_ns", None)
+        if dt is None:
+            dt = ns_of(p.time_from_start)
+        out.append((stamp_ns + dt, vals[0:1], vals[1:2], vals[2:3]))
+    return out
 
 
 class MultiArrayWriter:
-    """std_msgs/Float64MultiArray: ``[t_s, rows...]`` with a labelled (quantity, axis) layout."""
+    """std_msgs/Float64MultiArray: a block of samples with the (sample, quantity, axis) layout.
 
-    def __init__(self, quantities: Sequence[str], axes: Sequence[str]) -> None:
+    ``fill(t_s, rows)`` writes one sample; ``add`` collects ``block`` samples and
+    returns their message when full (else None); ``flush`` returns the rest.
+    """
+
+    def __init__(self, quantities: Sequence[str], axes: Sequence[str], block: int = 1) -> None:
+        if block < 1:
+            raise ValueError(f"block = {block} samples must be >= 1")
+        self.block = int(block)
         self.quantities = tuple(quantities)
+        self.axes = tuple(axes)
         self.n_axes = len(axes)
-        msg = Float64MultiArray()
-        nq, na = len(quantities), len(axes)
-        msg.layout.dim = [
-            MultiArrayDimension(label="quantity:" + "|".join(quantities), size=nq, stride=nq * na),
-            MultiArrayDimension(label="axis:" + "|".join(axes), size=na, stride=na),
+        # samples collect here (copied: the caller's arrays are live state)
+        self._t = np.zeros(self.block)
+        self._rows = np.zeros((self.block, len(self.quantities), self.n_axes))
+        self._n = 0
+
+    def dims(self, n: int) -> list[tuple[str, int, int]]:
+        """(label, size, stride) of the three dimensions for ``n`` samples."""
+        nq, na = len(self.quantities), self.n_axes
+        return [
+            ("sample", n, n * nq * na),
+            ("quantity:" + "|".join(self.quantities), nq, nq * na),
+            ("axis:" + "|".join(self.axes), na, na),
         ]
-        msg.layout.data_offset = 1
-        self.msg = msg
-        self._buf = np.zeros(1 + nq * na)
 
-    def fill(self, t_s: float, rows: Sequence[FloatArray]) -> Float64MultiArray:
+    def values(self, t_s: FloatArray, rows: FloatArray) -> FloatArray:
+        """The ``data`` vector of ``n`` samples: the times (n,), then rows (n, Q, A) flat."""
+        return np.concatenate((t_s, rows.reshape(-1)))
+
+    def fill(self, t_s: float, rows: Sequence[FloatArray]) -> Any:
         """``rows``: one (1, n_axes) or (n_axes,) array per quantity, in layout order."""
-        buf = self._buf
-        buf[0] = t_s
-        na = self.n_axes
+        block = np.empty((1, len(self.quantities), self.n_axes))
         for i, row in enumerate(rows):
-            buf[1 + i * na : 1 + (i + 1) * na] = row.reshape(-1)
-        self.msg.data = buf.tolist()
-        return self.msg
+            block[0, i] = row.reshape(-1)
+        return self._message(np.array([t_s], dtype=np.float64), block)
+
+    def add(self, t_s: float, rows: Sequence[FloatArray]) -> Any:
+        j = self._n
+        self._t[j] = t_s
+        out = self._rows[j]
+        for i, row in enumerate(rows):
+            out[i] = row.reshape(-1)
+        self._n = j + 1
+        return self.flush() if self._n == self.block else None
+
+    def flush(self) -> Any:
+        n, self._n = self._n, 0
+        if n == 0:
+            return None
+        return self._message(self._t[:n], self._rows[:n])
+
+    def _message(self, t_s: FloatArray, rows: FloatArray) -> Any:
+        msg = Float64MultiArray()
+        msg.layout.dim = [
+            MultiArrayDimension(label=label, size=size, stride=stride)
+            for label, size, stride in self.dims(t_s.shape[0])
+        ]
+        msg.layout.data_offset = t_s.shape[0]
+        msg.data = self.values(t_s, rows).tolist()
+        return msg
 
 
-def read_multiarray(msg: Float64MultiArray) -> tuple[float, dict[str, FloatArray]]:
-    """Inverse of :class:`MultiArrayWriter`: (t_s, {quantity: (n_axes,)})."""
-    dims = msg.layout.dim
-    names = dims[0].label.split(":", 1)[1].split("|")
-    na = int(dims[1].size)
-    data = np.asarray(msg.data, dtype=np.float64)
-    off = int(msg.layout.data_offset)
-    t_s = float(data[0]) if off >= 1 else float("nan")
-    block = data[off:].reshape(len(names), na)
-    return t_s, {n: block[i] for i, n in enumerate(names)}
+def multiarray_samples(
+    dims: Sequence[tuple[str, int, int]], data_offset: int, data: FloatArray
+) -> list[tuple[float, dict[str, FloatArray]]]:
+    """Samples of a block (:class:`MultiArrayWriter`): [(t_s, {quantity: (n_axes,)})].
+
+    ``dims``: (label, size, stride) per dimension. The single-sample layout without
+    the sample dimension (older bags) is read too. ValueError if the layout does not
+    fit the data.
+    """
+    if len(dims) == 3 and dims[0][0] == "sample":
+        n = int(dims[0][1])
+        qdim, adim = dims[1], dims[2]
+    elif len(dims) == 2:
+        n = 1
+        qdim, adim = dims[0], dims[1]
+    else:
+        raise ValueError("Float64MultiArray without the (sample, quantity, axis) layout")
+    label = str(qdim[0])
+    if not label.startswith("quantity:"):
+        raise ValueError(f"Float64MultiArray: dimension label {label!r} is not 'quantity:...'")
+    names = label.split(":", 1)[1].split("|")
+    na = int(adim[1])
+    nq = len(names)
+    if int(qdim[1]) != nq or data_offset != n or data.shape[0] != n + n * nq * na:
+        raise ValueError(
+            f"Float64MultiArray of {data.shape[0]} values (offset {data_offset}) does not fit "
+            f"{n} samples x {nq} quantities x {na} axes"
+        )
+    block = data[n:].reshape(n, nq, na)
+    return [(float(data[j]), {name: block[j, i] for i, name in enumerate(names)}) for j in range(n)]

@@ -24,7 +24,7 @@ from isp_ros_common.params import ROS_SPECS, collect_specs, declare_node_params,
 from isp_ros_common.spin import PeerLostError
 from isp_ros_common.topics import DEFAULT_NAMESPACE
 
-__all__ = ["TIMING_SPECS", "IspNode"]
+__all__ = ["TIMING_SPECS", "UNMATCHED_GRACE_S", "IspNode"]
 
 #: Shared timing / scenario parameters every node needs (values in gimbal.yaml and
 #: scenario.yaml, section /**). Core modules may declare the same names; identical
@@ -54,6 +54,10 @@ TIMING_SPECS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
 )
+
+
+#: Longest a node waits for a known reader of its topic to match its writer [s].
+UNMATCHED_GRACE_S = 5.0
 
 
 class IspNode(Node):
@@ -100,6 +104,15 @@ class IspNode(Node):
                 f"ros.clock_every_steps ({self.clock_every}) must be below "
                 f"ros.lockstep_window_steps ({self.window}): the swing table paces on /clock"
             )
+        #: Samples per message on truth, controller signals and reference.
+        self.block = int(self.flat["ros.block_steps"])
+        if self.block + self.clock_every > self.window:
+            # the reference block of sample k must leave the swing table, which publishes
+            # whole blocks up to the last /clock + window, before the controller needs it
+            raise ConfigError(
+                f"ros.block_steps ({self.block}) + ros.clock_every_steps ({self.clock_every}) "
+                f"must not exceed ros.lockstep_window_steps ({self.window})"
+            )
         if self.stream_depth < self.window + 2:
             raise ConfigError(
                 f"ros.qos.stream_depth ({self.stream_depth}) must be at least "
@@ -109,6 +122,7 @@ class IspNode(Node):
         #: Set to an int to make run_node exit with that code.
         self.exit_code: int | None = None
         self._waiting_logged: set[str] = set()
+        self._unmatched_since: dict[str, float] = {}
         self._last_progress = time.monotonic()
         self.diagnostics: DiagnosticsReporter | None = None
 
@@ -149,6 +163,33 @@ class IspNode(Node):
         if not self.wait_for_recorder:
             return True
         return self.count_publishers(self.resolve_topic_name(topics.RECORDER_READY)) > 0
+
+    def readers_matched(self, pub: Any, at_least: int = 1) -> bool:
+        """True once ``pub`` matched ``at_least`` readers and every reader the graph knows.
+
+        Discovery is not atomic: a recorder may already see our writer (and announce
+        itself ready) while our writer has not matched its reader yet; what we publish
+        then never reaches it. Waiting for every known reader closes that gap. A reader
+        that stays unmatched for :data:`UNMATCHED_GRACE_S` (incompatible QoS) is given
+        up on with a warning, so it cannot stall the run.
+        """
+        matched = int(pub.get_subscription_count())
+        if matched < at_least:
+            return False
+        known = int(self.count_subscribers(pub.topic_name))
+        if matched >= known:
+            self._unmatched_since.pop(pub.topic_name, None)
+            return True
+        now = time.monotonic()
+        first = self._unmatched_since.setdefault(pub.topic_name, now)
+        if now - first < UNMATCHED_GRACE_S:
+            return False
+        self.wait_note(
+            "unmatched:" + pub.topic_name,
+            f"{known - matched} known reader(s) of {pub.topic_name} did not match within "
+            f"{UNMATCHED_GRACE_S:g} s (incompatible QoS?): going on without them",
+        )
+        return True
 
     def t_ns(self, k: int) -> int:
         """Stamp of sample ``k`` [ns]."""

@@ -92,6 +92,16 @@ ROS_SPECS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     ParamSpec(
+        "ros.block_steps",
+        "integer",
+        "samples per message [-] on the ground-truth, controller-signal and reference "
+        "topics (1: one per message); block_steps + clock_every_steps <= "
+        "lockstep_window_steps",
+        min_value=1,
+        max_value=1000,
+        read_only=True,
+    ),
+    ParamSpec(
         "ros.wait_for_recorder",
         "bool",
         "plant and swing table start only once a recorder published on isp/recorder/ready "

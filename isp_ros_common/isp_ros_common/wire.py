@@ -40,7 +40,7 @@ __all__ = [
     "read_joint_state",
     "read_joint_trajectory",
     "read_multiarray",
-    "reference_arrays",
+    "reference_samples",
     "reference_writer",
     "stamp_ns",
     "use_fast",
@@ -113,38 +113,42 @@ class CdrJointStateWriter:
         return self._enc.encode(t_ns, values.reshape(-1))
 
 
-class CdrReferenceWriter:
-    """Bytes of :class:`convert.ReferenceWriter`'s message."""
+class CdrReferenceWriter(_cv.ReferenceWriter):
+    """Bytes of :class:`convert.ReferenceWriter`'s messages (same ``fill/add/flush``)."""
 
-    def __init__(self, names: Sequence[str]) -> None:
-        self._enc = cdr.JointTrajectoryEncoder(names)
+    def __init__(self, names: Sequence[str], block: int = 1) -> None:
+        super().__init__(names, block)
+        self._encs: dict[int, cdr.JointTrajectoryEncoder] = {}
 
-    def fill(self, t_ns: int, angle: FloatArray, rate: FloatArray, accel: FloatArray) -> bytes:
-        return self._enc.encode(t_ns, angle.reshape(-1), rate.reshape(-1), accel.reshape(-1))
+    def _message(self, items: Sequence[tuple[int, FloatArray, FloatArray, FloatArray]]) -> Any:
+        n = len(items)
+        enc = self._encs.get(n)
+        if enc is None:  # one template per block length (the last block may be short)
+            enc = self._encs[n] = cdr.JointTrajectoryEncoder(self.names, n_points=n)
+        t0 = items[0][0]
+        return enc.encode_points(
+            t0,
+            [(t - t0, a.reshape(-1), r.reshape(-1), c.reshape(-1)) for t, a, r, c in items],
+        )
 
 
-class CdrMultiArrayWriter:
-    """Bytes of :class:`convert.MultiArrayWriter`'s message (same layout and labels)."""
+class CdrMultiArrayWriter(_cv.MultiArrayWriter):
+    """Bytes of :class:`convert.MultiArrayWriter`'s messages (same layout and labels)."""
 
-    def __init__(self, quantities: Sequence[str], axes: Sequence[str]) -> None:
-        nq, na = len(quantities), len(axes)
-        dims = [
-            ("quantity:" + "|".join(quantities), nq, nq * na),
-            ("axis:" + "|".join(axes), na, na),
-        ]
-        self.quantities = tuple(quantities)
-        self.n_axes = na
-        self._enc = cdr.MultiArrayEncoder(dims, 1, 1 + nq * na)
-        # (quantity, axis) view of the data block in the message buffer
-        self._rows = self._enc.data[1:].reshape(nq, na)
+    def __init__(self, quantities: Sequence[str], axes: Sequence[str], block: int = 1) -> None:
+        super().__init__(quantities, axes, block)
+        self._encs: dict[int, cdr.MultiArrayEncoder] = {}
 
-    def fill(self, t_s: float, rows: Sequence[FloatArray]) -> bytes:
-        data = self._enc.data
-        data[0] = t_s
-        out = self._rows
-        for i, row in enumerate(rows):
-            out[i] = row.reshape(-1)
-        return self._enc.encode()
+    def _message(self, t_s: FloatArray, rows: FloatArray) -> Any:
+        n = t_s.shape[0]
+        enc = self._encs.get(n)
+        if enc is None:
+            nq, na = len(self.quantities), self.n_axes
+            enc = self._encs[n] = cdr.MultiArrayEncoder(self.dims(n), n, n + n * nq * na)
+        data = enc.data
+        data[:n] = t_s
+        data[n:] = rows.reshape(-1)
+        return enc.encode()
 
 
 def clock_writer(*, fast: bool | None = None) -> Any:
@@ -171,16 +175,20 @@ def joint_state_writer(
     return _cv.JointStateWriter(names, field, frame_id)
 
 
-def reference_writer(names: Sequence[str], *, fast: bool | None = None) -> Any:
-    return CdrReferenceWriter(names) if _fast(fast) else _cv.ReferenceWriter(names)
+def reference_writer(names: Sequence[str], block: int = 1, *, fast: bool | None = None) -> Any:
+    """Reference writer: ``fill`` one sample, or ``add`` / ``flush`` blocks of ``block``."""
+    if _fast(fast):
+        return CdrReferenceWriter(names, block)
+    return _cv.ReferenceWriter(names, block)
 
 
 def multiarray_writer(
-    quantities: Sequence[str], axes: Sequence[str], *, fast: bool | None = None
+    quantities: Sequence[str], axes: Sequence[str], block: int = 1, *, fast: bool | None = None
 ) -> Any:
+    """Float64MultiArray writer: ``fill`` one sample, or ``add`` / ``flush`` blocks."""
     if _fast(fast):
-        return CdrMultiArrayWriter(quantities, axes)
-    return _cv.MultiArrayWriter(quantities, axes)
+        return CdrMultiArrayWriter(quantities, axes, block)
+    return _cv.MultiArrayWriter(quantities, axes, block)
 
 
 # ----------------------------------------------------------------------------- readers
@@ -246,19 +254,20 @@ def read_joint_trajectory(x: Any) -> cdr.JointTrajectoryData:
     )
 
 
-def read_multiarray(x: Any) -> tuple[float, dict[str, FloatArray]]:
-    """As :func:`convert.read_multiarray`, from bytes or a message."""
-    if not isinstance(x, bytes):
-        return _cv.read_multiarray(x)
-    d = cdr.decode_float64_multiarray(x)
-    if len(d.dims) < 2:
-        raise cdr.CdrError("Float64MultiArray without the (quantity, axis) layout")
-    names = d.dims[0][0].split(":", 1)[1].split("|")
-    na = d.dims[1][1]
-    off = d.data_offset
-    t_s = float(d.data[0]) if off >= 1 else float("nan")
-    block = d.data[off:].reshape(len(names), na)
-    return t_s, {n: block[i] for i, n in enumerate(names)}
+def read_multiarray(x: Any) -> list[tuple[float, dict[str, FloatArray]]]:
+    """Samples of a Float64MultiArray block (bytes or message): [(t_s, {quantity: row})].
+
+    ValueError (:class:`cdr.CdrError` for bytes) if the layout does not fit.
+    """
+    if isinstance(x, bytes):
+        d = cdr.decode_float64_multiarray(x)
+        try:
+            return _cv.multiarray_samples(d.dims, d.data_offset, d.data)
+        except ValueError as exc:
+            raise cdr.CdrError(str(exc)) from None
+    dims = [(str(m.label), int(m.size), int(m.stride)) for m in x.layout.dim]
+    data = np.asarray(x.data, dtype=np.float64)
+    return _cv.multiarray_samples(dims, int(x.layout.data_offset), data)
 
 
 def base_imu_arrays(d: cdr.ImuData) -> tuple[FloatArray, FloatArray, FloatArray] | None:
@@ -271,17 +280,11 @@ def base_imu_arrays(d: cdr.ImuData) -> tuple[FloatArray, FloatArray, FloatArray]
     return q, om, sf
 
 
-def reference_arrays(
+def reference_samples(
     d: cdr.JointTrajectoryData, names: Sequence[str]
-) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-    """As :func:`convert.read_reference`: (angle, rate, accel), each (1, n); None if malformed."""
-    if len(d.points) != 1 or list(d.joint_names) != list(names):
-        return None
-    p = d.points[0]
-    n = len(names)
-    if len(p.positions) != n or len(p.velocities) != n or len(p.accelerations) != n:
-        return None
-    out = np.array((p.positions, p.velocities, p.accelerations), dtype=np.float64)
-    if not np.isfinite(out).all():
-        return None
-    return out[0:1], out[1:2], out[2:3]
+) -> list[_cv.ReferenceSampleT] | None:
+    """Reference samples [(stamp [ns], angle, rate, accel (1, n))] of a decoded message.
+
+    Point ``i`` is stamped header stamp + its ``time_from_start``. None if malformed.
+    """
+    return _cv.reference_samples(d.stamp_ns, d.joint_names, d.points, names)

@@ -4,8 +4,9 @@ Publishes, for every control sample ``k = 0 .. n_steps`` (stamp ``k * dt``):
 
 * ``base/imu`` (sensor_msgs/Imu): the base-motion sample of the core profile
   (``isp_core.disturbances.make_profile``), exactly the ``BaseSample`` fields;
-* ``reference`` (trajectory_msgs/JointTrajectory, one point): the reference
-  (``isp_core.trajectory.QuarticReference``) at ``t_k``.
+* ``reference`` (trajectory_msgs/JointTrajectory): the reference
+  (``isp_core.trajectory.QuarticReference``) at ``t_k``, ``ros.block_steps`` samples
+  per message (one point each, stamp of the first + ``time_from_start``).
 
 Both streams are known in advance, so the node stays off the per-step critical
 path: it publishes up to ``ros.lockstep_window_steps`` samples ahead of the last
@@ -68,7 +69,7 @@ class SwingTableNode(IspNode):
         # this subscription also drives the node's sim-time clock (no second /clock take)
         self._own_clock = self.drive_own_clock()
         self._base_writer = wire.base_imu_writer()
-        self._ref_writer = wire.reference_writer(JOINT_NAMES)
+        self._ref_writer = wire.reference_writer(JOINT_NAMES, self.block)
         self.started = False
         self.clock_seen = False
         self.clock_k = 0
@@ -84,11 +85,13 @@ class SwingTableNode(IspNode):
             t_ns = self.t_ns(k)
             self._base_pub.publish(self._base_writer.fill(t_ns, self.base_series[k]))
             ref = self.ref_series
-            self._ref_pub.publish(
-                self._ref_writer.fill(
-                    t_ns, ref.angle_rad[k], ref.rate_rad_s[k], ref.accel_rad_s2[k]
-                )
+            block = self._ref_writer.add(
+                t_ns, ref.angle_rad[k], ref.rate_rad_s[k], ref.accel_rad_s2[k]
             )
+            if block is None and k == self.n_steps:
+                block = self._ref_writer.flush()
+            if block is not None:
+                self._ref_pub.publish(block)
             self.next_k += 1
             self.rate.tick()
 
@@ -115,7 +118,7 @@ class SwingTableNode(IspNode):
                     ("plant (base/imu)", self._base_pub),
                     ("controller (reference)", self._ref_pub),
                 )
-                if pub.get_subscription_count() < (2 if self.wait_for_recorder else 1)
+                if not self.readers_matched(pub, 2 if self.wait_for_recorder else 1)
             ]
             # The plant creates /clock and the controller its command publisher only
             # once their input subscriptions matched, so both ends are ready then.

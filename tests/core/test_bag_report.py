@@ -44,6 +44,7 @@ def _header(t_ns: int) -> object:
 
 
 def _multi(t_s: float, rows: dict[str, np.ndarray]) -> object:
+    """The single-sample layout (no sample dimension), as older bags carry it."""
     dim = T["std_msgs/msg/MultiArrayDimension"]
     names = list(rows)
     return T["std_msgs/msg/Float64MultiArray"](
@@ -55,6 +56,25 @@ def _multi(t_s: float, rows: dict[str, np.ndarray]) -> object:
             data_offset=1,
         ),
         data=np.concatenate([[t_s], *[np.asarray(rows[n]).reshape(2) for n in names]]),
+    )
+
+
+def _multi_block(samples: list[tuple[float, dict[str, np.ndarray]]]) -> object:
+    """A block of samples: dims [sample, quantity, axis], the times first."""
+    dim = T["std_msgs/msg/MultiArrayDimension"]
+    names = list(samples[0][1])
+    n, nq = len(samples), len(names)
+    values = [np.asarray(rows[m]).reshape(2) for _, rows in samples for m in names]
+    return T["std_msgs/msg/Float64MultiArray"](
+        layout=T["std_msgs/msg/MultiArrayLayout"](
+            dim=[
+                dim(label="sample", size=n, stride=n * nq * 2),
+                dim(label="quantity:" + "|".join(names), size=nq, stride=2 * nq),
+                dim(label="axis:" + "|".join(JOINTS), size=2, stride=2),
+            ],
+            data_offset=n,
+        ),
+        data=np.concatenate([[t for t, _ in samples], *values]),
     )
 
 
@@ -72,10 +92,16 @@ def _imu(t_ns: int, w: np.ndarray) -> object:
 
 
 def write_graph_bag(
-    path: Path, res: SimResult, params: dict[str, object], skip: tuple[str, ...] = ()
+    path: Path,
+    res: SimResult,
+    params: dict[str, object],
+    skip: tuple[str, ...] = (),
+    block: int = 0,
 ) -> Path:
     """The topics the graph would publish for ``res`` (truth k = 0 .. n, torque of the
-    period that ended at t_k, as the plant node stamps it)."""
+    period that ended at t_k, as the plant node stamps it). ``block > 0``: truth and
+    reference in blocks of that many samples (``ros.block_steps``), else one sample per
+    message in the single-sample layout of older bags."""
     dt_ns = 1_000_000
     n = res.t_s.shape[0]
     topics = {
@@ -97,6 +123,42 @@ def write_graph_bag(
             w.write(topic, bytes(TS.serialize_cdr(msg, topics[topic])), t_ns)
 
         zero = np.zeros(2)
+        truth_block: list[tuple[float, dict[str, np.ndarray]]] = []
+        ref_block: list[object] = []
+        ref_t0 = [0]
+
+        def put_truth(t_s: float, rows: dict[str, np.ndarray], t_ns: int, last: bool) -> None:
+            if not block:
+                put("/isp/truth", _multi(t_s, rows), t_ns)
+                return
+            truth_block.append((t_s, rows))
+            if len(truth_block) == block or last:
+                put("/isp/truth", _multi_block(truth_block), t_ns)
+                truth_block.clear()
+
+        def put_reference(k: int, t_ns: int, last: bool) -> None:
+            n_block = block or 1
+            if not ref_block:
+                ref_t0[0] = t_ns
+            dt = t_ns - ref_t0[0]
+            ref_block.append(
+                T["trajectory_msgs/msg/JointTrajectoryPoint"](
+                    positions=res.reference_rad[0, k],
+                    velocities=res.reference_rate_rad_s[0, k],
+                    accelerations=np.zeros(2),
+                    effort=np.zeros(0),
+                    time_from_start=T["builtin_interfaces/msg/Duration"](
+                        sec=dt // 1_000_000_000, nanosec=dt % 1_000_000_000
+                    ),
+                )
+            )
+            if len(ref_block) == n_block or last:
+                msg = T["trajectory_msgs/msg/JointTrajectory"](
+                    header=_header(ref_t0[0]), joint_names=JOINTS, points=list(ref_block)
+                )
+                put("/isp/reference", msg, t_ns)
+                ref_block.clear()
+
         for k in range(n + 1):
             t_ns = k * dt_ns
             j = min(k, n - 1)
@@ -110,23 +172,10 @@ def write_graph_bag(
                 "torque_applied_nm": prev,
                 "torque_friction_nm": prevf,
             }
-            put("/isp/truth", _multi(k * 1e-3, rows), t_ns)
+            put_truth(k * 1e-3, rows, t_ns, k == n)
             if k == n:
                 break
-            pt = T["trajectory_msgs/msg/JointTrajectoryPoint"](
-                positions=res.reference_rad[0, k],
-                velocities=res.reference_rate_rad_s[0, k],
-                accelerations=np.zeros(2),
-                effort=np.zeros(0),
-                time_from_start=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
-            )
-            put(
-                "/isp/reference",
-                T["trajectory_msgs/msg/JointTrajectory"](
-                    header=_header(t_ns), joint_names=JOINTS, points=[pt]
-                ),
-                t_ns,
-            )
+            put_reference(k, t_ns, k == n - 1)
             put(
                 "/isp/torque_command",
                 T["sensor_msgs/msg/JointState"](
@@ -156,8 +205,17 @@ def graph_bag(offline: SimResult, tmp_path_factory: pytest.TempPathFactory) -> P
     return write_graph_bag(tmp_path_factory.mktemp("bags") / "run", offline, _params())
 
 
-def test_bag_result_equals_offline(offline: SimResult, graph_bag: Path) -> None:
-    res, params = report.read_bag_result(graph_bag)
+@pytest.fixture(scope="module")
+def block_bag(offline: SimResult, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    # 7 does not divide the run: the last blocks are short, as the nodes send them
+    return write_graph_bag(tmp_path_factory.mktemp("bags") / "run", offline, _params(), block=7)
+
+
+@pytest.mark.parametrize("which", ["single", "blocks"])
+def test_bag_result_equals_offline(
+    offline: SimResult, graph_bag: Path, block_bag: Path, which: str
+) -> None:
+    res, params = report.read_bag_result(graph_bag if which == "single" else block_bag)
     np.testing.assert_array_equal(res.t_s, offline.t_s)
     for field in (
         "los_angle_rad",

@@ -218,6 +218,8 @@ def test_graph_lockstep_bag_equals_offline(
     from isp_core.cli import report, sim
     from isp_core.simulation import Scenario, simulate
 
+    from isp_core.config import load_node_params
+
     duration = 1.2
     over = write_params(
         tmp_path / "over.yaml", {"scenario.duration_s": duration, "ros.wait_for_recorder": True}
@@ -226,7 +228,10 @@ def test_graph_lockstep_bag_equals_offline(
         launch(name, SCENARIO, over)
     bag = tmp_path / "graph"
     n = round(duration * 1000) + 1
-    args = ["-o", str(bag), "--stop-after", f"/isp/truth:{n}"]
+    block = int(load_node_params("isp_plant", config_files(ros_env))["ros.block_steps"])
+    n_msgs = -(-n // block)  # truth in blocks of ros.block_steps samples
+    assert n_msgs < n  # (blocks really in use)
+    args = ["-o", str(bag), "--stop-after", f"/isp/truth:{n_msgs}"]
     for f in [*config_files(ros_env), SCENARIO, over]:
         args += ["--params-file", str(f)]
     rec = _tool(
@@ -242,7 +247,7 @@ def test_graph_lockstep_bag_equals_offline(
     with Reader(bag) as r:  # independent reader: every graph topic, rosbag2 metadata
         counts = {c.topic: c.msgcount for c in r.connections}
         types = {c.topic: c.msgtype for c in r.connections}
-    assert counts["/isp/truth"] == n
+    assert counts["/isp/truth"] == n_msgs
     assert counts["/isp/gyro"] >= n - 1 and counts["/isp/torque_command"] >= n - 1
     assert types["/isp/reference"] == "trajectory_msgs/msg/JointTrajectory"
     assert "/clock" in counts and "/diagnostics" in counts

@@ -381,11 +381,93 @@ def _check_readers(msg: object, raw: bytes) -> None:
     elif isinstance(msg, JointTrajectory):
         assert wire.read_joint_trajectory(msg) == wire.read_joint_trajectory(raw)
     elif isinstance(msg, Float64MultiArray):
-        (ta, ra), (tb, rb) = wire.read_multiarray(msg), wire.read_multiarray(raw)
-        assert ta == tb and ra.keys() == rb.keys()
-        assert all(_same_floats(ra[k], rb[k]) for k in ra)
+        a, b = wire.read_multiarray(msg), wire.read_multiarray(raw)
+        assert len(a) == len(b)
+        for (ta, ra), (tb, rb) in zip(a, b, strict=True):
+            assert ta == tb and ra.keys() == rb.keys()
+            assert all(_same_floats(ra[k], rb[k]) for k in ra)
     elif isinstance(msg, Clock):
         assert wire.read_clock(msg) == wire.read_clock(raw)
+
+
+def test_block_writers_match_and_read_back_in_order() -> None:
+    """Blocks (ros.block_steps): fast and message writers agree sample for sample, a
+    partly filled block goes out on flush, and the readers give every sample back."""
+    from isp_ros_common import convert, wire
+
+    rng = _rng(11)
+    names = ("elevation_joint", "azimuth_joint")
+    block, n = 4, 10  # 4 + 4 + a flushed 2
+    dt_ns = 1_000_000
+    for fast_w, slow_w in (
+        (wire.multiarray_writer(convert.TRUTH_LAYOUT, names, block, fast=True),
+         wire.multiarray_writer(convert.TRUTH_LAYOUT, names, block, fast=False)),
+    ):  # fmt: skip
+        sent = [
+            (k * 1e-3, [rng.standard_normal((1, 2)) for _ in convert.TRUTH_LAYOUT])
+            for k in range(n)
+        ]
+        out_fast, out_slow = [], []
+        for t_s, rows in sent:
+            out_fast.append(fast_w.add(t_s, rows))
+            out_slow.append(slow_w.add(t_s, rows))
+        out_fast.append(fast_w.flush())
+        out_slow.append(slow_w.flush())
+        assert [m is None for m in out_fast] == [m is None for m in out_slow]
+        raws = [m for m in out_fast if m is not None]
+        msgs = [m for m in out_slow if m is not None]
+        assert len(raws) == 3 and fast_w.flush() is None
+        got = []
+        for raw, msg in zip(raws, msgs, strict=True):
+            assert deserialize(raw, Float64MultiArray) == msg
+            _check_readers(msg, raw)
+            got += wire.read_multiarray(raw)
+        assert [t for t, _ in got] == [t for t, _ in sent]
+        for (_, rows), (_, want) in zip(got, sent, strict=True):
+            for i, q in enumerate(convert.TRUTH_LAYOUT):
+                assert _same_floats(rows[q], want[i].reshape(-1))
+
+    fast_r = wire.reference_writer(names, block, fast=True)
+    slow_r = wire.reference_writer(names, block, fast=False)
+    t0 = 123 * dt_ns
+    samples = [(t0 + k * dt_ns, *(rng.standard_normal(2) for _ in range(3))) for k in range(n)]
+    raws, msgs = [], []
+    for smp in samples:
+        raws.append(fast_r.add(*smp))
+        msgs.append(slow_r.add(*smp))
+    raws.append(fast_r.flush())
+    msgs.append(slow_r.flush())
+    got_ref = []
+    for raw, msg in zip(raws, msgs, strict=True):
+        assert (raw is None) == (msg is None)
+        if raw is None:
+            continue
+        assert deserialize(raw, JointTrajectory) == msg
+        d = wire.read_joint_trajectory(raw)
+        assert d == wire.read_joint_trajectory(msg)
+        got_ref += wire.reference_samples(d, names) or []
+    assert [g[0] for g in got_ref] == [smp[0] for smp in samples]
+    for g, smp in zip(got_ref, samples, strict=True):
+        for have, want in zip(g[1:], smp[1:], strict=True):
+            assert _same_floats(have.reshape(-1), want)
+    # the wrong joint names or a non-finite point: the whole message is refused
+    d = wire.read_joint_trajectory(next(r for r in raws if r is not None))
+    assert wire.reference_samples(d, names[::-1]) is None
+    bad = wire.reference_writer(names, fast=True).fill(t0, np.array([np.nan, 0.0]), *samples[0][2:])
+    assert wire.reference_samples(wire.read_joint_trajectory(bad), names) is None
+
+
+def test_multiarray_reader_refuses_a_layout_that_does_not_fit() -> None:
+    from isp_ros_common import convert, wire
+
+    names = ("elevation_joint", "azimuth_joint")
+    w = wire.multiarray_writer(convert.TRUTH_LAYOUT, names, fast=False)
+    msg = w.fill(0.0, [np.zeros((1, 2)) for _ in convert.TRUTH_LAYOUT])
+    msg.data = list(msg.data)[:-1]
+    with pytest.raises(ValueError, match="does not fit"):
+        wire.read_multiarray(msg)
+    with pytest.raises(cdr.CdrError, match="does not fit"):
+        wire.read_multiarray(serialize(msg))
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -47,6 +47,8 @@ def test_nan_command_refused_and_lockstep_goes_on(
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
+    from isp_ros_common import wire
+
     over = write_params(tmp_path / "o.yaml", {"scenario.duration_s": 1.0})
     plant = launch("isp_plant", SCENARIO, over)  # type: ignore[operator]
     launch("isp_swing_table", SCENARIO, over)  # type: ignore[operator]
@@ -69,7 +71,10 @@ def test_nan_command_refused_and_lockstep_goes_on(
         JointTrajectory, "isp/reference", lambda m: None, reliable_qos(100)
     )
     node.create_subscription(  # type: ignore[attr-defined]
-        Float64MultiArray, "isp/truth", lambda m: truth_k.append(m.data[0]), reliable_qos(100)
+        Float64MultiArray,
+        "isp/truth",
+        lambda m: truth_k.extend(t for t, _ in wire.read_multiarray(m)),
+        reliable_qos(100),
     )
     _spin_until(node, lambda: len(truth_k) >= 5, 60.0, "five truth samples not received")
     plant.wait_for(r"command for sample 0 refused", timeout_s=10.0)

@@ -110,7 +110,13 @@ def _incomplete(bag: Path) -> str:
     with BagReader(bag) as r:
         for topic, _log, m in r.decoded(list(want)):
             st = m.header.stamp
-            seen[topic].add((int(st.sec) * 10**9 + int(st.nanosec)) // 1_000_000)
+            t0 = int(st.sec) * 10**9 + int(st.nanosec)
+            if topic == "/isp/reference":  # a block of points
+                for p in m.points:
+                    d = p.time_from_start
+                    seen[topic].add((t0 + int(d.sec) * 10**9 + int(d.nanosec)) // 1_000_000)
+            else:
+                seen[topic].add(t0 // 1_000_000)
     gaps = {t: sorted(set(ks) - seen[t])[:3] for t, ks in want.items()}
     return ", ".join(f"{t} k={g}" for t, g in gaps.items() if g)
 
@@ -127,16 +133,32 @@ def _stream(bag: Path, topic: str, fields: Any) -> dict[int, np.ndarray]:
     return out
 
 
+def _reference_stream(bag: Path) -> dict[int, np.ndarray]:
+    """stamp [ns] -> [angle, rate, accel] of every reference point (blocks of points)."""
+    from isp_core.bag import BagReader
+
+    out: dict[int, np.ndarray] = {}
+    with BagReader(bag) as r:
+        for _t, _log, m in r.decoded(["/isp/reference"]):
+            st = m.header.stamp
+            t0 = int(st.sec) * 10**9 + int(st.nanosec)
+            for p in m.points:
+                d = p.time_from_start
+                t = t0 + int(d.sec) * 10**9 + int(d.nanosec)
+                out[t] = np.array([*p.positions, *p.velocities, *p.accelerations])
+    return out
+
+
 def _truth_los(bag: Path, duration_s: float) -> np.ndarray:
     """Truth row ``los_rad`` of samples k = 0 .. n (every one: the recorder counts them)."""
     from isp_core.bag import BagReader
+    from isp_ros_common.wire import read_multiarray
 
     los: dict[int, np.ndarray] = {}
     with BagReader(bag) as r:
         for _t, _log, m in r.decoded(["/isp/truth"]):
-            names = str(m.layout.dim[0].label).split(":", 1)[1].split("|")
-            block = np.asarray(m.data[1:], dtype=np.float64).reshape(len(names), 2)
-            los[round(m.data[0] * 1000)] = block[names.index("los_rad")]
+            for t_s, rows in read_multiarray(m):  # a block of samples
+                los[round(t_s * 1000)] = rows["los_rad"]
     n = round(duration_s * 1000)
     assert sorted(los) == list(range(n + 1)), f"{bag}: truth samples missing"
     return np.array([los[k] for k in range(n + 1)])
@@ -227,11 +249,7 @@ def _open_loop(bag: Path, controller_type: str) -> np.ndarray:
         return list(m.position)
 
     enc = _stream(bag, "/isp/joint_states", enc_fields)
-    ref = _stream(
-        bag,
-        "/isp/reference",
-        lambda m: [*m.points[0].positions, *m.points[0].velocities, *m.points[0].accelerations],
-    )
+    ref = _reference_stream(bag)
     ctrl = make_controller(flat, 1)
     dt = 1.0 / float(flat["timing.control_rate_hz"])
     ctrl.reset(np.asarray(flat["scenario.initial_los_rad"], dtype=np.float64)[None], enc[0][None])

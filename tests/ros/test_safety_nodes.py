@@ -94,10 +94,10 @@ class FakePlant:
         self.commands.append((time.monotonic(), int(k), [float(v) for v in msg.effort]))
 
     def _on_sig(self, msg: Any) -> None:
-        from isp_ros_common.convert import read_multiarray
+        from isp_ros_common.wire import read_multiarray
 
-        t_s, rows = read_multiarray(msg)
-        self.states.append((round(t_s / DT_S), int(rows["safety_state"][0])))
+        for t_s, rows in read_multiarray(msg):  # a block of samples
+            self.states.append((round(t_s / DT_S), int(rows["safety_state"][0])))
 
     def _on_diag(self, msg: Any) -> None:
         for st in msg.status:
@@ -288,7 +288,13 @@ def test_stale_encoder_falls_back_then_recovers(fake: tuple[FakePlant, Any]) -> 
     level, message, values = plant.safety()  # type: ignore[misc]
     assert level == 1 and message.startswith("FALLBACK: no encoder sample for"), message
     assert int(values["encoder_fallbacks"]) >= 1
-    # the fallback law T = -K [omega_Px, omega_Az] opposes the measured rate
+    # the fallback law T = -K [omega_Px, omega_Az] opposes the measured rate; the
+    # diagnostics may overtake the commands answering the last chunk: wait for them
+    plant.until(
+        lambda: any(c[1] >= k - 50 for c in plant.commands),
+        10.0,
+        "no command answering the last samples streamed",
+    )
     fallback = [c for c in plant.commands if c[1] >= k - 50]
     assert fallback and all(c[2][0] < 0.0 for c in fallback), fallback[:3]
     # encoder back: RECOVERING (ramp) then NORMAL, seen per step in controller/signals
@@ -391,10 +397,11 @@ def test_controller_restart_watchdog_then_bumpless_takeover(
     truth: list[tuple[float, float, list[float]]] = []  # (wall, t_s, torque applied)
 
     def on_truth(msg: Any) -> None:
-        from isp_ros_common.convert import read_multiarray
+        from isp_ros_common.wire import read_multiarray
 
-        t_s, rows = read_multiarray(msg)
-        truth.append((time.monotonic(), t_s, rows["torque_applied_nm"].tolist()))
+        now = time.monotonic()
+        for t_s, rows in read_multiarray(msg):  # a block of samples
+            truth.append((now, t_s, rows["torque_applied_nm"].tolist()))
 
     ros_node.create_subscription(Float64MultiArray, "isp/truth", on_truth, reliable_qos(2000))
     plant_diag = "isp_plant: /isp_plant"

@@ -91,50 +91,72 @@ def _stamp_ns(msg: Any) -> int:
     return int(st.sec) * 1_000_000_000 + int(st.nanosec)
 
 
-def _multiarray(msg: Any) -> tuple[float, dict[str, FloatArray]]:
-    dims = msg.layout.dim
-    if len(dims) != 2 or not str(dims[0].label).startswith("quantity:"):
-        raise ValueError("Float64MultiArray without the (quantity, axis) layout")
-    names = str(dims[0].label).split(":", 1)[1].split("|")
-    na = int(dims[1].size)
+def _multiarray(msg: Any) -> list[tuple[float, dict[str, FloatArray]]]:
+    """Samples of a block: dims [sample (n), quantity, axis], ``data[0:n]`` the times.
+
+    The single-sample layout without the sample dimension (older bags) is read too.
+    """
+    dims = list(msg.layout.dim)
+    if len(dims) == 3 and str(dims[0].label) == "sample":
+        n = int(dims[0].size)
+    elif len(dims) == 2:
+        n = 1
+    else:
+        raise ValueError("Float64MultiArray without the (sample, quantity, axis) layout")
+    qlabel = str(dims[-2].label)
+    if not qlabel.startswith("quantity:"):
+        raise ValueError(f"dimension label {qlabel!r} is not 'quantity:...'")
+    names = qlabel.split(":", 1)[1].split("|")
+    na = int(dims[-1].size)
     data = np.asarray(msg.data, dtype=np.float64)
     off = int(msg.layout.data_offset)
-    if off < 1 or data.shape[0] != off + len(names) * na:
+    if off != n or data.shape[0] != n + n * len(names) * na:
         raise ValueError(f"Float64MultiArray of {data.shape[0]} values does not fit its layout")
-    block = data[off:].reshape(len(names), na)
-    return float(data[0]), {n: block[i] for i, n in enumerate(names)}
+    block = data[n:].reshape(n, len(names), na)
+    return [(float(data[j]), {m: block[j, i] for i, m in enumerate(names)}) for j in range(n)]
 
 
 def _joint_names(msg: Any) -> list[str]:
     return [str(n) for n in msg.name]
 
 
-# key -> extractor(message) -> (sample time [ns], {field: values})
-def _x_truth(msg: Any) -> tuple[int, dict[str, FloatArray]]:
-    t_s, rows = _multiarray(msg)
-    return round(t_s * 1e9), rows
+Extracted = list[tuple[int, dict[str, FloatArray]]]
 
 
-def _x_reference(msg: Any) -> tuple[int, dict[str, FloatArray]]:
-    if len(msg.points) != 1:
-        raise ValueError(f"reference with {len(msg.points)} points (expected 1)")
-    p = msg.points[0]
-    return _stamp_ns(msg), {
-        "angle": np.asarray(p.positions, dtype=np.float64),
-        "rate": np.asarray(p.velocities, dtype=np.float64),
-    }
+# key -> extractor(message) -> [(sample time [ns], {field: values})], one per sample
+def _x_truth(msg: Any) -> Extracted:
+    return [(round(t_s * 1e9), rows) for t_s, rows in _multiarray(msg)]
 
 
-def _x_command(msg: Any) -> tuple[int, dict[str, FloatArray]]:
-    return _stamp_ns(msg), {"effort": np.asarray(msg.effort, dtype=np.float64)}
+def _x_reference(msg: Any) -> Extracted:
+    if len(msg.points) < 1:
+        raise ValueError("reference without points")
+    t0 = _stamp_ns(msg)
+    out: Extracted = []
+    for p in msg.points:
+        d = p.time_from_start
+        out.append(
+            (
+                t0 + int(d.sec) * 1_000_000_000 + int(d.nanosec),
+                {
+                    "angle": np.asarray(p.positions, dtype=np.float64),
+                    "rate": np.asarray(p.velocities, dtype=np.float64),
+                },
+            )
+        )
+    return out
 
 
-def _x_imu(msg: Any) -> tuple[int, dict[str, FloatArray]]:
+def _x_command(msg: Any) -> Extracted:
+    return [(_stamp_ns(msg), {"effort": np.asarray(msg.effort, dtype=np.float64)})]
+
+
+def _x_imu(msg: Any) -> Extracted:
     w = msg.angular_velocity
-    return _stamp_ns(msg), {"rate": np.array([w.x, w.y, w.z], dtype=np.float64)}
+    return [(_stamp_ns(msg), {"rate": np.array([w.x, w.y, w.z], dtype=np.float64)})]
 
 
-_EXTRACT: dict[str, Callable[[Any], tuple[int, dict[str, FloatArray]]]] = {
+_EXTRACT: dict[str, Callable[[Any], Extracted]] = {
     "truth": _x_truth,
     "reference": _x_reference,
     "command": _x_command,
@@ -199,10 +221,11 @@ def _read_streams(reader: BagReader, namespace: str) -> dict[str, dict[int, dict
     for topic, _log_ns, msg in reader.decoded(list(topic_key)):
         key = topic_key[topic]
         try:
-            t_ns, fields = _EXTRACT[key](msg)
+            samples = _EXTRACT[key](msg)
         except (ValueError, AttributeError, TypeError, IndexError) as exc:
             raise BagError(f"{reader.path}: {topic}: malformed message ({exc})") from None
-        out[key][t_ns] = fields
+        for t_ns, fields in samples:
+            out[key][t_ns] = fields
     return out
 
 

@@ -525,7 +525,9 @@ class ControllerNode(IspNode):
             # not matched yet; no further sample comes in lock-step until we answer, so
             # retry from here (a missed retry deadlocked the graph once).
             self._try_steps()
-        if self.next_k > 0 and self.next_k < self.n_steps:
+        if self.started and self.next_k > 0 and self.next_k < self.n_steps:
+            # (before the start it waits for its peers indefinitely, as every node does;
+            # in real time next_k already follows the newest gyro sample then)
             k = self.next_k
             if k not in self.gyro:
                 what = f"gyro sample {k} from isp_plant"

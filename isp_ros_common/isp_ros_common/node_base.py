@@ -21,6 +21,7 @@ from isp_ros_common import topics
 from isp_ros_common.convert import dt_ns_of
 from isp_ros_common.diagnostics import DiagnosticsReporter, Status
 from isp_ros_common.params import ROS_SPECS, collect_specs, declare_node_params, strip_ros
+from isp_ros_common.rt import set_fifo_priority
 from isp_ros_common.spin import PeerLostError
 from isp_ros_common.topics import DEFAULT_NAMESPACE
 
@@ -119,6 +120,16 @@ class IspNode(Node):
                 f"ros.lockstep_window_steps + 2 ({self.window + 2})"
             )
         self.wait_for_recorder = bool(self.flat["ros.wait_for_recorder"])
+        #: What scheduling is in effect (for /diagnostics, key ``scheduling``).
+        self.scheduling = "normal (lock-step)"
+        if not self.lockstep:
+            prio = int(self.flat["ros.realtime_priority"])
+            n_threads, self.scheduling = set_fifo_priority(prio)
+            log = self.get_logger()
+            if prio > 0 and not self.scheduling.startswith("SCHED_FIFO"):
+                log.warning(f"real-time scheduling: {self.scheduling}; the loop may lose periods")
+            elif prio > 0:
+                log.info(f"real-time scheduling: {self.scheduling} ({n_threads} threads)")
         #: Set to an int to make run_node exit with that code.
         self.exit_code: int | None = None
         self._waiting_logged: set[str] = set()
@@ -151,8 +162,13 @@ class IspNode(Node):
 
     def start_diagnostics(self) -> None:
         """Begin the ~1 Hz /diagnostics report (call at the end of __init__)."""
+
+        def status() -> Status:
+            level, message, values = self.status()
+            return level, message, [*values, ("scheduling", self.scheduling)]
+
         self.diagnostics = DiagnosticsReporter(
-            self, float(self.flat["ros.diagnostics_period_s"]), self.status
+            self, float(self.flat["ros.diagnostics_period_s"]), status
         )
 
     def status(self) -> Status:  # overridden by each node

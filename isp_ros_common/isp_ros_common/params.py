@@ -92,6 +92,16 @@ ROS_SPECS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     ParamSpec(
+        "ros.realtime_priority",
+        "integer",
+        "real-time mode: SCHED_FIFO priority [-] of the node's threads (0: normal "
+        "scheduling); refused without CAP_SYS_NICE or an rtprio limit (a warning, "
+        "normal scheduling)",
+        min_value=0,
+        max_value=98,
+        read_only=True,
+    ),
+    ParamSpec(
         "ros.block_steps",
         "integer",
         "samples per message [-] on the ground-truth, controller-signal and reference "

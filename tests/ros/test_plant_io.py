@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import signal
 import time
 from pathlib import Path
@@ -105,6 +106,15 @@ def test_realtime_watchdog_zeroes_torque_when_commands_stop(
     node = ros_node
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)  # type: ignore[attr-defined]
     _spin_until(node, lambda: status.get("watchdog") == "ok", 30.0, "no plant diagnostics")
+    # ros.realtime_priority (50 in config/ros.yaml): in effect, or refused and said so
+    sched = status["scheduling"]
+    actual = os.sched_getscheduler(plant.proc.pid)  # type: ignore[attr-defined]
+    if sched == "SCHED_FIFO 50":
+        assert actual == os.SCHED_FIFO
+        assert os.sched_getparam(plant.proc.pid).sched_priority == 50  # type: ignore[attr-defined]
+    else:
+        assert sched.startswith("normal (SCHED_FIFO 50 refused"), sched
+        assert actual != os.SCHED_FIFO
     ctrl.signal(signal.SIGKILL)
     _spin_until(node, lambda: status.get("watchdog") == "TRIPPED", 30.0, "watchdog did not trip")
     assert int(status["watchdog_trips"]) >= 1

@@ -1,0 +1,64 @@
+"""isp_ros_common.rt: SCHED_FIFO for the real-time nodes, or a clear "refused"."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+from isp_ros_common.rt import set_fifo_priority
+
+PROBE = textwrap.dedent(
+    """
+    import json, os, sys, threading, time
+    from isp_ros_common.rt import set_fifo_priority
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait, daemon=True)  # started before the call
+    t.start()
+    n, what = set_fifo_priority(int(sys.argv[1]))
+    late = []  # and one started after it, by a switched thread: it inherits
+    t2 = threading.Thread(target=lambda: late.append(os.sched_getscheduler(0)))
+    t2.start(); t2.join()
+    policies = []
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            policies.append(os.sched_getscheduler(int(tid)))
+        except ProcessLookupError:
+            pass  # t2 has ended
+    stop.set(); t.join()
+    print(json.dumps({"n": n, "what": what, "policies": policies, "late": late[0]}))
+    """
+)
+
+
+def _probe(priority: int) -> dict[str, object]:
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE, str(priority)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env=dict(os.environ),
+    )
+    assert out.returncode == 0, out.stderr
+    result: dict[str, object] = json.loads(out.stdout)
+    return result
+
+
+def test_zero_leaves_scheduling_alone() -> None:
+    assert set_fifo_priority(0) == (0, "normal (ros.realtime_priority = 0)")
+    assert os.sched_getscheduler(0) != os.SCHED_FIFO
+
+
+def test_every_thread_switched_or_refusal_reported() -> None:
+    r = _probe(7)
+    policies = r["policies"]
+    assert isinstance(policies, list) and len(policies) >= 2
+    if r["what"] == "SCHED_FIFO 7":
+        assert r["n"] == len(policies)
+        assert all(p == os.SCHED_FIFO for p in policies)
+        assert r["late"] == os.SCHED_FIFO
+    else:  # no CAP_SYS_NICE / rtprio limit here: said so, nothing half-switched
+        assert str(r["what"]).startswith("normal (SCHED_FIFO 7 refused"), r["what"]
+        assert r["n"] == 0 and os.SCHED_FIFO not in policies

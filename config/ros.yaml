@@ -36,11 +36,13 @@
         # ground truth and controller signals, and the writer history of every per-step
         # publisher, for recorders that may lag [messages]
         record_depth: 2000
-      # Real-time mode only: SCHED_FIFO priority of each node's threads (0 = normal
-      # scheduling; lock-step never changes it). On a loaded machine it is what keeps
-      # the 1 kHz loop on time (commands on time 70 % -> 98 % here). Needs CAP_SYS_NICE
-      # or an rtprio limit (/etc/security/limits.conf); refused -> a warning, normal
-      # scheduling, and /diagnostics says so (key "scheduling").
+      # SCHED_FIFO priority of every thread of the graph's processes (the nodes, the
+      # launcher's recorder, isp_record), both time modes; 0 = normal scheduling. On a
+      # loaded machine it is what keeps the 1 kHz loop on time (commands on time
+      # 70 % -> 96-98 % here) and the lock-step hand-offs short (1.3x -> 2.0-2.5x real
+      # time). Needs CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf);
+      # refused -> a warning, normal scheduling, and /diagnostics says so (key
+      # "scheduling"). Results do not depend on it.
       realtime_priority: 50
       # /diagnostics period on the wall (steady) clock [s]
       diagnostics_period_s: 1.0

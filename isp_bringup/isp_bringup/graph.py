@@ -408,6 +408,10 @@ class GraphRun:
     cpu_s: dict[str, float] = field(default_factory=dict)
 
 
+#: Longest the launcher waits after the plant's last sample for queued samples [s].
+DRAIN_MAX_S = 10.0
+
+
 def _scenario_params(files: Sequence[Path], scenario: Path | None) -> dict[str, Any]:
     """Merged parameters of all three nodes (for run length, limits and metrics)."""
     from isp_core.config import load_node_params
@@ -479,6 +483,7 @@ def run_graph(
                 sys.path.insert(1, entry)
     import rclpy
     from isp_ros_common.convert import dt_ns_of
+    from isp_ros_common.rt import reset_scheduling, set_fifo_priority, support_priority
     from isp_ros_common.spin import make_executor
     from isp_ros_common.topics import GYRO as GYRO_TOPIC
     from isp_ros_common.topics import TRUTH as TRUTH_TOPIC
@@ -581,9 +586,13 @@ def run_graph(
             procs[name] = subprocess.Popen(
                 cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
             )
+        # the recorder keeps up with nodes under SCHED_FIFO only if it is one too (set
+        # after the nodes started: they set their own, from the same parameter)
+        _, sched = set_fifo_priority(support_priority(int(params["ros.realtime_priority"])))
         if echo:
             print(
-                f"isp-graph: {mode}, {n_steps} steps, nodes started (logs in {log_dir})",
+                f"isp-graph: {mode}, {n_steps} steps, nodes started (logs in {log_dir}); "
+                f"recorder scheduling: {sched}",
                 file=echo,
                 flush=True,
             )
@@ -616,10 +625,22 @@ def run_graph(
             if time.monotonic() - t0 > timeout_s:
                 message = f"timed out after {timeout_s:g} s at sample {max(rec.truth, default=-1)}"
                 break
-        # the last signals / commands may still be in flight: drain briefly
-        t_drain = time.monotonic() + 0.5
-        while ok and time.monotonic() < t_drain and len(rec.command) < n_steps:
+
+        # The last signals, commands (and with --record-all the sensor stamps) may still
+        # be queued: the per-sample topics reach this lower-priority recorder after the
+        # truth blocks. Drain while they keep coming (0.5 s quiet, DRAIN_MAX_S at most).
+        def pending() -> bool:
+            if len(rec.command) < n_steps or len(rec.signals) < n_steps:
+                return True
+            return record_all and not no_plant and len(rec.gyro_k) < n_steps + 1
+
+        t_end = time.monotonic() + DRAIN_MAX_S
+        seen, t_quiet = -1, time.monotonic() + 0.5
+        while ok and pending() and time.monotonic() < min(t_end, t_quiet):
             executor.spin_once(timeout_sec=0.05)
+            now_count = len(rec.command) + len(rec.signals) + len(rec.gyro_k)
+            if now_count != seen:
+                seen, t_quiet = now_count, time.monotonic() + 0.5
         if ok and bag_proc is not None:
             # isp_record closes the bag by itself after the last truth sample (--stop-after).
             try:
@@ -630,6 +651,7 @@ def run_graph(
                     f"isp_record did not close the bag within {BAG_CLOSE_TIMEOUT_S:g} s",
                 )
     finally:
+        reset_scheduling()  # the metrics and plots after the run: normal scheduling
         if bag_proc is not None:
             codes["isp_record"] = stop_process(bag_proc)
         cpu = {name: cpu_seconds(proc.pid) for name, proc in procs.items()}

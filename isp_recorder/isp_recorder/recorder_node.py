@@ -111,6 +111,18 @@ def _record_depth(files: Sequence[Path]) -> int:
     return int(params["ros.qos.record_depth"])
 
 
+def _realtime_priority(files: Sequence[Path]) -> int:
+    """Support priority for ``ros.realtime_priority`` of the params files (0 without)."""
+    if not files:
+        return 0
+    from isp_ros_common.rt import support_priority
+
+    from isp_core.config import load_node_params
+
+    params = load_node_params("isp_recorder", files)
+    return support_priority(int(params.get("ros.realtime_priority", 0)))
+
+
 def _run_params(files: Sequence[Path]) -> dict[str, str]:
     """Merged parameters of the three nodes, JSON per value (stored in the bag)."""
     from isp_core.config import NODE_NAMES, load_node_params
@@ -356,6 +368,13 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument("--compression", choices=COMPRESSIONS, default="zstd")
     ap.add_argument("--depth", type=int, help="subscription depth (default ros.qos.record_depth)")
     ap.add_argument(
+        "--realtime-priority",
+        type=int,
+        help="SCHED_FIFO priority of the recorder's threads, 0: normal scheduling (default: "
+        "ros.realtime_priority of the params files minus 10, else 0): a recorder at "
+        "normal scheduling may fall behind nodes running SCHED_FIFO",
+    )
+    ap.add_argument(
         "--chunk-size", type=int, default=1 << 20, help="uncompressed chunk size [bytes]"
     )
     ap.add_argument(
@@ -396,6 +415,10 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
             ap.error(str(exc))
     if opts.depth < 1:
         ap.error("--depth must be >= 1")
+    if opts.realtime_priority is None:
+        opts.realtime_priority = _realtime_priority(opts.params_file)
+    if not 0 <= opts.realtime_priority <= 98:
+        ap.error("--realtime-priority must be in 0 .. 98")
     opts.stop_topic, opts.stop_count = None, 0
     if opts.stop_after:
         topic, sep, count = opts.stop_after.rpartition(":")
@@ -448,7 +471,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     from rclpy.utilities import remove_ros_args
 
     opts = parse_args(remove_ros_args(args)[1:])
-    return spin_node(lambda: make_recorder_node(opts), args, events=not opts.message_info)
+
+    def make() -> Any:
+        node = make_recorder_node(opts)
+        if opts.realtime_priority > 0:
+            from isp_ros_common.rt import set_fifo_priority
+
+            _, sched = set_fifo_priority(opts.realtime_priority)
+            log = node.get_logger()
+            (log.info if sched.startswith("SCHED_FIFO") else log.warning)(f"scheduling: {sched}")
+        return node
+
+    return spin_node(make, args, events=not opts.message_info)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from isp_ros_common import topics
 from isp_ros_common.convert import dt_ns_of
 from isp_ros_common.diagnostics import DiagnosticsReporter, Status
 from isp_ros_common.params import ROS_SPECS, collect_specs, declare_node_params, strip_ros
-from isp_ros_common.rt import set_fifo_priority
+from isp_ros_common.rt import set_fifo_priority, support_priority
 from isp_ros_common.spin import PeerLostError
 from isp_ros_common.topics import DEFAULT_NAMESPACE
 
@@ -73,6 +73,10 @@ class IspNode(Node):
         are added.
     """
 
+    #: False for a node off the control step's path: it runs at
+    #: :func:`isp_ros_common.rt.support_priority` of ``ros.realtime_priority``.
+    on_control_path = True
+
     def __init__(self, name: str, specs: Sequence[ParamSpec]) -> None:
         super().__init__(name, namespace=DEFAULT_NAMESPACE or None)
         self.specs = collect_specs(ROS_SPECS, TIMING_SPECS, specs)
@@ -121,15 +125,18 @@ class IspNode(Node):
             )
         self.wait_for_recorder = bool(self.flat["ros.wait_for_recorder"])
         #: What scheduling is in effect (for /diagnostics, key ``scheduling``).
-        self.scheduling = "normal (lock-step)"
-        if not self.lockstep:
-            prio = int(self.flat["ros.realtime_priority"])
-            n_threads, self.scheduling = set_fifo_priority(prio)
-            log = self.get_logger()
-            if prio > 0 and not self.scheduling.startswith("SCHED_FIFO"):
-                log.warning(f"real-time scheduling: {self.scheduling}; the loop may lose periods")
-            elif prio > 0:
-                log.info(f"real-time scheduling: {self.scheduling} ({n_threads} threads)")
+        prio = int(self.flat["ros.realtime_priority"])
+        if not self.on_control_path:
+            prio = support_priority(prio)
+        n_threads, self.scheduling = set_fifo_priority(prio)
+        log = self.get_logger()
+        if prio > 0 and not self.scheduling.startswith("SCHED_FIFO"):
+            log.warning(
+                f"real-time scheduling: {self.scheduling}; real time may lose periods, "
+                "lock-step runs slower"
+            )
+        elif prio > 0:
+            log.info(f"real-time scheduling: {self.scheduling} ({n_threads} threads)")
         #: Set to an int to make run_node exit with that code.
         self.exit_code: int | None = None
         self._waiting_logged: set[str] = set()

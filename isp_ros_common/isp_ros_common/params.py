@@ -94,7 +94,7 @@ ROS_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "ros.realtime_priority",
         "integer",
-        "real-time mode: SCHED_FIFO priority [-] of the node's threads (0: normal "
+        "SCHED_FIFO priority [-] of the node's threads in both time modes (0: normal "
         "scheduling); refused without CAP_SYS_NICE or an rtprio limit (a warning, "
         "normal scheduling)",
         min_value=0,

@@ -12,6 +12,7 @@ parameter set, :data:`EXIT_PEER_LOST` when a peer vanished mid-run.
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -98,6 +99,10 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     profiler: Any = None
     try:
         node = make_node()
+        # What start-up built (modules, numba dispatchers, messages) lives to the end:
+        # out of the collector's way, so that its passes during the run stay short.
+        gc.collect()
+        gc.freeze()
         executor = make_executor()
         executor.add_node(node)
         service = getattr(node, "service", None)

@@ -44,6 +44,8 @@ def _disturbance_specs() -> tuple[Any, ...]:
 class SwingTableNode(IspNode):
     """Publishes base motion and reference, a bounded window ahead of /clock."""
 
+    on_control_path = False  # it runs a window ahead: support priority
+
     def __init__(self) -> None:
         from isp_core.disturbances import make_profile
 

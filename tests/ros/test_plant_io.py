@@ -108,7 +108,7 @@ def test_realtime_watchdog_zeroes_torque_when_commands_stop(
     _spin_until(node, lambda: status.get("watchdog") == "ok", 30.0, "no plant diagnostics")
     # ros.realtime_priority (50 in config/ros.yaml): in effect, or refused and said so
     sched = status["scheduling"]
-    actual = os.sched_getscheduler(plant.proc.pid)  # type: ignore[attr-defined]
+    actual = os.sched_getscheduler(plant.proc.pid) & ~os.SCHED_RESET_ON_FORK  # type: ignore[attr-defined]
     if sched == "SCHED_FIFO 50":
         assert actual == os.SCHED_FIFO
         assert os.sched_getparam(plant.proc.pid).sched_priority == 50  # type: ignore[attr-defined]

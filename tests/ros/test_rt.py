@@ -33,6 +33,13 @@ PROBE = textwrap.dedent(
 )
 
 
+FLAG = getattr(os, "SCHED_RESET_ON_FORK", 0)
+
+
+def _policy(p: object) -> int:
+    return int(p) & ~FLAG  # type: ignore[call-overload]
+
+
 def _probe(priority: int) -> dict[str, object]:
     out = subprocess.run(
         [sys.executable, "-c", PROBE, str(priority)],
@@ -57,8 +64,20 @@ def test_every_thread_switched_or_refusal_reported() -> None:
     assert isinstance(policies, list) and len(policies) >= 2
     if r["what"] == "SCHED_FIFO 7":
         assert r["n"] == len(policies)
-        assert all(p == os.SCHED_FIFO for p in policies)
-        assert r["late"] == os.SCHED_FIFO
+        assert all(_policy(p) == os.SCHED_FIFO for p in policies)
+        assert _policy(r["late"]) == os.SCHED_FIFO
     else:  # no CAP_SYS_NICE / rtprio limit here: said so, nothing half-switched
         assert str(r["what"]).startswith("normal (SCHED_FIFO 7 refused"), r["what"]
-        assert r["n"] == 0 and os.SCHED_FIFO not in policies
+        assert r["n"] == 0 and os.SCHED_FIFO not in [_policy(p) for p in policies]
+
+
+def test_reset_scheduling_puts_every_thread_back() -> None:
+    code = (
+        "import os; from isp_ros_common.rt import set_fifo_priority, reset_scheduling; "
+        "set_fifo_priority(5); n = reset_scheduling(); "
+        "print(n, sorted({os.sched_getscheduler(int(t)) for t in os.listdir('/proc/self/task')}))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    n, policies = out.stdout.split(" ", 1)
+    assert int(n) >= 1 and policies.strip() == f"[{os.SCHED_OTHER}]", out.stdout

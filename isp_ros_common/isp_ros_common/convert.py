@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
+from isp_core.layout import SAMPLE_LABEL, multiarray_samples
 from numpy.typing import NDArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -342,7 +343,7 @@ class MultiArrayWriter:
         """(label, size, stride) of the three dimensions for ``n`` samples."""
         nq, na = len(self.quantities), self.n_axes
         return [
-            ("sample", n, n * nq * na),
+            (SAMPLE_LABEL, n, n * nq * na),
             ("quantity:" + "|".join(self.quantities), nq, nq * na),
             ("axis:" + "|".join(self.axes), na, na),
         ]
@@ -382,35 +383,3 @@ class MultiArrayWriter:
         msg.layout.data_offset = t_s.shape[0]
         msg.data = self.values(t_s, rows).tolist()
         return msg
-
-
-def multiarray_samples(
-    dims: Sequence[tuple[str, int, int]], data_offset: int, data: FloatArray
-) -> list[tuple[float, dict[str, FloatArray]]]:
-    """Samples of a block (:class:`MultiArrayWriter`): [(t_s, {quantity: (n_axes,)})].
-
-    ``dims``: (label, size, stride) per dimension. The single-sample layout without
-    the sample dimension (older bags) is read too. ValueError if the layout does not
-    fit the data.
-    """
-    if len(dims) == 3 and dims[0][0] == "sample":
-        n = int(dims[0][1])
-        qdim, adim = dims[1], dims[2]
-    elif len(dims) == 2:
-        n = 1
-        qdim, adim = dims[0], dims[1]
-    else:
-        raise ValueError("Float64MultiArray without the (sample, quantity, axis) layout")
-    label = str(qdim[0])
-    if not label.startswith("quantity:"):
-        raise ValueError(f"Float64MultiArray: dimension label {label!r} is not 'quantity:...'")
-    names = label.split(":", 1)[1].split("|")
-    na = int(adim[1])
-    nq = len(names)
-    if int(qdim[1]) != nq or data_offset != n or data.shape[0] != n + n * nq * na:
-        raise ValueError(
-            f"Float64MultiArray of {data.shape[0]} values (offset {data_offset}) does not fit "
-            f"{n} samples x {nq} quantities x {na} axes"
-        )
-    block = data[n:].reshape(n, nq, na)
-    return [(float(data[j]), {name: block[j, i] for i, name in enumerate(names)}) for j in range(n)]

@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from ..bag import BagError, BagReader
 from ..config import ConfigError, load_node_params
+from ..layout import multiarray_samples
 from ..metrics import Metrics, format_table
 from ..simulation import AXES, SimResult
 
@@ -92,28 +93,10 @@ def _stamp_ns(msg: Any) -> int:
 
 
 def _multiarray(msg: Any) -> list[tuple[float, dict[str, FloatArray]]]:
-    """Samples of a block: dims [sample (n), quantity, axis], ``data[0:n]`` the times.
-
-    The single-sample layout without the sample dimension (older bags) is read too.
-    """
-    dims = list(msg.layout.dim)
-    if len(dims) == 3 and str(dims[0].label) == "sample":
-        n = int(dims[0].size)
-    elif len(dims) == 2:
-        n = 1
-    else:
-        raise ValueError("Float64MultiArray without the (sample, quantity, axis) layout")
-    qlabel = str(dims[-2].label)
-    if not qlabel.startswith("quantity:"):
-        raise ValueError(f"dimension label {qlabel!r} is not 'quantity:...'")
-    names = qlabel.split(":", 1)[1].split("|")
-    na = int(dims[-1].size)
+    """Samples of a block message (:func:`isp_core.layout.multiarray_samples`)."""
+    dims = [(str(d.label), int(d.size), int(d.stride)) for d in msg.layout.dim]
     data = np.asarray(msg.data, dtype=np.float64)
-    off = int(msg.layout.data_offset)
-    if off != n or data.shape[0] != n + n * len(names) * na:
-        raise ValueError(f"Float64MultiArray of {data.shape[0]} values does not fit its layout")
-    block = data[n:].reshape(n, len(names), na)
-    return [(float(data[j]), {m: block[j, i] for i, m in enumerate(names)}) for j in range(n)]
+    return multiarray_samples(dims, int(msg.layout.data_offset), data)
 
 
 def _joint_names(msg: Any) -> list[str]:

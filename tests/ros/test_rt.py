@@ -40,13 +40,13 @@ def _policy(p: object) -> int:
     return int(p) & ~FLAG  # type: ignore[call-overload]
 
 
-def _probe(priority: int) -> dict[str, object]:
+def _probe(priority: int, env: dict[str, str]) -> dict[str, object]:
     out = subprocess.run(
         [sys.executable, "-c", PROBE, str(priority)],
         capture_output=True,
         text=True,
         timeout=30,
-        env=dict(os.environ),
+        env=env,
     )
     assert out.returncode == 0, out.stderr
     result: dict[str, object] = json.loads(out.stdout)
@@ -58,8 +58,8 @@ def test_zero_leaves_scheduling_alone() -> None:
     assert os.sched_getscheduler(0) != os.SCHED_FIFO
 
 
-def test_every_thread_switched_or_refusal_reported() -> None:
-    r = _probe(7)
+def test_every_thread_switched_or_refusal_reported(ros_env: dict[str, str]) -> None:
+    r = _probe(7, ros_env)
     policies = r["policies"]
     assert isinstance(policies, list) and len(policies) >= 2
     if r["what"] == "SCHED_FIFO 7":
@@ -71,13 +71,15 @@ def test_every_thread_switched_or_refusal_reported() -> None:
         assert r["n"] == 0 and os.SCHED_FIFO not in [_policy(p) for p in policies]
 
 
-def test_reset_scheduling_puts_every_thread_back() -> None:
+def test_reset_scheduling_puts_every_thread_back(ros_env: dict[str, str]) -> None:
     code = (
         "import os; from isp_ros_common.rt import set_fifo_priority, reset_scheduling; "
         "set_fifo_priority(5); n = reset_scheduling(); "
         "print(n, sorted({os.sched_getscheduler(int(t)) for t in os.listdir('/proc/self/task')}))"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=30, env=ros_env
+    )
     assert out.returncode == 0, out.stderr
     n, policies = out.stdout.split(" ", 1)
     assert int(n) >= 1 and policies.strip() == f"[{os.SCHED_OTHER}]", out.stdout

@@ -347,14 +347,21 @@ def _make_recorder(
             node.create_subscription(JointState, topics.ENCODER, on_encoder, qos, raw=raw),
         ]
     ready: list[Any] = []
+    matched_since: dict[str, float] = {}
 
     def check_ready() -> None:
         # Announce readiness (a publisher the plant waits for) only once every
         # subscription matched its publisher: samples sent before would be lost.
         # With a bag recorder (isp_record), also wait for its own ready publisher, so the
         # plant, which waits for ours, starts only once the bag misses nothing either.
+        # And only after topics.RECORDER_READY_SETTLE_S (as isp_record).
         bag_ready = not wait_for_bag or node.count_publishers(topics.RECORDER_READY) > 0
-        if not ready and bag_ready and all(sub.get_publisher_count() > 0 for sub in subs):
+        now = time.monotonic()
+        if not (bag_ready and all(sub.get_publisher_count() > 0 for sub in subs)):
+            matched_since.clear()
+            return
+        first = matched_since.setdefault("t", now)
+        if not ready and now - first >= topics.RECORDER_READY_SETTLE_S:
             ready.append(node.create_publisher(Empty, topics.RECORDER_READY, 1))
 
     node.check_ready = check_ready  # type: ignore[attr-defined]

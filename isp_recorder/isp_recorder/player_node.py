@@ -1,7 +1,8 @@
 """isp_play: replay a rosbag2 MCAP bag with its original timing.
 
     isp_play BAG [--rate R] [--loop] [--topics T ...] [--remap FROM=TO ...]
-             [--clock] [--wait-for-subscribers S] [--ros-args ...]
+             [--clock] [--wait-for-subscribers S] [--wait-for-publisher TOPIC ...]
+             [--ros-args ...]
 
 Publishes each recorded message (serialized CDR, as stored) at its log time scaled
 by ``1 / rate`` from the start of the replay, with the publisher QoS the bag recorded
@@ -9,8 +10,14 @@ by ``1 / rate`` from the start of the replay, with the publisher QoS the bag rec
 subset, ``--remap`` renames topics (exact names, repeatable), ``--loop`` starts over
 at the end, ``--clock`` publishes ``/clock`` with each message's log time (the bag's
 own ``/clock`` is then not replayed). ``--wait-for-subscribers S`` holds the start
-until every publisher has a subscriber or ``S`` seconds passed. Exits 0 at the end of
-a one-shot replay, on SIGINT/SIGTERM, and 2 with one line on stderr for a bad bag.
+until every publisher has a subscriber or ``S`` seconds passed. ``--wait-for-publisher
+TOPIC`` (repeatable) holds it until TOPIC has a publisher: a consumer that creates its
+output once its inputs matched (the controller's ``/isp/torque_command``) thereby says
+that its readers matched the player's writers on their side too, which a writer
+cannot see (samples sent before are dropped by such a reader); without one within
+``--wait-for-subscribers`` S seconds (30 if not given) the player exits 2. Exits 0 at
+the end of a one-shot replay, on SIGINT/SIGTERM, and 2 with one line on stderr for a
+bad bag.
 """
 
 from __future__ import annotations
@@ -49,7 +56,20 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         metavar="S",
         help="wait up to S seconds for a subscriber on every topic before starting",
     )
+    ap.add_argument(
+        "--wait-for-publisher",
+        action="append",
+        default=[],
+        metavar="TOPIC",
+        help="start only once TOPIC has a publisher, e.g. the consumer's output created "
+        "once its inputs matched (repeatable; exit 2 after S seconds, default 30)",
+    )
     opts = ap.parse_args(list(argv))
+    for name in opts.wait_for_publisher:
+        if not name.startswith("/"):
+            ap.error(f"--wait-for-publisher expects an absolute topic name, got {name!r}")
+    if opts.wait_for_publisher and opts.wait_for_subscribers <= 0.0:
+        opts.wait_for_subscribers = 30.0
     if not opts.rate > 0.0:
         ap.error(f"--rate must be > 0, got {opts.rate}")
     remap: dict[str, str] = {}
@@ -128,6 +148,14 @@ def make_player_node(opts: argparse.Namespace) -> Any:
 
         def service(self, now_s: float) -> float:
             if not self._started:
+                absent = [t for t in opts.wait_for_publisher if self.count_publishers(t) == 0]
+                if absent:
+                    if now_s < self._t_wait_end:
+                        return 0.01
+                    raise BagError(
+                        f"no publisher on {', '.join(absent)} within "
+                        f"{opts.wait_for_subscribers:g} s (--wait-for-publisher): not started"
+                    )
                 waiting = any(p.get_subscription_count() == 0 for p in self.pubs.values())
                 if waiting and now_s < self._t_wait_end:
                     return 0.01

@@ -154,6 +154,7 @@ def make_recorder_node(opts: argparse.Namespace) -> Any:
             self.subs: dict[str, Any] = {}
             self.counts: dict[str, int] = {}
             self.ready_pub: Any = None
+            self._matched_since: float | None = None
             self.exit_code: int | None = None
             self._next_scan = 0.0
             self._next_flush = time.monotonic() + opts.flush_period
@@ -249,8 +250,18 @@ def make_recorder_node(opts: argparse.Namespace) -> Any:
             if now_s >= self._next_scan:
                 self._next_scan = now_s + 0.1
                 self._scan()
-                if self.ready_pub is None and all(
+                matched = all(
                     n in self.subs and self.subs[n].get_publisher_count() > 0 for n in self.wanted
+                )
+                if not matched:
+                    self._matched_since = None
+                elif self._matched_since is None:
+                    self._matched_since = now_s
+                # matched on our side: announce after t.RECORDER_READY_SETTLE_S (why there)
+                if (
+                    self.ready_pub is None
+                    and self._matched_since is not None
+                    and now_s - self._matched_since >= t.RECORDER_READY_SETTLE_S
                 ):
                     self.ready_pub = self.create_publisher(Empty, t.RECORDER_READY, 1)
                     self.get_logger().info("all topics matched: recorder ready")

@@ -41,6 +41,10 @@ REFERENCE = "isp/reference"  # trajectory_msgs/JointTrajectory, swing table -> c
 TRUTH = "isp/truth"  # std_msgs/Float64MultiArray, plant -> analysis
 CONTROLLER_SIGNALS = "isp/controller/signals"  # std_msgs/Float64MultiArray, controller -> analysis
 RECORDER_READY = "isp/recorder/ready"  # std_msgs/Empty publisher: exists once a recorder matched
+#: A recorder announces RECORDER_READY once all its topics stayed matched this long [s]:
+#: the writers learn of its readers by the same discovery, a moment after it matched
+#: them (a controller once stepped before it knew of a bag recorder's reader).
+RECORDER_READY_SETTLE_S = 0.5
 CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"
 

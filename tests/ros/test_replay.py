@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -169,10 +168,8 @@ def _imu_fields(m: Any) -> list[float]:
     return [o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z]
 
 
-# Known start-up race (docs/BAGS.md, issue 5 note): isp_play starts once its writers see
-# readers, and a reader that has not yet matched on its own side drops the first samples.
-# Until the player waits for both sides, a failed attempt is retried (three in all); a
-# replay that never works still fails.
+# Process timing under load (two graph runs back to back on a loaded machine): a failed
+# attempt is retried (three in all); a run that never works still fails.
 @pytest.mark.flaky(reruns=2)
 def test_1_recorded_base_motion_drives_the_swing_table(
     recorded: tuple[Any, Path], tmp_path: Path
@@ -206,20 +203,6 @@ def _tool(env: dict[str, str], exe: str, args: list[str], log: Path) -> subproce
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
-
-
-@pytest.fixture
-def rclpy_node(ros_env: dict[str, str]) -> Iterator[Any]:
-    """A node of the test in the test's domain (its subscriptions match in DDS threads)."""
-    import rclpy
-    from rclpy.context import Context
-
-    ctx = Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("replay_test", context=ctx)
-    yield node
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
 
 
 @pytest.fixture
@@ -267,16 +250,13 @@ def _open_loop(bag: Path, controller_type: str) -> np.ndarray:
     return out
 
 
-# Known start-up race (docs/BAGS.md, issue 5 note): isp_play starts once its writers see
-# readers, and a reader that has not yet matched on its own side drops the first samples.
-# Until the player waits for both sides, a failed attempt is retried (three in all); a
-# replay that never works still fails.
+# Process timing under load (a recorder starting late, a reader queue overflowing): a
+# failed attempt is retried (three in all); a replay that never works still fails.
 @pytest.mark.flaky(reruns=2)
 def test_2_recorded_sensors_replayed_into_another_controller(
     recorded: tuple[Any, Path],
     ros_env: dict[str, str],
     launch: Any,
-    rclpy_node: Any,
     procs: list[subprocess.Popen[bytes]],
     tmp_path: Path,
 ) -> None:
@@ -312,10 +292,10 @@ def test_2_recorded_sensors_replayed_into_another_controller(
         tmp_path / "rec.log",
     )
     procs.append(rec)
-    # The player starts once each of its writers has a reader, but a reader that has not
-    # yet matched the writer on its side drops the first samples. /isp/truth is replayed
-    # too and gets its reader (this node) only once the controller reports its inputs
-    # matched, which starts the replay then.
+    # A reader that has not matched the player's writer on its own side drops the first
+    # samples, which the player cannot see; the controller creates its command
+    # publisher only once its inputs matched, and the command recorder announces itself
+    # (isp/recorder/ready) once it matched that publisher: the player waits for both.
     play = _tool(
         ros_env,
         "isp_play",
@@ -325,33 +305,19 @@ def test_2_recorded_sensors_replayed_into_another_controller(
             "/isp/gyro",
             "/isp/joint_states",
             "/isp/reference",
-            "/isp/truth",
             "--clock",
             "--rate",
             "0.5",
             "--wait-for-subscribers",
             str(WAIT_S),
+            "--wait-for-publisher",
+            "/isp/torque_command",
+            "--wait-for-publisher",
+            "/isp/recorder/ready",
         ],
         tmp_path / "play.log",
     )
     procs.append(play)
-    ctrl.wait_for(r"inputs matched: torque command publisher created", timeout_s=WAIT_S)
-    # The command recorder must have matched the controller's (new) command publisher
-    # before the replay starts, or it misses the first answers: wait for its own word.
-    deadline = time.monotonic() + WAIT_S
-    while "recorder ready" not in (tmp_path / "rec.log").read_text(errors="replace"):
-        assert rec.poll() is None, (tmp_path / "rec.log").read_text()[-2000:]
-        assert time.monotonic() < deadline, "command recorder never matched the controller"
-        time.sleep(0.05)  # polling a log file for a condition, bounded by the deadline
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64MultiArray
-
-    rclpy_node.create_subscription(
-        Float64MultiArray,
-        "/isp/truth",
-        lambda _m: None,
-        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
-    )
     assert play.wait(timeout=WAIT_S) == 0, (tmp_path / "play.log").read_text()[-2000:]
     assert rec.wait(timeout=WAIT_S) == 0, (tmp_path / "rec.log").read_text()[-2000:]
     assert ctrl.proc.poll() is None, ctrl.output()[-2000:]

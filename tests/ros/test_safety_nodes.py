@@ -19,6 +19,7 @@ source's rate, not synchronisation (every check waits for an observable conditio
 from __future__ import annotations
 
 import math
+import re
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -432,13 +433,19 @@ def test_controller_restart_watchdog_then_bumpless_takeover(
     n_old = len(obs.commands)
     ctrl2 = launch("isp_controller", SCENARIO, over)
     ctrl2.wait_for(r"bumpless takeover", timeout_s=60.0)
+    found = re.search(r"plant already running \(first sample (\d+)\)", ctrl2.output())
+    assert found, ctrl2.output()[-2000:]
+    k_takeover = int(found.group(1))
     obs.until(lambda: len(obs.commands) > n_old + 300, 30.0, "no commands after the restart")
     obs.until(
         lambda: obs.diag.get(plant_diag, (0, "", {}))[2].get("watchdog") == "ok",
         10.0,
         "the plant's watchdog did not recover",
     )
-    new = np.array([c[2] for c in obs.commands[n_old:]])
+    # the new controller's commands by their stamps (this observer may still have been
+    # taking the first controller's last ones when the restart began)
+    mine = [c for c in obs.commands[n_old:] if c[1] >= k_takeover]
+    new = np.array([c[2] for c in mine])
     limit = _limit_nm()
     assert np.isfinite(new).all() and np.abs(new).max() <= limit + 1e-12
     # the takeover ramps in from zero: the first command is zero, and within the ramp
@@ -449,7 +456,7 @@ def test_controller_restart_watchdog_then_bumpless_takeover(
     from isp_core.config import load_node_params
 
     ramp_s = float(load_node_params("isp_controller")["safety.takeover_ramp_s"])
-    k_new = np.array([c[1] for c in obs.commands[n_old:]])
+    k_new = np.array([c[1] for c in mine])
     t_rel = (k_new - k_new[0]) * 1e-3
     inside = t_rel < ramp_s
     envelope = limit * t_rel[inside] / ramp_s

@@ -3,7 +3,9 @@
 1. One 10 s two-axis BSMC-NN run (swing-table scenario: pitch and yaw base motion,
    gyro and encoder models on): wall time, x real time, control steps per second.
 2. A Monte Carlo batch (N perturbed members, default N = 1000 for 1 s): controller steps
-   (members x steps) per second.
+   (members x steps) per second of the whole ``simulate`` call (set-up, sensors with
+   noise, controller, plant with friction, recording), the median of ``MC_REPEATS`` runs.
+   ``simulate`` runs its compiled loop, on up to one thread per core.
 3. Baseline, measured in the same run: the same model and controller with the plant
    integrated by ``scipy.integrate.solve_ivp`` (RK45) over each control period, on a
    numpy right-hand side built from ``isp_core.dynamics`` / ``motor`` / ``imbalance``.
@@ -31,7 +33,13 @@ from isp_core.disturbances import make_profile
 from isp_core.montecarlo import MonteCarloParams, draw_perturbation
 from isp_core.plant import PlantParams
 from isp_core.sensors import Encoder, EncoderParams, GyroParams, RateGyro
-from isp_core.simulation import Scenario, encoder_due, simulate, step_time_s
+from isp_core.simulation import (
+    Scenario,
+    compiled_loop_threads,
+    encoder_due,
+    simulate,
+    step_time_s,
+)
 from isp_core.trajectory import make_reference
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
@@ -42,6 +50,7 @@ from isp_core.config import default_config_dir
 FloatArray = NDArray[np.float64]
 SCENARIO = default_config_dir() / "scenarios" / "swing_table.yaml"
 RTOL_LADDER = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
+MC_REPEATS = 3
 
 
 def _scenario(duration_s: float, **over: Any) -> Scenario:
@@ -147,10 +156,20 @@ def main() -> None:
     sc_mc = _scenario(mc_duration)
     pert = draw_perturbation(MonteCarloParams.from_params(sc_mc.plant), sc_mc.seed, range(members))
     _timed(_scenario(0.02), n_batch=members, perturbation=pert)
-    wall_mc, res_mc = _timed(sc_mc, n_batch=members, perturbation=pert)
-    mc_sps = members * res_mc.t_s.shape[0] / wall_mc
+    # MC_REPEATS whole runs, the median is the figure and all are shown: the machine is
+    # shared (one run can be slowed by other jobs), and the first run of a process also
+    # pays for fresh memory pages (~400 MB of results), the later ones reuse freed pages.
+    walls = []
+    for _ in range(MC_REPEATS):
+        wall_1, res_mc = _timed(sc_mc, n_batch=members, perturbation=pert)
+        walls.append(wall_1)
+        mc_steps = members * res_mc.t_s.shape[0]
+        del res_mc  # free the results before the next run
+    wall_mc = float(np.median(walls))
+    mc_sps = mc_steps / wall_mc
     print(
-        f"  Monte Carlo {members} x {mc_duration:g} s: wall {wall_mc:.2f} s, "
+        f"  Monte Carlo {members} x {mc_duration:g} s ({compiled_loop_threads(members)} threads): "
+        f"wall {wall_mc:.2f} s (median of {' '.join(f'{w:.2f}' for w in walls)}), "
         f"{mc_sps:,.0f} controller steps/s (target >= 1e6), "
         f"x{members * mc_duration / wall_mc:.0f} real time in total"
     )

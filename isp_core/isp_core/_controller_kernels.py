@@ -24,8 +24,11 @@ Data are a handful of float64 arrays with fixed layouts (index constants below):
   ``SIGNAL_NAMES``.
 
 Each kernel has exactly one compiled signature (:func:`control_kernel`,
-:func:`gyro_kernel` compile it on first use, cached on disk). The time bookkeeping
-(``dt``, encoder intervals) stays in Python, where it is a few float operations.
+:func:`gyro_kernel` compile it on first use, cached on disk). Their loop bodies are
+per-member functions (:func:`control_member`, :func:`after_member`, :func:`gyro_axis`)
+that :mod:`isp_core._loop_kernel` (the compiled closed loop of ``simulate``) calls too.
+The time bookkeeping (``dt``, encoder intervals) stays in Python, where it is a few
+float operations (``ControllerBase.kernel_schedule`` for the compiled loop).
 ``error_model="numpy"``: divisions follow IEEE (as numpy) instead of raising.
 """
 
@@ -47,7 +50,11 @@ __all__ = [
     "O_SIZE",
     "P_SIZE",
     "X_SIZE",
+    "after_member",
+    "aux_decay",
     "control_kernel",
+    "control_member",
+    "gyro_axis",
     "gyro_kernel",
 ]
 
@@ -485,6 +492,107 @@ def _adrc_axis(par, state, out, i, a, dt, y, xd, xd_d, xd_dd, b):  # type: ignor
     return (u0 - z2) / b0
 
 
+@_jit
+def control_member(  # type: ignore[no-untyped-def]
+    par, state, i, g0, g1, g2, e0, e1, xd0, xd1, xdd0, xdd1, xddd0, xddd1, out,
+    dt, enc_mode, enc_dt, e_aux,
+):  # fmt: skip
+    """One control step of member ``i`` (inputs already checked): ``(T_c0, T_c1)``.
+
+    ``g`` gyro [rad/s], ``e`` encoder sample [rad] (read for ENC_FIRST / ENC_SAMPLE),
+    ``xd, xdd, xddd`` the reference angle, rate, acceleration; writes column ``i`` of
+    ``out`` (O_SIZE, N, 2). ``e_aux = exp(-K_lambda dt)`` (BSMC kinds, else unused).
+    :func:`after_member` does the post-saturation bookkeeping.
+    """
+    kind = int(par[P_KIND])
+    lim = par[P_TLIM]
+    hdt = 0.5 * dt
+    # -- estimator (JointEstimator.update)
+    if enc_mode == ENC_FIRST or enc_mode == ENC_SAMPLE:
+        if enc_mode == ENC_SAMPLE:
+            state[i, X_QD] = (e0 - state[i, X_ENC]) / enc_dt
+            state[i, X_QD + 1] = (e1 - state[i, X_ENC + 1]) / enc_dt
+        state[i, X_ENC] = e0
+        state[i, X_ENC + 1] = e1
+        state[i, X_Q] = e0
+        state[i, X_Q + 1] = e1
+    elif enc_mode == ENC_EXTRAPOLATE:
+        for j in range(2):
+            state[i, X_Q + j] = state[i, X_ENC + j] + state[i, X_QD + j] * enc_dt
+    tp = state[i, X_Q]
+    sp = math.sin(tp)
+    cp = math.cos(tp)
+    wpx = g0
+    wpy = g1
+    wpz = g2
+    r0 = wpx
+    r1 = sp * wpy + cp * wpz
+    if dt > 0.0:
+        state[i, X_LOS] += hdt * (state[i, X_LOS_D] + r0)
+        state[i, X_LOS + 1] += hdt * (state[i, X_LOS_D + 1] + r1)
+    state[i, X_LOS_D] = r0
+    state[i, X_LOS_D + 1] = r1
+    x1a = state[i, X_LOS]
+    x1b = state[i, X_LOS + 1]
+    for k in range(O_Z1, O_SIZE):
+        out[k, i, 0] = 0.0
+        out[k, i, 1] = 0.0
+    out[O_LOS, i, 0] = x1a
+    out[O_LOS, i, 1] = x1b
+    out[O_LOS_D, i, 0] = r0
+    out[O_LOS_D, i, 1] = r1
+    f0, f1, b0, b1 = _nominal(par, sp, cp, wpx, wpy, wpz, state[i, X_QD], state[i, X_QD + 1])
+    # -- the law, axis 0 then axis 1 (a loop variable, not the literals 0 and 1: numba
+    # would compile every axis function once per literal)
+    tc0 = 0.0
+    tc1 = 0.0
+    for a in range(2):
+        if a == 0:
+            x1, x2, xd, xdd, xddd, f, b = x1a, r0, xd0, xdd0, xddd0, f0, b0
+        else:
+            x1, x2, xd, xdd, xddd, f, b = x1b, r1, xd1, xdd1, xddd1, f1, b1
+        if kind == K_BSMC or kind == K_BSMC_NN:
+            tc = _bsmc_axis(par, state, out, i, a, kind, dt, e_aux, x1, x2, xd, xdd, xddd, f, b)
+        elif kind == K_SMC:
+            tc = _smc_axis(par, out, i, a, x1, x2, xd, xdd, xddd, f, b)
+        elif kind == K_PID:
+            tc = _pid_axis(par, state, out, i, a, dt, x1, x2, xd, xdd, xddd, b)
+        else:
+            tc = _adrc_axis(par, state, out, i, a, dt, x1, xd, xdd, xddd, b)
+        if a == 0:
+            tc0 = tc
+        else:
+            tc1 = tc
+    out[O_TC, i, 0] = tc0
+    out[O_TC, i, 1] = tc1
+    out[O_TU, i, 0] = min(max(tc0, -lim), lim)
+    out[O_TU, i, 1] = min(max(tc1, -lim), lim)
+    return tc0, tc1
+
+
+@_jit
+def after_member(par, state, out, i):  # type: ignore[no-untyped-def]
+    """What member ``i``'s next step needs of ``T_c``, ``T_u`` (``ControllerBase._after``)."""
+    kind = int(par[P_KIND])
+    for a in range(2):
+        t_c = out[O_TC, i, a]
+        t_u = out[O_TU, i, a]
+        if kind == K_BSMC or kind == K_BSMC_NN:
+            state[i, X_DTAU + a] = t_u - t_c
+        elif kind == K_PID:
+            state[i, X_TC + a] = t_c
+            state[i, X_TU + a] = t_u
+        elif kind == K_ADRC:
+            state[i, X_B0U + a] = state[i, X_B0 + a] * t_u
+
+
+@_jit
+def aux_decay(par, dt):  # type: ignore[no-untyped-def]
+    """``exp(-K_lambda dt)`` for the BSMC kinds (the same for every member), else 0."""
+    kind = int(par[P_KIND])
+    return math.exp(-par[P_KLAM] * dt) if kind == K_BSMC or kind == K_BSMC_NN else 0.0
+
+
 def _control_py(par, state, gyro, enc, xd, xd_d, xd_dd, out, dt, enc_mode, enc_dt):  # type: ignore[no-untyped-def]
     """One control step of every member (``ControllerBase.step`` after the input checks).
 
@@ -515,7 +623,8 @@ def _control_py(par, state, gyro, enc, xd, xd_d, xd_dd, out, dt, enc_mode, enc_d
     """
     if not _all_finite(gyro):
         return 1
-    if (enc_mode == ENC_FIRST or enc_mode == ENC_SAMPLE) and not _all_finite(enc):
+    read_enc = enc_mode == ENC_FIRST or enc_mode == ENC_SAMPLE
+    if read_enc and not _all_finite(enc):
         return 2
     if not _all_finite(xd):
         return 3
@@ -524,95 +633,46 @@ def _control_py(par, state, gyro, enc, xd, xd_d, xd_dd, out, dt, enc_mode, enc_d
     if not _all_finite(xd_dd):
         return 5
     n = state.shape[0]
-    kind = int(par[P_KIND])
-    lim = par[P_TLIM]
-    hdt = 0.5 * dt
     # the same for every member (aux_step computes it once per call too)
-    e_aux = math.exp(-par[P_KLAM] * dt) if kind == K_BSMC or kind == K_BSMC_NN else 0.0
+    e_aux = aux_decay(par, dt)
     bad = False
     for i in range(n):
-        # -- estimator (JointEstimator.update)
-        if enc_mode == ENC_FIRST or enc_mode == ENC_SAMPLE:
-            for j in range(2):
-                if enc_mode == ENC_SAMPLE:
-                    state[i, X_QD + j] = (enc[i, j] - state[i, X_ENC + j]) / enc_dt
-                state[i, X_ENC + j] = enc[i, j]
-                state[i, X_Q + j] = enc[i, j]
-        elif enc_mode == ENC_EXTRAPOLATE:
-            for j in range(2):
-                state[i, X_Q + j] = state[i, X_ENC + j] + state[i, X_QD + j] * enc_dt
-        tp = state[i, X_Q]
-        sp = math.sin(tp)
-        cp = math.cos(tp)
-        wpx = gyro[i, 0]
-        wpy = gyro[i, 1]
-        wpz = gyro[i, 2]
-        r0 = wpx
-        r1 = sp * wpy + cp * wpz
-        if dt > 0.0:
-            state[i, X_LOS] += hdt * (state[i, X_LOS_D] + r0)
-            state[i, X_LOS + 1] += hdt * (state[i, X_LOS_D + 1] + r1)
-        state[i, X_LOS_D] = r0
-        state[i, X_LOS_D + 1] = r1
-        x1a = state[i, X_LOS]
-        x1b = state[i, X_LOS + 1]
-        for k in range(O_Z1, O_SIZE):
-            out[k, i, 0] = 0.0
-            out[k, i, 1] = 0.0
-        out[O_LOS, i, 0] = x1a
-        out[O_LOS, i, 1] = x1b
-        out[O_LOS_D, i, 0] = r0
-        out[O_LOS_D, i, 1] = r1
-        f0, f1, b0, b1 = _nominal(par, sp, cp, wpx, wpy, wpz, state[i, X_QD], state[i, X_QD + 1])
-        # -- the law
-        if kind == K_BSMC or kind == K_BSMC_NN:
-            tc0 = _bsmc_axis(
-                par, state, out, i, 0, kind, dt, e_aux,
-                x1a, r0, xd[i, 0], xd_d[i, 0], xd_dd[i, 0], f0, b0,
-            )  # fmt: skip
-            tc1 = _bsmc_axis(
-                par, state, out, i, 1, kind, dt, e_aux,
-                x1b, r1, xd[i, 1], xd_d[i, 1], xd_dd[i, 1], f1, b1,
-            )  # fmt: skip
-        elif kind == K_SMC:
-            tc0 = _smc_axis(par, out, i, 0, x1a, r0, xd[i, 0], xd_d[i, 0], xd_dd[i, 0], f0, b0)
-            tc1 = _smc_axis(par, out, i, 1, x1b, r1, xd[i, 1], xd_d[i, 1], xd_dd[i, 1], f1, b1)
-        elif kind == K_PID:
-            tc0 = _pid_axis(
-                par, state, out, i, 0, dt, x1a, r0, xd[i, 0], xd_d[i, 0], xd_dd[i, 0], b0
-            )
-            tc1 = _pid_axis(
-                par, state, out, i, 1, dt, x1b, r1, xd[i, 1], xd_d[i, 1], xd_dd[i, 1], b1
-            )
-        else:
-            tc0 = _adrc_axis(par, state, out, i, 0, dt, x1a, xd[i, 0], xd_d[i, 0], xd_dd[i, 0], b0)
-            tc1 = _adrc_axis(par, state, out, i, 1, dt, x1b, xd[i, 1], xd_d[i, 1], xd_dd[i, 1], b1)
+        e0 = enc[i, 0] if read_enc else 0.0
+        e1 = enc[i, 1] if read_enc else 0.0
+        tc0, tc1 = control_member(
+            par, state, i, gyro[i, 0], gyro[i, 1], gyro[i, 2], e0, e1,
+            xd[i, 0], xd[i, 1], xd_d[i, 0], xd_d[i, 1], xd_dd[i, 0], xd_dd[i, 1], out,
+            dt, enc_mode, enc_dt, e_aux,
+        )  # fmt: skip
         if not (math.isfinite(tc0) and math.isfinite(tc1)):
             bad = True
-        out[O_TC, i, 0] = tc0
-        out[O_TC, i, 1] = tc1
-        out[O_TU, i, 0] = min(max(tc0, -lim), lim)
-        out[O_TU, i, 1] = min(max(tc1, -lim), lim)
     if bad:
         return 6
-    # -- what the next step's integrators need (ControllerBase._after)
     for i in range(n):
-        for a in range(2):
-            t_c = out[O_TC, i, a]
-            t_u = out[O_TU, i, a]
-            if kind == K_BSMC or kind == K_BSMC_NN:
-                state[i, X_DTAU + a] = t_u - t_c
-            elif kind == K_PID:
-                state[i, X_TC + a] = t_c
-                state[i, X_TU + a] = t_u
-            elif kind == K_ADRC:
-                state[i, X_B0U + a] = state[i, X_B0 + a] * t_u
+        after_member(par, state, out, i)
     return 0
 
 
 _CONTROL_SIG = nt.int64(
     _F1, _F2, _RO2, _RO2, _RO2, _RO2, _RO2, _F3, nt.float64, nt.int64, nt.float64
 )
+
+
+@_jit
+def gyro_axis(w, i, j, buf, pos, scale, bias, drift, par):  # type: ignore[no-untyped-def]
+    """Axis ``j`` of member ``i``'s reading of the (finite) true rate ``w`` [rad/s].
+
+    Draws of step ``pos`` of ``buf``; advances ``drift[i, j]`` (see :func:`_gyro_py`).
+    """
+    y = scale[j] * w + bias[i, j] + drift[i, j] + par[0] * buf[i, pos, j]
+    drift[i, j] = drift[i, j] + par[1] * buf[i, pos, 3 + j]
+    rng = par[2]
+    res = par[3]
+    if rng > 0.0:
+        y = min(max(y, -rng), rng)
+    if res > 0.0:
+        y = np.rint(y / res) * res
+    return y
 
 
 def _gyro_py(omega, buf, pos, scale, bias, drift, par, out):  # type: ignore[no-untyped-def]
@@ -640,19 +700,9 @@ def _gyro_py(omega, buf, pos, scale, bias, drift, par, out):  # type: ignore[no-
     """
     if not _all_finite(omega):
         return 1
-    ws = par[0]
-    rrw = par[1]
-    rng = par[2]
-    res = par[3]
     for i in range(omega.shape[0]):
         for j in range(3):
-            y = scale[j] * omega[i, j] + bias[i, j] + drift[i, j] + ws * buf[i, pos, j]
-            drift[i, j] = drift[i, j] + rrw * buf[i, pos, 3 + j]
-            if rng > 0.0:
-                y = min(max(y, -rng), rng)
-            if res > 0.0:
-                y = np.rint(y / res) * res
-            out[i, j] = y
+            out[i, j] = gyro_axis(omega[i, j], i, j, buf, pos, scale, bias, drift, par)
     return 0
 
 

@@ -21,6 +21,10 @@ on disk (``cache=True``):
   (reversal detection) and the winding current; updated in place;
 * ``out`` (N, ``O_SIZE``) float64 and ``out_flags`` (N, ``B_SIZE``) bool: the truth.
 
+The loop body is two per-member functions, :func:`step_member` (one control period)
+and :func:`truth_member` (kinematic truth), that :mod:`isp_core._loop_kernel` calls too
+(the compiled closed loop of ``simulate``): both give the same numbers, bit for bit.
+
 ``error_model="numpy"``: divisions follow IEEE (as numpy) instead of raising.
 """
 
@@ -37,8 +41,11 @@ __all__ = [
     "P_SIZE",
     "STATUS_MESSAGES",
     "X_SIZE",
+    "step_constants",
     "step_kernel",
+    "step_member",
     "truth_kernel",
+    "truth_member",
 ]
 
 # ---- par: scalar parameters
@@ -276,7 +283,9 @@ def _rhs(  # type: ignore[no-untyped-def]
     q1,
     v0,
     v1,
-    w0,
+    wb0,
+    wb1,
+    wb2,
     dw0,
     dw1,
     dw2,
@@ -302,9 +311,9 @@ def _rhs(  # type: ignore[no-untyped-def]
     sa = math.sin(q1)
     cp = math.cos(q0)
     ca = math.cos(q1)
-    p = w0[i, 0] + dw0 * t
-    q = w0[i, 1] + dw1 * t
-    r = w0[i, 2] + dw2 * t
+    p = wb0 + dw0 * t
+    q = wb1 + dw1 * t
+    r = wb2 + dw2 * t
     m00, m01, m11, c0, c1 = _terms(mem, i, sp, cp, sa, ca, v0, v1, p, q, r, dw0, dw1, dw2)
     if held:
         tm0 = hm0
@@ -382,7 +391,9 @@ def _stick_slip(  # type: ignore[no-untyped-def]
     v1,
     cand0,
     cand1,
-    w0,
+    wb0,
+    wb1,
+    wb2,
     dw0,
     dw1,
     dw2,
@@ -406,9 +417,9 @@ def _stick_slip(  # type: ignore[no-untyped-def]
     sa = math.sin(q1)
     cp = math.cos(q0)
     ca = math.cos(q1)
-    p = w0[i, 0] + dw0 * t0
-    q = w0[i, 1] + dw1 * t0
-    r = w0[i, 2] + dw2 * t0
+    p = wb0 + dw0 * t0
+    q = wb1 + dw1 * t0
+    r = wb2 + dw2 * t0
     m00, m01, m11, c0, c1 = _terms(mem, i, sp, cp, sa, ca, u0, u1, p, q, r, dw0, dw1, dw2)
     if held:
         tm0 = hm0
@@ -475,11 +486,12 @@ def _stick_slip(  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _truth_member(state, quat, omega, out, i):  # type: ignore[no-untyped-def]
-    """Joint state, omega_P and LOS angles/rates of member ``i`` into ``out`` (status 0/1).
+def truth_member(state, i, qx, qy, qz, qw, wb0, wb1, wb2, out):  # type: ignore[no-untyped-def]
+    """Joint state, omega_P and LOS angles/rates of member ``i`` into row ``i`` of ``out``.
 
-    As ``kinematics.inner_gimbal_rate`` and ``kinematics.los_state`` with the
-    quaternion normalised first; returns False for a zero quaternion.
+    As ``kinematics.inner_gimbal_rate`` and ``kinematics.los_state`` with the base
+    attitude ``(qx, qy, qz, qw)`` normalised first and base rate ``wb`` [rad/s];
+    returns False for a zero quaternion.
     """
     q0 = state[i, X_Q]
     q1 = state[i, X_Q + 1]
@@ -494,9 +506,6 @@ def _truth_member(state, quat, omega, out, i):  # type: ignore[no-untyped-def]
     sa = math.sin(q1)
     ca = math.cos(q1)
     # omega_P (Eqs. 4-5)
-    wb0 = omega[i, 0]
-    wb1 = omega[i, 1]
-    wb2 = omega[i, 2]
     wax = ca * wb0 + sa * wb1
     way = -sa * wb0 + ca * wb1
     waz = wb2 + v1
@@ -507,10 +516,6 @@ def _truth_member(state, quat, omega, out, i):  # type: ignore[no-untyped-def]
     out[i, O_WP + 1] = w1
     out[i, O_WP + 2] = w2
     # unit quaternion
-    qx = quat[i, 0]
-    qy = quat[i, 1]
-    qz = quat[i, 2]
-    qw = quat[i, 3]
     nrm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     if not nrm > 0.0:
         return False
@@ -581,13 +586,215 @@ def truth_kernel(state, quat, omega, out, out_flags):  # type: ignore[no-untyped
     out_flags : ndarray of bool, shape (N, B_SIZE)
     """
     for i in range(state.shape[0]):
-        if not _truth_member(state, quat, omega, out, i):
+        if not truth_member(
+            state, i, quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3],
+            omega[i, 0], omega[i, 1], omega[i, 2], out,
+        ):  # fmt: skip
             return 9
         for k in range(O_TM, O_SIZE):
             out[i, k] = 0.0
         for k in range(B_SIZE):
             out_flags[i, k] = False
     return 0
+
+
+@_jit
+def step_constants(par):  # type: ignore[no-untyped-def]
+    """What every member's step derives from ``par`` alone (pass to :func:`step_member`).
+
+    ``(dt, substeps, h, h / 2, h / 6, 1 / (6 substeps), decay, gain)`` with the current
+    decay ``exp(-h R / L)`` and gain ``L / (R h)`` over a sub-step (0 without inductance).
+    """
+    dt = par[P_DT]
+    m = int(par[P_SUBSTEPS])
+    h = dt / m
+    hh = 0.5 * h
+    h6 = h / 6.0
+    scale = 1.0 / (6.0 * m)
+    decay = 0.0
+    gain = 0.0
+    if par[P_USE_L] != 0.0:
+        tau_e = par[P_L] / par[P_R]
+        decay = math.exp(-h / tau_e)
+        gain = tau_e / h
+    return dt, m, h, hh, h6, scale, decay, gain
+
+
+@_jit
+def step_member(  # type: ignore[no-untyped-def]
+    par, mem, state, i, cst, u_0, u_1, w_0, w_1, w_2, w1_0, w1_1, w1_2, f_0, f_1, f_2,
+    out, out_flags,
+):  # fmt: skip
+    """Advance member ``i`` one control period (inputs already validated).
+
+    ``cst`` from :func:`step_constants`; ``u`` the torque command [N m]; ``w`` and ``w1``
+    the base rate in B at samples ``k`` and ``k+1`` [rad/s]; ``f`` the specific force of
+    sample ``k`` [m/s^2]. Updates ``state[i]``, writes the period-mean torques and the
+    flags into row ``i`` of ``out`` / ``out_flags`` (the kinematic truth at ``t_{k+1}``
+    is :func:`truth_member`'s).
+    """
+    dt, m, h, hh, h6, scale, decay, gain = cst
+    fr_on = par[P_FRICTION_ON] != 0.0
+    per_stage = par[P_PER_STAGE] != 0.0
+    use_l = par[P_USE_L] != 0.0
+    band = par[P_BAND]
+    t_lim = par[P_TLIM]
+    kt = par[P_KT]
+    rho0 = par[P_RHO]
+    rho1 = par[P_RHO + 1]
+    rho2 = par[P_RHO + 2]
+    tl_on = par[P_TL_ON] != 0.0
+
+    dw0 = (w1_0 - w_0) / dt
+    dw1 = (w1_1 - w_1) / dt
+    dw2 = (w1_2 - w_2) / dt
+    # pivot specific force: f + dw x rho + w x (w x rho)
+    cx = w_1 * rho2 - w_2 * rho1
+    cy = w_2 * rho0 - w_0 * rho2
+    cz = w_0 * rho1 - w_1 * rho0
+    fpx = f_0 + (dw1 * rho2 - dw2 * rho1) + (w_1 * cz - w_2 * cy)
+    fpy = f_1 + (dw2 * rho0 - dw0 * rho2) + (w_2 * cx - w_0 * cz)
+    fpz = f_2 + (dw0 * rho1 - dw1 * rho0) + (w_0 * cy - w_1 * cx)
+    c_0 = u_0
+    c_1 = u_1
+    at0 = False
+    at1 = False
+
+    q0 = state[i, X_Q]
+    q1 = state[i, X_Q + 1]
+    v0 = state[i, X_QD]
+    v1 = state[i, X_QD + 1]
+    acc_tm0 = 0.0
+    acc_tm1 = 0.0
+    acc_tf0 = 0.0
+    acc_tf1 = 0.0
+    acc_ti0 = 0.0
+    acc_ti1 = 0.0
+    sat0 = False
+    sat1 = False
+    vl0 = False
+    vl1 = False
+    st0 = False
+    st1 = False
+
+    for j in range(m):
+        t0 = j * h
+        if tl_on:
+            # limit switches at the sub-step start: the drive refuses torque into a stop
+            c_0, a0 = _cut_at_stop(par, 0, q0, u_0)
+            c_1, a1 = _cut_at_stop(par, 1, q1, u_1)
+            at0 = at0 or a0
+            at1 = at1 or a1
+        held = False
+        hm0 = 0.0
+        hm1 = 0.0
+        if use_l:
+            i_end0, i_mean0, lim0 = _current_step(par, state[i, X_CURRENT], c_0, v0, decay, gain)
+            i_end1, i_mean1, lim1 = _current_step(
+                par, state[i, X_CURRENT + 1], c_1, v1, decay, gain
+            )
+            state[i, X_CURRENT] = i_end0
+            state[i, X_CURRENT + 1] = i_end1
+            held = True
+            hm0 = kt * i_mean0
+            hm1 = kt * i_mean1
+            vl0 = vl0 or lim0
+            vl1 = vl1 or lim1
+            sat0 = sat0 or lim0 or abs(c_0) > t_lim
+            sat1 = sat1 or lim1 or abs(c_1) > t_lim
+        else:
+            d0, tl0, dv0 = _drive(par, c_0, v0)
+            d1, tl1, dv1 = _drive(par, c_1, v1)
+            if not per_stage:
+                held = True
+                hm0 = d0
+                hm1 = d1
+            sat0 = sat0 or tl0 or dv0
+            sat1 = sat1 or tl1 or dv1
+            vl0 = vl0 or dv0
+            vl1 = vl1 or dv1
+
+        bk0 = False
+        bk1 = False
+        fb0 = 0.0
+        fb1 = 0.0
+        sg0 = 0.0
+        sg1 = 0.0
+        if fr_on:
+            cand0 = abs(v0) < band or v0 * state[i, X_QD_PREV] < 0.0
+            cand1 = abs(v1) < band or v1 * state[i, X_QD_PREV + 1] < 0.0
+            state[i, X_QD_PREV] = v0
+            state[i, X_QD_PREV + 1] = v1
+            if cand0 or cand1:
+                st0, st1, bk0, bk1, fb0, fb1 = _stick_slip(
+                    par, mem, i, t0, q0, q1, v0, v1, cand0, cand1, w_0, w_1, w_2,
+                    dw0, dw1, dw2, fpx, fpy, fpz, c_0, c_1, held, hm0, hm1,
+                )  # fmt: skip
+                if st0:
+                    v0 = 0.0
+                if st1:
+                    v1 = 0.0
+            else:
+                st0 = False
+                st1 = False
+            sg0 = _sign(v0)
+            sg1 = _sign(v1)
+
+        # RK4 (stage states as GimbalPlant.step: q + (h/2) v_1, qd + (h/2) a_1, ...)
+        k1 = _rhs(
+            par, mem, i, t0, q0, q1, v0, v1, w_0, w_1, w_2, dw0, dw1, dw2, fpx, fpy, fpz,
+            c_0, c_1, held, hm0, hm1, st0, st1, bk0, bk1, fb0, fb1, sg0, sg1,
+        )  # fmt: skip
+        v20 = v0 + hh * k1[0]
+        v21 = v1 + hh * k1[1]
+        k2 = _rhs(
+            par, mem, i, t0 + hh, q0 + hh * v0, q1 + hh * v1, v20, v21, w_0, w_1, w_2,
+            dw0, dw1, dw2, fpx, fpy, fpz,
+            c_0, c_1, held, hm0, hm1, st0, st1, bk0, bk1, fb0, fb1, sg0, sg1,
+        )  # fmt: skip
+        v30 = v0 + hh * k2[0]
+        v31 = v1 + hh * k2[1]
+        k3 = _rhs(
+            par, mem, i, t0 + hh, q0 + hh * v20, q1 + hh * v21, v30, v31, w_0, w_1, w_2,
+            dw0, dw1, dw2, fpx, fpy, fpz,
+            c_0, c_1, held, hm0, hm1, st0, st1, bk0, bk1, fb0, fb1, sg0, sg1,
+        )  # fmt: skip
+        v40 = v0 + h * k3[0]
+        v41 = v1 + h * k3[1]
+        k4 = _rhs(
+            par, mem, i, t0 + h, q0 + h * v30, q1 + h * v31, v40, v41, w_0, w_1, w_2,
+            dw0, dw1, dw2, fpx, fpy, fpz,
+            c_0, c_1, held, hm0, hm1, st0, st1, bk0, bk1, fb0, fb1, sg0, sg1,
+        )  # fmt: skip
+        q0 = q0 + h6 * (v0 + 2.0 * (v20 + v30) + v40)
+        q1 = q1 + h6 * (v1 + 2.0 * (v21 + v31) + v41)
+        v0 = v0 + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        v1 = v1 + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        acc_tm0 += k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]
+        acc_tm1 += k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]
+        acc_tf0 += k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]
+        acc_tf1 += k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]
+        acc_ti0 += k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]
+        acc_ti1 += k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]
+
+    state[i, X_Q] = q0
+    state[i, X_Q + 1] = q1
+    state[i, X_QD] = v0
+    state[i, X_QD + 1] = v1
+    out[i, O_TM] = acc_tm0 * scale
+    out[i, O_TM + 1] = acc_tm1 * scale
+    out[i, O_TF] = acc_tf0 * scale
+    out[i, O_TF + 1] = acc_tf1 * scale
+    out[i, O_TI] = acc_ti0 * scale
+    out[i, O_TI + 1] = acc_ti1 * scale
+    out_flags[i, B_SAT] = sat0
+    out_flags[i, B_SAT + 1] = sat1
+    out_flags[i, B_VLIM] = vl0
+    out_flags[i, B_VLIM + 1] = vl1
+    out_flags[i, B_STUCK] = st0
+    out_flags[i, B_STUCK + 1] = st1
+    out_flags[i, B_AT_STOP] = at0
+    out_flags[i, B_AT_STOP + 1] = at1
 
 
 @_jit
@@ -633,188 +840,16 @@ def step_kernel(  # type: ignore[no-untyped-def]
         return 8
     if not _quat_nonzero(quat_k1):
         return 9
-
-    n = state.shape[0]
-    dt = par[P_DT]
-    m = int(par[P_SUBSTEPS])
-    h = dt / m
-    fr_on = par[P_FRICTION_ON] != 0.0
-    per_stage = par[P_PER_STAGE] != 0.0
-    use_l = par[P_USE_L] != 0.0
-    band = par[P_BAND]
-    t_lim = par[P_TLIM]
-    kt = par[P_KT]
-    rho0 = par[P_RHO]
-    rho1 = par[P_RHO + 1]
-    rho2 = par[P_RHO + 2]
-    tl_on = par[P_TL_ON] != 0.0
-    hh = 0.5 * h
-    h6 = h / 6.0
-    scale = 1.0 / (6.0 * m)
-    decay = 0.0
-    gain = 0.0
-    if use_l:
-        tau_e = par[P_L] / par[P_R]
-        decay = math.exp(-h / tau_e)
-        gain = tau_e / h
-
-    for i in range(n):
-        w_0 = omega_k[i, 0]
-        w_1 = omega_k[i, 1]
-        w_2 = omega_k[i, 2]
-        dw0 = (omega_k1[i, 0] - w_0) / dt
-        dw1 = (omega_k1[i, 1] - w_1) / dt
-        dw2 = (omega_k1[i, 2] - w_2) / dt
-        # pivot specific force: f + dw x rho + w x (w x rho)
-        cx = w_1 * rho2 - w_2 * rho1
-        cy = w_2 * rho0 - w_0 * rho2
-        cz = w_0 * rho1 - w_1 * rho0
-        fpx = force_k[i, 0] + (dw1 * rho2 - dw2 * rho1) + (w_1 * cz - w_2 * cy)
-        fpy = force_k[i, 1] + (dw2 * rho0 - dw0 * rho2) + (w_2 * cx - w_0 * cz)
-        fpz = force_k[i, 2] + (dw0 * rho1 - dw1 * rho0) + (w_0 * cy - w_1 * cx)
-        u_0 = cmd[i, 0]
-        u_1 = cmd[i, 1]
-        c_0 = u_0
-        c_1 = u_1
-        at0 = False
-        at1 = False
-
-        q0 = state[i, X_Q]
-        q1 = state[i, X_Q + 1]
-        v0 = state[i, X_QD]
-        v1 = state[i, X_QD + 1]
-        acc_tm0 = 0.0
-        acc_tm1 = 0.0
-        acc_tf0 = 0.0
-        acc_tf1 = 0.0
-        acc_ti0 = 0.0
-        acc_ti1 = 0.0
-        sat0 = False
-        sat1 = False
-        vl0 = False
-        vl1 = False
-        st0 = False
-        st1 = False
-
-        for j in range(m):
-            t0 = j * h
-            if tl_on:
-                # limit switches at the sub-step start: the drive refuses torque into a stop
-                c_0, a0 = _cut_at_stop(par, 0, q0, u_0)
-                c_1, a1 = _cut_at_stop(par, 1, q1, u_1)
-                at0 = at0 or a0
-                at1 = at1 or a1
-            held = False
-            hm0 = 0.0
-            hm1 = 0.0
-            if use_l:
-                i_end0, i_mean0, lim0 = _current_step(
-                    par, state[i, X_CURRENT], c_0, v0, decay, gain
-                )
-                i_end1, i_mean1, lim1 = _current_step(
-                    par, state[i, X_CURRENT + 1], c_1, v1, decay, gain
-                )
-                state[i, X_CURRENT] = i_end0
-                state[i, X_CURRENT + 1] = i_end1
-                held = True
-                hm0 = kt * i_mean0
-                hm1 = kt * i_mean1
-                vl0 = vl0 or lim0
-                vl1 = vl1 or lim1
-                sat0 = sat0 or lim0 or abs(c_0) > t_lim
-                sat1 = sat1 or lim1 or abs(c_1) > t_lim
-            else:
-                d0, tl0, dv0 = _drive(par, c_0, v0)
-                d1, tl1, dv1 = _drive(par, c_1, v1)
-                if not per_stage:
-                    held = True
-                    hm0 = d0
-                    hm1 = d1
-                sat0 = sat0 or tl0 or dv0
-                sat1 = sat1 or tl1 or dv1
-                vl0 = vl0 or dv0
-                vl1 = vl1 or dv1
-
-            bk0 = False
-            bk1 = False
-            fb0 = 0.0
-            fb1 = 0.0
-            sg0 = 0.0
-            sg1 = 0.0
-            if fr_on:
-                cand0 = abs(v0) < band or v0 * state[i, X_QD_PREV] < 0.0
-                cand1 = abs(v1) < band or v1 * state[i, X_QD_PREV + 1] < 0.0
-                state[i, X_QD_PREV] = v0
-                state[i, X_QD_PREV + 1] = v1
-                if cand0 or cand1:
-                    st0, st1, bk0, bk1, fb0, fb1 = _stick_slip(
-                        par, mem, i, t0, q0, q1, v0, v1, cand0, cand1, omega_k,
-                        dw0, dw1, dw2, fpx, fpy, fpz, c_0, c_1, held, hm0, hm1,
-                    )  # fmt: skip
-                    if st0:
-                        v0 = 0.0
-                    if st1:
-                        v1 = 0.0
-                else:
-                    st0 = False
-                    st1 = False
-                sg0 = _sign(v0)
-                sg1 = _sign(v1)
-
-            # RK4 (stage states as GimbalPlant.step: q + (h/2) v_1, qd + (h/2) a_1, ...)
-            k1 = _rhs(
-                par, mem, i, t0, q0, q1, v0, v1, omega_k, dw0, dw1, dw2, fpx, fpy, fpz,
-                c_0, c_1, held, hm0, hm1, st0, st1, bk0, bk1, fb0, fb1, sg0, sg1,
-            )  # fmt: skip
-            v20 = v0 + hh * k1[0]
-            v21 = v1 + hh * k1[1]
-            k2 = _rhs(
-                par, mem, i, t0 + hh, q0 + hh * v0, q1 + hh * v1, v20, v21, omega_k,
-                dw0, dw1, dw2, fpx, fpy, fpz,
-                c_0, c_1, held, hm0, hm1, st0, st1, bk0, bk1, fb0, fb1, sg0, sg1,
-            )  # fmt: skip
-            v30 = v0 + hh * k2[0]
-            v31 = v1 + hh * k2[1]
-            k3 = _rhs(
-                par, mem, i, t0 + hh, q0 + hh * v20, q1 + hh * v21, v30, v31, omega_k,
-                dw0, dw1, dw2, fpx, fpy, fpz,
-                c_0, c_1, held, hm0, hm1, st0, st1, bk0, bk1, fb0, fb1, sg0, sg1,
-            )  # fmt: skip
-            v40 = v0 + h * k3[0]
-            v41 = v1 + h * k3[1]
-            k4 = _rhs(
-                par, mem, i, t0 + h, q0 + h * v30, q1 + h * v31, v40, v41, omega_k,
-                dw0, dw1, dw2, fpx, fpy, fpz,
-                c_0, c_1, held, hm0, hm1, st0, st1, bk0, bk1, fb0, fb1, sg0, sg1,
-            )  # fmt: skip
-            q0 = q0 + h6 * (v0 + 2.0 * (v20 + v30) + v40)
-            q1 = q1 + h6 * (v1 + 2.0 * (v21 + v31) + v41)
-            v0 = v0 + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            v1 = v1 + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            acc_tm0 += k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]
-            acc_tm1 += k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]
-            acc_tf0 += k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]
-            acc_tf1 += k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]
-            acc_ti0 += k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]
-            acc_ti1 += k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]
-
-        state[i, X_Q] = q0
-        state[i, X_Q + 1] = q1
-        state[i, X_QD] = v0
-        state[i, X_QD + 1] = v1
-        _truth_member(state, quat_k1, omega_k1, out, i)
-        out[i, O_TM] = acc_tm0 * scale
-        out[i, O_TM + 1] = acc_tm1 * scale
-        out[i, O_TF] = acc_tf0 * scale
-        out[i, O_TF + 1] = acc_tf1 * scale
-        out[i, O_TI] = acc_ti0 * scale
-        out[i, O_TI + 1] = acc_ti1 * scale
-        out_flags[i, B_SAT] = sat0
-        out_flags[i, B_SAT + 1] = sat1
-        out_flags[i, B_VLIM] = vl0
-        out_flags[i, B_VLIM + 1] = vl1
-        out_flags[i, B_STUCK] = st0
-        out_flags[i, B_STUCK + 1] = st1
-        out_flags[i, B_AT_STOP] = at0
-        out_flags[i, B_AT_STOP + 1] = at1
+    cst = step_constants(par)
+    for i in range(state.shape[0]):
+        step_member(
+            par, mem, state, i, cst, cmd[i, 0], cmd[i, 1],
+            omega_k[i, 0], omega_k[i, 1], omega_k[i, 2],
+            omega_k1[i, 0], omega_k1[i, 1], omega_k1[i, 2],
+            force_k[i, 0], force_k[i, 1], force_k[i, 2], out, out_flags,
+        )  # fmt: skip
+        truth_member(
+            state, i, quat_k1[i, 0], quat_k1[i, 1], quat_k1[i, 2], quat_k1[i, 3],
+            omega_k1[i, 0], omega_k1[i, 1], omega_k1[i, 2], out,
+        )  # fmt: skip
     return 0

@@ -611,6 +611,9 @@ class GimbalPlant:
         self._x = np.zeros((n_batch, _kern.X_SIZE))
         self._t = 0.0
         self._truth: PlantTruth | None = None
+        # the kernel's output buffers behind the last truth (kernel backend)
+        self._out: FloatArray = np.zeros((n_batch, _kern.O_SIZE))
+        self._flags: BoolArray = np.zeros((n_batch, _kern.B_SIZE), dtype=np.bool_)
 
     def _apply_perturbation(self, pert: Perturbation) -> None:
         n_batch = self.n_batch
@@ -789,8 +792,21 @@ class GimbalPlant:
         self._truth = self._wrap_truth(out, flags)
         return self._truth
 
+    def kernel_arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
+        """``(par, mem, state, truth, flags)`` for a compiled loop that steps the plant itself.
+
+        ``par``, ``mem``, ``state``: the live kernel arrays (``isp_core._plant_kernel``
+        layouts; the loop advances ``state``). ``truth`` (N, O_SIZE), ``flags`` (N, B_SIZE):
+        writable copies of the current truth in the kernel's output layout. The plant
+        object's own :attr:`truth` is not updated by such a loop.
+        """
+        if self.backend != "kernel" or self._truth is None:
+            raise RuntimeError("GimbalPlant.kernel_arrays: needs the kernel backend after reset()")
+        return self._par, self._mem, self._x, self._out.copy(), self._flags.copy()
+
     def _wrap_truth(self, out: FloatArray, flags: BoolArray) -> PlantTruth:
         """A :class:`PlantTruth` of read-only views into the kernel's output buffers."""
+        self._out, self._flags = out, flags
         out.setflags(write=False)
         flags.setflags(write=False)
         truth: PlantTruth = object.__new__(PlantTruth)

@@ -60,6 +60,9 @@ STREAM_ENCODER = 2
 STREAM_ROAD = 3
 
 _DEFAULT_BLOCK_STEPS = 1024
+# Encoder samples come every few control steps: 128 samples cover about as many steps as
+# the gyro's block (1024 at 1 kHz / 125 Hz) in an eighth of the memory.
+_DEFAULT_ENCODER_BLOCK_SAMPLES = 128
 
 
 def member_rng(seed: int, stream: int, member: int) -> np.random.Generator:
@@ -248,6 +251,11 @@ class _BlockNoise:
         self._buf: FloatArray = np.empty((len(rngs), 0, width))
         self._pos = 0
 
+    @property
+    def block_steps(self) -> int:
+        """Steps per block."""
+        return self._block_steps
+
     def take(self) -> FloatArray:
         """Next step's draws, shape (N, width)."""
         buf, pos = self.peek()
@@ -261,11 +269,27 @@ class _BlockNoise:
         :meth:`take` would: the stream does not depend on when it is read.
         """
         if self._pos >= self._buf.shape[1]:
-            self._buf = np.stack(
-                [g.standard_normal((self._block_steps, self._width)) for g in self._rngs]
-            )
+            # a new array each block: views handed out by take() keep their numbers
+            buf = np.empty((len(self._rngs), self._block_steps, self._width))
+            self.fill_rows(buf, 0, len(self._rngs))
+            self._buf = buf
             self._pos = 0
         return self._buf, self._pos
+
+    def position(self) -> tuple[FloatArray, int]:
+        """``(block, index)`` as they stand (index == block length: used up, no refill)."""
+        return self._buf, self._pos
+
+    def fill_rows(self, buf: FloatArray, lo: int, hi: int) -> None:
+        """Draw the next block of members ``lo .. hi-1`` into ``buf[lo:hi]`` (N, B, width).
+
+        Member ``m``'s numbers are those :meth:`peek` would draw next for it (the same
+        generator call, ``out=`` instead of a new array); the stream position of the
+        other members is untouched. Releases the GIL while drawing (numpy does), so
+        disjoint row ranges can be filled from parallel threads.
+        """
+        for m in range(lo, hi):
+            self._rngs[m].standard_normal(out=buf[m])
 
     def skip(self) -> None:
         """Consume the draws :meth:`peek` returned."""
@@ -335,6 +359,19 @@ class RateGyro:
             [self._white_sigma, self._rrw_step, params.range_rad_s, params.resolution_rad_s],
             dtype=np.float64,
         )
+
+    @property
+    def noise(self) -> _BlockNoise:
+        """The noise stream: 6 draws per sample (3 white, 3 random walk), if not ideal."""
+        return self._noise
+
+    def kernel_arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(scale (3,), bias (N, 3), drift (N, 3), par (4,))`` of the compiled sample.
+
+        The arrays themselves (``drift`` is the live state): for a compiled loop that
+        samples in place of :meth:`sample` (``isp_core._loop_kernel``).
+        """
+        return self._scale, self.bias_rad_s, self._drift, self._kpar
 
     @property
     def white_noise_sigma_rad_s(self) -> float:
@@ -424,7 +461,7 @@ class Encoder:
         n_batch: int,
         seed: int,
         members: Sequence[int] | None = None,
-        block_steps: int = _DEFAULT_BLOCK_STEPS,
+        block_steps: int = _DEFAULT_ENCODER_BLOCK_SAMPLES,
     ) -> None:
         self.params = params
         self.n_batch = n_batch
@@ -433,6 +470,16 @@ class Encoder:
             [member_rng(seed, STREAM_ENCODER, m) for m in ids], 2, block_steps
         )
         self._offset: FloatArray = np.asarray(params.offset_rad, dtype=np.float64)
+
+    @property
+    def noise(self) -> _BlockNoise:
+        """The noise stream: 2 draws per sample, consumed only with ``noise_sigma_rad > 0``."""
+        return self._noise
+
+    @property
+    def offset_rad(self) -> FloatArray:
+        """Zero offset per joint [rad], shape (2,)."""
+        return self._offset
 
     def angle_variance(self) -> FloatArray:
         """Per-joint variance of one reading's error [rad^2]: noise^2 + LSB^2 / 12, shape (2,)."""

@@ -22,6 +22,7 @@ import pytest
 from isp_core.controllers import SIGNAL_NAMES, ControlOutput, make_controller
 from isp_core.sensors import GyroParams, RateGyro
 
+from isp_core import _controller_kernels as _kern
 from isp_core.config import load_node_params
 
 DT = 1e-3
@@ -412,3 +413,52 @@ def test_kernel_basis_equals_reference_basis() -> None:
     rel = np.abs(got[near] / want[near] - 1.0)
     assert np.all(rel <= 1e-14 + 4e-16 * np.abs(exponent[near]))
     assert np.all(np.abs(got[~near] - want[~near]) < 1e-270)  # (gradual) underflow
+
+
+def test_noise_refilled_in_other_blocks_and_row_ranges_is_the_same_stream() -> None:
+    """The compiled loop draws the gyro noise in its own block lengths and per member
+    range (``_BlockNoise.fill_rows``): the numbers are the sensor's own, in order."""
+    params = _gyro_params()
+    own = RateGyro(params, 3, DT, 8, members=[2, 5, 1], block_steps=7).noise
+    other = RateGyro(params, 3, DT, 8, members=[2, 5, 1], block_steps=7).noise
+    want = np.stack([own.take() for _ in range(21)], axis=1)  # 3 blocks of 7 steps
+    got = []
+    for length in (5, 11, 5):  # another block length, rows drawn in two ranges
+        buf = np.empty((3, length, 6))
+        other.fill_rows(buf, 0, 2)
+        other.fill_rows(buf, 2, 3)
+        got.append(buf)
+    np.testing.assert_array_equal(np.concatenate(got, axis=1), want)
+
+
+@pytest.mark.parametrize("propagation", ["extrapolate", "hold"])
+def test_kernel_schedule_is_the_timing_step_derives(propagation: str) -> None:
+    """``kernel_schedule`` (the compiled loop's per-step timing) drives the kernel to the
+    very numbers ``step`` gives, and refuses the times ``step`` refuses."""
+    p = _p("bsmc_nn", **{"estimator.joint_propagation": propagation})
+    n, steps = 2, 40
+    a, b = make_controller(p, n), make_controller(p, n)
+    x0 = np.array([[0.1, 0.05], [0.08, -0.02]])
+    for c in (a, b):
+        c.reset(x0, x0)
+    t = 0.25 + np.arange(steps) * DT
+    due = np.arange(steps) % 8 == 0
+    dt, mode, enc_dt = b.kernel_schedule(t, due)
+    assert set(mode.tolist()) >= {_kern.ENC_FIRST, _kern.ENC_SAMPLE}
+    assert (_kern.ENC_EXTRAPOLATE if propagation == "extrapolate" else _kern.ENC_NONE) in mode
+    par, state = b.kernel_arrays()
+    kernel = _kern.control_kernel()
+    rng = np.random.default_rng(3)
+    z = np.zeros((n, 2))
+    ref = SimpleNamespace(angle_rad=z, rate_rad_s=z, accel_rad_s2=z)
+    for k in range(steps):
+        gyro = 0.1 * rng.normal(size=(n, 3))
+        enc = x0 + 1e-3 * k if due[k] else None
+        want = a.step(float(t[k]), gyro, enc, ref)
+        out = np.empty((_kern.O_SIZE, n, 2))
+        enc_arr = z if enc is None else enc
+        assert kernel(par, state, gyro, enc_arr, z, z, z, out, dt[k], mode[k], enc_dt[k]) == 0
+        np.testing.assert_array_equal(out[_kern.O_TC], want.torque_cmd_nm)
+        np.testing.assert_array_equal(out[_kern.O_LOS], want.signals["los_est_rad"])
+    with pytest.raises(ValueError, match="must increase"):
+        make_controller(p, 1).kernel_schedule(np.array([0.0, 0.0]), np.ones(2, dtype=bool))

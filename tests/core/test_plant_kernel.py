@@ -4,19 +4,27 @@ Every scenario runs both backends side by side for a few hundred control periods
 and compares every truth field at every step (floats to 1e-12, flags exactly).
 Each scenario also asserts that it really exercises what it is named after
 (sticking, breakaway, saturation, ...), so a comparison cannot pass vacuously.
+
+The compiled closed loop of ``simulate`` (``_loop_kernel``, which calls the same
+per-member plant and controller functions) equals the step-by-step loop exactly, on
+several threads and with noise chunk boundaries that fall anywhere.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+from isp_core.montecarlo import MonteCarloParams, draw_perturbation
 from isp_core.plant import GimbalPlant, Perturbation, PlantParams, PlantTruth, level_base
+from isp_core.simulation import Scenario, SimResult
 
+from isp_core import _loop_kernel, simulation
 from isp_core.config import load_node_params
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -326,3 +334,136 @@ def test_non_contiguous_and_integer_inputs_accepted() -> None:
     tb = b.step(cmd_int.astype(float), *(2 * [Sample(0.0, lv.quat_gb_xyzw, big[:, ::2].copy(),
                                                         lv.specific_force_b_m_s2)]))  # fmt: skip
     np.testing.assert_array_equal(ta.joint_angles_rad, tb.joint_angles_rad)
+
+
+# ---- the compiled closed loop of simulate() == its step-by-step loop, bit for bit
+
+SCENARIOS = CONFIG / "scenarios"
+RESULT_ARRAYS = [
+    f.name
+    for f in dataclasses.fields(SimResult)
+    if f.name not in ("controller", "scenario", "torque_limit_nm", "signals", "safety_state")
+]
+
+
+def _scenario(name: str, duration_s: float, controller: str, **over: object) -> Scenario:
+    sc = Scenario.load([SCENARIOS / name]).with_controller(controller)
+    return sc.with_overrides("/**", {"scenario.duration_s": duration_s, **over})
+
+
+def _assert_same_run(a: SimResult, b: SimResult) -> None:
+    for name in RESULT_ARRAYS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.shape == y.shape and x.dtype == y.dtype, name
+        np.testing.assert_array_equal(x, y, err_msg=name)
+    assert a.signals.keys() == b.signals.keys()
+    for name in a.signals:
+        np.testing.assert_array_equal(a.signals[name], b.signals[name], err_msg=name)
+    assert (a.controller, a.scenario, a.torque_limit_nm) == (b.controller, b.scenario,
+                                                             b.torque_limit_nm)  # fmt: skip
+    assert a.safety_state is None and b.safety_state is None
+
+
+def _both_loops(
+    sc: Scenario, n: int, monkeypatch: pytest.MonkeyPatch, threads: int = 3, chunk: int = 37
+) -> tuple[SimResult, SimResult]:
+    """(compiled, step-by-step) runs of ``n`` members; the compiled one on ``threads``
+    member ranges and noise chunks of ``chunk`` steps (boundaries off the encoder grid)."""
+    pert = draw_perturbation(MonteCarloParams.from_params(sc.plant), sc.seed, range(n))
+    with monkeypatch.context() as m:
+        m.setattr(simulation, "compiled_loop_threads", lambda n_batch: min(threads, n_batch))
+        m.setattr(simulation, "CHUNK_STEPS", chunk)
+        fast = simulation.simulate(sc, n, pert)
+    ref = simulation._simulate(sc, n, pert, None, compiled=False)
+    _assert_same_run(fast, ref)
+    return fast, ref
+
+
+@pytest.mark.parametrize("controller", ["bsmc_nn", "bsmc", "smc", "pid", "adrc"])
+def test_compiled_loop_equals_step_loop(controller: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Swing table, friction, imbalance, sensor noise: every recorded array identical."""
+    sc = _scenario("swing_table.yaml", 0.25, controller)
+    fast, _ = _both_loops(sc, 5, monkeypatch)
+    assert np.any(fast.friction_torque_nm != 0.0) and np.any(fast.imbalance_torque_nm != 0.0)
+    assert np.all(np.diff(fast.gyro_rad_s, axis=1) != 0.0, axis=(1, 2)).all()  # noisy gyro
+    _both_loops(sc, 1, monkeypatch)
+
+
+@pytest.mark.parametrize(
+    ("case", "over"),
+    [
+        # encoder noise and a run longer than the encoder's noise block (128 samples)
+        ("encoder_noise", {"sensors.encoder.noise_sigma_rad": 2e-5}),
+        ("ideal_gyro", {"sensors.gyro.ideal": True, "sensors.encoder.noise_sigma_rad": 2e-5}),
+        ("ideal_encoder", {"sensors.encoder.ideal": True}),
+        ("substeps_frictionless", {"plant.friction.enabled": False, "timing.substeps": 3}),
+        (
+            "inductance",
+            {"motor.inductance_h": 2e-3, "plant.integration.drive_limit_per_stage": False},
+        ),
+        (
+            "travel_limits",
+            {
+                "plant.travel_limits.enabled": True,
+                "plant.travel_limits.min_rad": [-0.02, -3.0],
+                "plant.travel_limits.max_rad": [0.02, 3.0],
+            },
+        ),
+    ],
+)
+def test_compiled_loop_equals_step_loop_options(
+    case: str, over: dict[str, object], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    duration = 1.2 if case == "encoder_noise" else 0.2
+    sc = _scenario("swing_table.yaml", duration, "bsmc_nn", **over)
+    fast, _ = _both_loops(sc, 4, monkeypatch)
+    enc = fast.signals["los_est_rad"]  # finite, and the run did something
+    assert np.all(np.isfinite(enc)) and np.ptp(fast.torque_sent_nm) > 0.0
+    if case == "ideal_gyro":  # the readings are not the noisy gyro's
+        noisy_over = {**over, "sensors.gyro.ideal": False}
+        sc_noisy = _scenario("swing_table.yaml", duration, "bsmc_nn", **noisy_over)
+        pert = draw_perturbation(MonteCarloParams.from_params(sc.plant), sc.seed, range(4))
+        noisy = simulation.simulate(sc_noisy, 4, pert)
+        assert not np.any(fast.gyro_rad_s[:, 1:] == noisy.gyro_rad_s[:, 1:])
+    if case == "travel_limits":
+        assert np.any(fast.joint_angle_rad[:, :, 0] > 0.02)  # beyond the stop
+
+
+def test_compiled_loop_per_member_base_motion(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Road profile: every member has its own base motion (not shared)."""
+    fast, _ = _both_loops(_scenario("road.yaml", 0.2, "bsmc_nn"), 3, monkeypatch)
+    assert not np.array_equal(fast.base_rate_rad_s[0], fast.base_rate_rad_s[1])
+
+
+def test_compiled_batch_member_equals_single_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``members=[i]`` reproduces member i of a threaded batch exactly."""
+    sc = _scenario("case1.yaml", 0.2, "bsmc_nn", **{"sensors.encoder.noise_sigma_rad": 1e-5})
+    batch, _ = _both_loops(sc, 6, monkeypatch)
+    p = MonteCarloParams.from_params(sc.plant)
+    for i in (0, 4):
+        single = simulation.simulate(sc, 1, draw_perturbation(p, sc.seed, [i]), members=[i])
+        np.testing.assert_array_equal(single.t_s, batch.t_s)
+        for name in RESULT_ARRAYS[1:]:  # t_s has no member axis
+            np.testing.assert_array_equal(getattr(single, name)[0], getattr(batch, name)[i], name)
+
+
+def test_compiled_loop_falls_back_to_the_step_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A loop that stops (an input the step loop refuses) hands over to the step loop."""
+    sc = _scenario("swing_table.yaml", 0.05, "bsmc_nn")
+    calls = []
+
+    def refuses(*args: object) -> int:
+        calls.append(args)
+        return _loop_kernel.STATUS_BAD_TORQUE
+
+    monkeypatch.setattr(_loop_kernel, "closed_loop_kernel", refuses)
+    got = simulation.simulate(sc, 2)
+    assert calls
+    _assert_same_run(got, simulation._simulate(sc, 2, None, None, compiled=False))
+
+
+def test_compiled_loop_threads() -> None:
+    assert simulation.compiled_loop_threads(1) == 1
+    assert simulation.compiled_loop_threads(simulation.MIN_MEMBERS_PER_THREAD - 1) == 1
+    many = simulation.compiled_loop_threads(10**6)
+    assert 1 <= many <= (os.cpu_count() or 1)

@@ -354,18 +354,25 @@ def test_gyro_out_of_range_faults_until_cleared(fake: tuple[FakePlant, Any]) -> 
     # 20 ms of clipped gyro readings (9 rad/s > safety.gyro_max_rad_s = 8.5), then valid
     # ones: a controller that falls behind in real time takes the newest sample and may skip
     # a single one, so the condition lasts a few samples, as a real saturated gyro does.
-    k = plant.stream(k, 20, gyro=lambda k: (9.0, 0.0, 0.0))
+    k_bad_end = plant.stream(k, 20, gyro=lambda k: (9.0, 0.0, 0.0))
     k = plant.stream_until(
-        k,
+        k_bad_end,
         lambda: (s := plant.safety()) is not None and s[2]["state"] == "FAULT",
         10.0,
         "no FAULT after an out-of-range gyro sample",
     )
     level, message, _ = plant.safety()  # type: ignore[misc]
     assert level == 2 and message.startswith("FAULT: gyro out of range"), message
-    n = len(plant.commands)
     k = plant.stream(k, 50)
-    assert all(c[2] == [0.0, 0.0] for c in plant.commands[n:])  # latched: zero torque
+    # latched: zero torque for every sample after the bad ones (by stamp: this process
+    # may still be taking answers to earlier samples)
+    plant.until(
+        lambda: any(c[1] >= k - 10 for c in plant.commands),
+        10.0,
+        "no command answering the last samples streamed",
+    )
+    after = [c for c in plant.commands if c[1] >= k_bad_end]
+    assert after and all(c[2] == [0.0, 0.0] for c in after), [c for c in after if any(c[2])][:3]
     client = plant.node.create_client(Trigger, "isp/controller/clear_fault")
     assert client.wait_for_service(timeout_sec=10.0)
     future = client.call_async(Trigger.Request())

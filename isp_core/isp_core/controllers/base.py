@@ -312,21 +312,8 @@ class ControllerBase:
             if not dt > 0.0:
                 _check_inputs(gyro, enc, xd, xd_d, xd_dd)
                 raise ValueError(f"t_s must increase: got {t!r} after {t_prev!r}")
-        t_enc = est._t_enc
-        enc_arr = self._zeros
-        enc_dt = 0.0
-        if enc is not None:
-            enc_arr = enc
-            if t_enc is None:
-                mode = _kern.ENC_FIRST
-            else:
-                mode = _kern.ENC_SAMPLE
-                enc_dt = t - t_enc
-        elif est.extrapolate and t_enc is not None:
-            mode = _kern.ENC_EXTRAPOLATE
-            enc_dt = t - t_enc
-        else:
-            mode = _kern.ENC_NONE
+        mode, enc_dt = _encoder_timing(t, est._t_enc, enc is not None, est.extrapolate)
+        enc_arr = self._zeros if enc is None else enc
         out = np.empty((_kern.O_SIZE, n, 2))
         status = self._kernel(
             self._par, self._state, gyro, enc_arr, xd, xd_d, xd_dd, out, dt, mode, enc_dt
@@ -351,6 +338,50 @@ class ControllerBase:
         return res
 
     # -- kernel state -------------------------------------------------------------
+    def kernel_arrays(self) -> tuple[FloatArray, FloatArray]:
+        """``(par, state)`` of the compiled step (kernel backend; ``state`` is the live one).
+
+        For a compiled loop that performs :meth:`step` itself (``isp_core._loop_kernel``),
+        with the per-step timing of :meth:`kernel_schedule`.
+        """
+        if self.backend != "kernel":
+            raise RuntimeError("kernel_arrays: the numpy backend has no kernel state")
+        return self._par, self._state
+
+    def kernel_schedule(
+        self, t_s: FloatArray, has_encoder: NDArray[np.bool_]
+    ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
+        """Timing of :meth:`step` calls at ``t_s`` (T,), with an encoder sample where
+        ``has_encoder``: ``(dt, encoder mode, encoder dt)``, each (T,), as the calls
+        would derive them (and the estimator clock advanced as they would).
+
+        Raises
+        ------
+        ValueError
+            Non-finite or non-increasing time (as :meth:`step`).
+        """
+        est = self._est
+        n = t_s.shape[0]
+        dt = np.zeros(n)
+        mode = np.zeros(n, dtype=np.int64)
+        enc_dt = np.zeros(n)
+        t_prev, t_enc = est._t_prev, est._t_enc
+        for k in range(n):
+            t = float(t_s[k])
+            if not math.isfinite(t):
+                raise ValueError(f"t_s must be finite, got {t!r}")
+            if t_prev is not None:
+                dt[k] = t - t_prev
+                if not dt[k] > 0.0:
+                    raise ValueError(f"t_s must increase: got {t!r} after {t_prev!r}")
+            has = bool(has_encoder[k])
+            mode[k], enc_dt[k] = _encoder_timing(t, t_enc, has, est.extrapolate)
+            t_prev = t
+            if has:
+                t_enc = t
+        est._t_prev, est._t_enc = t_prev, t_enc
+        return dt, mode, enc_dt
+
     def _kernel_fields(self) -> tuple[tuple[str, int], ...]:
         """``(attribute, state column)`` of the subclass's numpy state (see ``_kern``)."""
         return ()
@@ -511,6 +542,19 @@ class ControllerBase:
         return nominal_dynamics(
             self.params.nominal, gyro, self._est.joint_rad, self._est.joint_rate_rad_s
         )
+
+
+def _encoder_timing(
+    t: float, t_enc: float | None, has_sample: bool, extrapolate: bool
+) -> tuple[int, float]:
+    """``(ENC_* mode, time since the last encoder sample)`` of a step at ``t`` [s]."""
+    if has_sample:
+        if t_enc is None:
+            return _kern.ENC_FIRST, 0.0
+        return _kern.ENC_SAMPLE, t - t_enc
+    if extrapolate and t_enc is not None:
+        return _kern.ENC_EXTRAPOLATE, t - t_enc
+    return _kern.ENC_NONE, 0.0
 
 
 def _shaped_inputs(

@@ -1,0 +1,180 @@
+"""Compiled (numba) closed loop of :func:`isp_core.simulation.simulate`, many steps per call.
+
+The per-step loop of ``simulate`` (gyro sample, encoder sample, control step, plant
+step, recording) costs tens of microseconds of Python per step, more than the
+kernels themselves at N = 1 and a third of the time at N = 1000. This kernel runs
+the same calls for a range of members over a range of steps in one compiled loop:
+it calls the very per-member functions the step kernels call
+(:func:`isp_core._controller_kernels.control_member`, :func:`gyro_axis
+<isp_core._controller_kernels.gyro_axis>`, :func:`isp_core._plant_kernel.step_member`,
+:func:`truth_member <isp_core._plant_kernel.truth_member>`), in the same order, on
+the same numbers, so its results are bit-identical to the Python loop of
+``simulate`` (``tests/core/test_plant_kernel.py`` checks it).
+
+Members are independent, so the loop runs member by member (each member's state stays
+in cache for the whole step range) and disjoint member ranges can run in parallel
+threads (``nogil``; :mod:`isp_core.simulation` does that). Nothing here raises: any
+input the Python loop would refuse gives a nonzero status, and the caller then runs
+the Python loop, which raises its usual error.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from . import _controller_kernels as _ck
+from . import _plant_kernel as _pk
+
+__all__ = ["STATUS_BAD_ENCODER", "STATUS_BAD_GYRO", "STATUS_BAD_TORQUE", "closed_loop_kernel"]
+
+#: Status codes of :func:`closed_loop_kernel` (0: done).
+STATUS_BAD_GYRO = 1  # non-finite true rate at a gyro sample
+STATUS_BAD_ENCODER = 2  # non-finite joint angle at an encoder sample
+STATUS_BAD_TORQUE = 3  # non-finite torque from the controller
+
+_jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+
+
+@_jit
+def closed_loop_kernel(  # type: ignore[no-untyped-def]
+    ppar, pmem, pstate, truth, flags,
+    bquat, bomega, bforce,
+    cpar, cstate, cout,
+    step_dt, enc_mode, enc_dt,
+    ref_angle, ref_rate, ref_accel,
+    gpar, gscale, gbias, gdrift, gbuf, gpos0, gideal,
+    eoffset, elsb, esigma, ebuf, epos0, eideal, enc_last,
+    rec_q, rec_qd, rec_los, rec_los_d, rec_tm, rec_tf, rec_ti, rec_gyro, rec_ctl,
+    decimation, lo, hi, k0, k1,
+):  # fmt: skip
+    """Steps ``k0 .. k1-1`` of members ``lo .. hi-1``; returns 0 or a ``STATUS_*`` code.
+
+    Parameters
+    ----------
+    ppar, pmem, pstate : ndarray
+        Plant parameters, members and state (``_plant_kernel`` layouts); state updated.
+    truth, flags : ndarray, shapes (N, O_SIZE), (N, B_SIZE) of bool
+        The plant truth at ``t_k0`` on entry, at ``t_k1`` on return.
+    bquat, bomega, bforce : ndarray, shapes (K, Nb, 4), (K, Nb, 3), (K, Nb, 3)
+        Base samples ``0 .. K-1`` (``K > k1``), finite, nonzero quaternions; ``Nb`` is
+        N, or 1 for a base motion shared by every member.
+    cpar, cstate : ndarray
+        Controller parameters and state (``_controller_kernels`` layouts); state updated.
+    cout : ndarray, shape (O_SIZE, N, 2)
+        Scratch for the control outputs of a step.
+    step_dt, enc_dt : ndarray, shape (T,)
+        Time since the previous control step / encoder sample at each step [s].
+    enc_mode : ndarray of int64, shape (T,)
+        ``ENC_*`` mode of each step (what ``ControllerBase.step`` derives).
+    ref_angle, ref_rate, ref_accel : ndarray, shape (T, 2)
+        Reference at each step (the same for every member), finite.
+    gpar, gscale, gbias, gdrift : ndarray
+        Gyro ``[white sigma, random-walk step, range, resolution]``, scale (3,), bias
+        and drift (N, 3) (drift advanced in place).
+    gbuf : ndarray, shape (N, B, 6)
+        Gyro noise block; step ``k`` uses index ``gpos0 + k - k0``.
+    gpos0 : int
+    gideal : bool
+        Ideal gyro (reads the true rate; no draws).
+    eoffset : ndarray, shape (2,)
+    elsb, esigma : float
+        Encoder LSB and white-noise sigma [rad].
+    ebuf : ndarray, shape (N, Be, 2)
+        Encoder noise block; the ``j``-th sample of the range uses index ``epos0 + j``
+        (read only if ``esigma > 0`` and not ideal).
+    epos0 : int
+    eideal : bool
+    enc_last : ndarray, shape (N, 2)
+        Last encoder reading (the reset sample at ``k = 0``); updated.
+    rec_q, rec_qd, rec_los, rec_los_d, rec_tm, rec_tf, rec_ti : ndarray, shape (N, T, 2)
+        Truth at ``t_k`` and period-mean torques over ``[t_k, t_{k+1})``, written at ``k``.
+    rec_gyro : ndarray, shape (N, T, 3)
+    rec_ctl : ndarray, shape (O_SIZE, N, T, 2)
+        Control outputs (``T_c``, ``T_u``, the signals).
+    decimation, lo, hi, k0, k1 : int
+        Control steps per encoder sample; member and step ranges.
+    """
+    shared = bquat.shape[1] == 1
+    cst = _pk.step_constants(ppar)
+    edraw = esigma > 0.0 and not eideal
+    n_out = cout.shape[0]
+    e_aux = np.empty(max(k1 - k0, 0))  # the same for every member: once per step
+    for k in range(k0, k1):
+        e_aux[k - k0] = _ck.aux_decay(cpar, step_dt[k])
+    for i in range(lo, hi):
+        b = 0 if shared else i
+        gp = gpos0
+        ep = epos0
+        for k in range(k0, k1):
+            # 1. gyro at t_k (and the encoder on its steps)
+            w0 = truth[i, _pk.O_WP]
+            w1 = truth[i, _pk.O_WP + 1]
+            w2 = truth[i, _pk.O_WP + 2]
+            if not (math.isfinite(w0) and math.isfinite(w1) and math.isfinite(w2)):
+                return STATUS_BAD_GYRO
+            for j in range(3):  # (a loop index: one compiled gyro_axis, not one per literal)
+                w = truth[i, _pk.O_WP + j]
+                if not gideal:
+                    w = _ck.gyro_axis(w, i, j, gbuf, gp, gscale, gbias, gdrift, gpar)
+                rec_gyro[i, k, j] = w
+            if not gideal:
+                gp += 1
+            y0 = rec_gyro[i, k, 0]
+            y1 = rec_gyro[i, k, 1]
+            y2 = rec_gyro[i, k, 2]
+            if k > 0 and k % decimation == 0:
+                q0 = truth[i, _pk.O_Q]
+                q1 = truth[i, _pk.O_Q + 1]
+                if not (math.isfinite(q0) and math.isfinite(q1)):
+                    return STATUS_BAD_ENCODER
+                if eideal:
+                    enc_last[i, 0] = q0
+                    enc_last[i, 1] = q1
+                else:
+                    e0 = q0 + eoffset[0]
+                    e1 = q1 + eoffset[1]
+                    if edraw:
+                        e0 = e0 + esigma * ebuf[i, ep, 0]
+                        e1 = e1 + esigma * ebuf[i, ep, 1]
+                        ep += 1
+                    enc_last[i, 0] = np.rint(e0 / elsb) * elsb
+                    enc_last[i, 1] = np.rint(e1 / elsb) * elsb
+            # 2. control step
+            dt = step_dt[k]
+            tc0, tc1 = _ck.control_member(
+                cpar, cstate, i, y0, y1, y2, enc_last[i, 0], enc_last[i, 1],
+                ref_angle[k, 0], ref_angle[k, 1], ref_rate[k, 0], ref_rate[k, 1],
+                ref_accel[k, 0], ref_accel[k, 1], cout, dt, enc_mode[k], enc_dt[k],
+                e_aux[k - k0],
+            )  # fmt: skip
+            if not (math.isfinite(tc0) and math.isfinite(tc1)):
+                return STATUS_BAD_TORQUE
+            _ck.after_member(cpar, cstate, cout, i)
+            for f in range(n_out):
+                rec_ctl[f, i, k, 0] = cout[f, i, 0]
+                rec_ctl[f, i, k, 1] = cout[f, i, 1]
+            for j in range(2):
+                rec_q[i, k, j] = truth[i, _pk.O_Q + j]
+                rec_qd[i, k, j] = truth[i, _pk.O_QD + j]
+                rec_los[i, k, j] = truth[i, _pk.O_LOS + j]
+                rec_los_d[i, k, j] = truth[i, _pk.O_LOS_D + j]
+            # 3. plant over [t_k, t_k+1)
+            _pk.step_member(
+                ppar, pmem, pstate, i, cst, cout[_ck.O_TU, i, 0], cout[_ck.O_TU, i, 1],
+                bomega[k, b, 0], bomega[k, b, 1], bomega[k, b, 2],
+                bomega[k + 1, b, 0], bomega[k + 1, b, 1], bomega[k + 1, b, 2],
+                bforce[k, b, 0], bforce[k, b, 1], bforce[k, b, 2], truth, flags,
+            )  # fmt: skip
+            _pk.truth_member(
+                pstate, i, bquat[k + 1, b, 0], bquat[k + 1, b, 1], bquat[k + 1, b, 2],
+                bquat[k + 1, b, 3], bomega[k + 1, b, 0], bomega[k + 1, b, 1],
+                bomega[k + 1, b, 2], truth,
+            )  # fmt: skip
+            for j in range(2):
+                rec_tm[i, k, j] = truth[i, _pk.O_TM + j]
+                rec_tf[i, k, j] = truth[i, _pk.O_TF + j]
+                rec_ti[i, k, j] = truth[i, _pk.O_TI + j]
+    return 0

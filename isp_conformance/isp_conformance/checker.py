@@ -88,6 +88,18 @@ def contract_defaults() -> dict[str, float]:
         return {}
 
 
+def _default_priority() -> int:
+    """Support priority for ``ros.realtime_priority`` of config/*.yaml (0 if not found)."""
+    try:
+        from isp_ros_common.rt import support_priority
+
+        from isp_core.config import load_node_params
+
+        return support_priority(int(load_node_params("isp_plant")["ros.realtime_priority"]))
+    except Exception:  # no config: normal scheduling
+        return 0
+
+
 def _phases(lim: Limits) -> list[Phase]:
     t, o = lim.test_torque_nm, lim.over_limit_factor * lim.torque_limit_nm
     safe = (t, -t)
@@ -685,11 +697,17 @@ class Checker:
         return out
 
 
-def run_check(lim: Limits, ros_args: Sequence[str] = (), timeout_s: float | None = None) -> Any:
+def run_check(
+    lim: Limits,
+    ros_args: Sequence[str] = (),
+    timeout_s: float | None = None,
+    realtime_priority: int = 0,
+) -> Any:
     """Run the whole sequence; returns ``(results, checker)``.
 
     Every wait is bounded: the device's first sample by ``lim.start_timeout_s``, the
-    sequence by its own windows (+ the diagnostics timeouts).
+    sequence by its own windows (+ the diagnostics timeouts). ``realtime_priority > 0``
+    puts the checker's threads under SCHED_FIFO (a warning on stderr if refused).
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -698,6 +716,12 @@ def run_check(lim: Limits, ros_args: Sequence[str] = (), timeout_s: float | None
     checker = None
     try:
         checker = Checker(lim)
+        if realtime_priority > 0:
+            from isp_ros_common.rt import reset_scheduling, set_fifo_priority
+
+            _, sched = set_fifo_priority(realtime_priority)
+            if not sched.startswith("SCHED_FIFO"):
+                print(f"isp_conformance: scheduling: {sched}", file=sys.stderr)
         try:
             from rclpy.experimental import EventsExecutor
 
@@ -725,6 +749,8 @@ def run_check(lim: Limits, ros_args: Sequence[str] = (), timeout_s: float | None
         t_end = time.monotonic() + 0.1
         while time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.01)
+        if realtime_priority > 0:
+            reset_scheduling()  # the evaluation runs normally
         results = checker.results()
         executor.shutdown(timeout_sec=1.0)
         return results, checker
@@ -740,6 +766,14 @@ def _parser(defaults: dict[str, float]) -> argparse.ArgumentParser:
     )
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
     ap.add_argument("--dump", type=Path, help="write the raw records (phases, feedback) as JSON")
+    ap.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=_default_priority(),
+        help="SCHED_FIFO priority of the checker's threads, 0: normal scheduling (default: "
+        "ros.realtime_priority of config/*.yaml minus 10, as the recorders): a checker at "
+        "normal scheduling falls behind a 1 kHz device on a loaded machine",
+    )
     base = Limits(
         gyro_rate_hz=1.0, encoder_rate_hz=1.0, torque_limit_nm=1.0, watchdog_ms=1.0
     )  # only for the tolerance defaults
@@ -792,7 +826,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         raw, ros_args = raw[:i], raw[i:]
     ap = _parser(contract_defaults())
     args = ap.parse_args(raw)
-    values = {k: v for k, v in vars(args).items() if k not in ("json", "dump")}
+    values = {k: v for k, v in vars(args).items() if k not in ("json", "dump", "realtime_priority")}
+    if not 0 <= args.realtime_priority <= 98:
+        ap.error("--realtime-priority must be in 0 .. 98")
     missing = [k for k, v in values.items() if v is None]
     if missing:
         ap.error("no default for " + ", ".join("--" + m.replace("_", "-") for m in missing))
@@ -801,7 +837,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (TypeError, ValueError) as exc:
         ap.error(str(exc))
     t0 = time.monotonic()
-    results, checker = run_check(lim, ros_args)
+    results, checker = run_check(lim, ros_args, realtime_priority=args.realtime_priority)
     passed = all(r.passed for r in results)
     if args.dump is not None:
         args.dump.write_text(json.dumps(checker.records(), default=str), encoding="utf-8")

@@ -36,8 +36,9 @@
         # ground truth and controller signals, and the writer history of every per-step
         # publisher, for recorders that may lag [messages]
         record_depth: 2000
-      # SCHED_FIFO priority of every thread of the graph's processes (the nodes, the
-      # launcher's recorder, isp_record), both time modes; 0 = normal scheduling. On a
+      # SCHED_FIFO priority of every thread of the graph's processes (plant, controller,
+      # isp_record; swing table, the launcher's recorder and isp_conformance 10 below),
+      # both time modes; 0 = normal scheduling. On a
       # loaded machine it is what keeps the 1 kHz loop on time (commands on time
       # 70 % -> 96-98 % here) and the lock-step hand-offs short (1.3x -> 2.0-2.5x real
       # time). Needs CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf);

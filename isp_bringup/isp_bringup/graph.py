@@ -508,6 +508,7 @@ def run_graph(
     rate = float(params["timing.control_rate_hz"])
     dt_ns = dt_ns_of(rate)
     n_steps = round(float(params["scenario.duration_s"]) / (1.0 / rate))
+    enc_every = round(rate / float(params["timing.encoder_rate_hz"]))
     overrides: dict[str, Any] = {
         "ros.time_mode": mode,
         "use_sim_time": mode == "lockstep",
@@ -639,13 +640,19 @@ def run_graph(
         def pending() -> bool:
             if len(rec.command) < n_steps or len(rec.signals) < n_steps:
                 return True
-            return record_all and not no_plant and len(rec.gyro_k) < n_steps + 1
+            if len(rec.reference) < n_steps + 1 or len(rec.base_rate) < n_steps + 1:
+                return True
+            if not record_all or no_plant:
+                return False
+            return len(rec.gyro_k) < n_steps + 1 or len(rec.encoder_k) < n_steps // enc_every + 1
 
         t_end = time.monotonic() + DRAIN_MAX_S
         seen, t_quiet = -1, time.monotonic() + 0.5
         while ok and pending() and time.monotonic() < min(t_end, t_quiet):
             executor.spin_once(timeout_sec=0.05)
-            now_count = len(rec.command) + len(rec.signals) + len(rec.gyro_k)
+            now_count = sum(
+                map(len, (rec.command, rec.signals, rec.gyro_k, rec.encoder_k, rec.reference))
+            ) + len(rec.base_rate)
             if now_count != seen:
                 seen, t_quiet = now_count, time.monotonic() + 0.5
         if ok and bag_proc is not None:

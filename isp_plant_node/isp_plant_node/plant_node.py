@@ -38,7 +38,7 @@ from isp_core.kinematics import JOINT_NAMES, joint_angles_for_los
 from isp_ros_common.convert import TRUTH_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import ERROR, OK, WARN, LatencyStats, RateMeter, Status
 from isp_ros_common.node_base import IspNode
-from isp_ros_common.qos import clock_qos, reliable_qos
+from isp_ros_common.qos import reliable_qos
 from isp_ros_common.spin import run_node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -299,7 +299,10 @@ class PlantNode(IspNode):
         """All peers present and matched on both ends (a late reader would lose samples)."""
         missing = []
         if self._clock_pub is None and self._base_sub.get_publisher_count() > 0:
-            self._clock_pub = self.create_publisher(Clock, topics.CLOCK, clock_qos())
+            # deep writer history, as the data topics: a lagging bag recorder loses nothing
+            self._clock_pub = self.create_publisher(
+                Clock, topics.CLOCK, reliable_qos(self.record_depth)
+            )
         if not self.readers_matched(self._gyro_pub):
             missing.append("a gyro subscriber (isp_controller) and every known gyro reader")
         if not self.readers_matched(self._enc_pub):

@@ -18,7 +18,8 @@ import os
 
 __all__ = ["SUPPORT_PRIORITY_OFFSET", "reset_scheduling", "set_fifo_priority", "support_priority"]
 
-#: The processes off the control step's path (swing table, recorders) run this much
+#: The processes off the control step's path (swing table, the launcher's recorder,
+#: isp_conformance) run this much
 #: below ``ros.realtime_priority``: still ahead of ordinary processes, but under
 #: SCHED_FIFO a thread of equal priority is never preempted, and a recorder busy with a
 #: backlog then held the plant off its core (commands on time 96-98 % -> 94 %).

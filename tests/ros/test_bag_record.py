@@ -228,7 +228,10 @@ def test_graph_lockstep_bag_equals_offline(
         launch(name, SCENARIO, over)
     bag = tmp_path / "graph"
     n = round(duration * 1000) + 1
-    block = int(load_node_params("isp_plant", config_files(ros_env))["ros.block_steps"])
+    flat = load_node_params("isp_plant", config_files(ros_env))
+    block = int(flat["ros.block_steps"])
+    clock_every = int(flat["ros.clock_every_steps"])
+    enc_every = round(flat["timing.control_rate_hz"] / flat["timing.encoder_rate_hz"])
     n_msgs = -(-n // block)  # truth in blocks of ros.block_steps samples
     assert n_msgs < n  # (blocks really in use)
     args = ["-o", str(bag), "--stop-after", f"/isp/truth:{n_msgs}"]
@@ -249,6 +252,11 @@ def test_graph_lockstep_bag_equals_offline(
         types = {c.topic: c.msgtype for c in r.connections}
     assert counts["/isp/truth"] == n_msgs
     assert counts["/isp/gyro"] >= n - 1 and counts["/isp/torque_command"] >= n - 1
+    # every per-step topic complete (a recorder below the nodes' priority once lost the
+    # last encoder samples and some /clock)
+    assert counts["/isp/joint_states"] == (n - 1) // enc_every + 1, counts
+    assert counts["/isp/base/imu"] == n, counts
+    assert counts["/clock"] == (n - 1) // clock_every + 1, counts
     assert types["/isp/reference"] == "trajectory_msgs/msg/JointTrajectory"
     assert "/clock" in counts and "/diagnostics" in counts
     res, params = report.read_bag_result(bag)

@@ -208,14 +208,26 @@ class FakePlant:
 
 @pytest.fixture
 def ros_node(ros_env: dict[str, str]) -> Iterator[Any]:
+    """The test's node. It plays a device and observes the controller as a recorder
+    would, so it runs at the recorders' priority (isp_ros_common.rt.support_priority):
+    at normal scheduling, under SCHED_FIFO nodes, its DDS threads answered discovery so
+    late that a restarted controller's first commands went out before it had matched."""
     import rclpy
+    from isp_ros_common.rt import reset_scheduling, set_fifo_priority, support_priority
     from rclpy.node import Node
+
+    from isp_core.config import load_node_params
 
     rclpy.init()
     node = Node("safety_test")
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
+    prio = int(load_node_params("isp_controller")["ros.realtime_priority"])
+    set_fifo_priority(support_priority(prio))
+    try:
+        yield node
+    finally:
+        reset_scheduling()
+        node.destroy_node()
+        rclpy.try_shutdown()
 
 
 @pytest.fixture

@@ -112,15 +112,19 @@ def _record_depth(files: Sequence[Path]) -> int:
 
 
 def _realtime_priority(files: Sequence[Path]) -> int:
-    """Support priority for ``ros.realtime_priority`` of the params files (0 without)."""
+    """``ros.realtime_priority`` of the params files (0 without files or without it).
+
+    The loop's own priority, not a support one: a bag recorder must keep up with every
+    per-step topic. Ten below it, in a 2.6x lock-step run, the bag lost the last 114
+    encoder samples and 57 of 601 /clock messages (cause in DDS not found); at equal
+    priority nothing was lost.
+    """
     if not files:
         return 0
-    from isp_ros_common.rt import support_priority
-
     from isp_core.config import load_node_params
 
     params = load_node_params("isp_recorder", files)
-    return support_priority(int(params.get("ros.realtime_priority", 0)))
+    return int(params.get("ros.realtime_priority", 0))
 
 
 def _run_params(files: Sequence[Path]) -> dict[str, str]:
@@ -382,8 +386,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         "--realtime-priority",
         type=int,
         help="SCHED_FIFO priority of the recorder's threads, 0: normal scheduling (default: "
-        "ros.realtime_priority of the params files minus 10, else 0): a recorder at "
-        "normal scheduling may fall behind nodes running SCHED_FIFO",
+        "ros.realtime_priority of the params files, else 0): a recorder below the nodes' "
+        "SCHED_FIFO falls behind them",
     )
     ap.add_argument(
         "--chunk-size", type=int, default=1 << 20, help="uncompressed chunk size [bytes]"

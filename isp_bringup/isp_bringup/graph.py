@@ -415,8 +415,10 @@ class GraphRun:
     cpu_s: dict[str, float] = field(default_factory=dict)
 
 
-#: Longest the launcher waits after the plant's last sample for queued samples [s].
-DRAIN_MAX_S = 10.0
+#: Longest the launcher waits after the plant's last sample for queued samples [s] ...
+DRAIN_MAX_S = 12.0
+#: ... and longest without a new one while some are missing (> Fast DDS's 3 s heartbeat).
+DRAIN_QUIET_S = 4.0
 
 
 def _scenario_params(files: Sequence[Path], scenario: Path | None) -> dict[str, Any]:
@@ -636,7 +638,9 @@ def run_graph(
 
         # The last signals, commands (and with --record-all the sensor stamps) may still
         # be queued: the per-sample topics reach this lower-priority recorder after the
-        # truth blocks. Drain while they keep coming (0.5 s quiet, DRAIN_MAX_S at most).
+        # truth blocks, and a sample the transport dropped under load comes back only
+        # with the writer's next heartbeat (Fast DDS: every 3 s). Drain while anything
+        # is missing, until DRAIN_QUIET_S without a new sample or DRAIN_MAX_S.
         def pending() -> bool:
             if len(rec.command) < n_steps or len(rec.signals) < n_steps:
                 return True
@@ -647,14 +651,14 @@ def run_graph(
             return len(rec.gyro_k) < n_steps + 1 or len(rec.encoder_k) < n_steps // enc_every + 1
 
         t_end = time.monotonic() + DRAIN_MAX_S
-        seen, t_quiet = -1, time.monotonic() + 0.5
+        seen, t_quiet = -1, time.monotonic() + DRAIN_QUIET_S
         while ok and pending() and time.monotonic() < min(t_end, t_quiet):
             executor.spin_once(timeout_sec=0.05)
             now_count = sum(
                 map(len, (rec.command, rec.signals, rec.gyro_k, rec.encoder_k, rec.reference))
             ) + len(rec.base_rate)
             if now_count != seen:
-                seen, t_quiet = now_count, time.monotonic() + 0.5
+                seen, t_quiet = now_count, time.monotonic() + DRAIN_QUIET_S
         if ok and bag_proc is not None:
             # isp_record closes the bag by itself after the last truth sample (--stop-after).
             try:

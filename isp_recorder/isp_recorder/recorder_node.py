@@ -45,10 +45,13 @@ __all__ = [
 ]
 
 
-#: With --stop-after: close once no message arrived on any topic for this long [s] ...
-STOP_QUIET_S = 0.3
+#: With --stop-after: close once no message arrived on any topic for this long [s]
+#: (longer than Fast DDS's 3 s heartbeat period: a sample the transport dropped under
+#: load is re-sent only after the writer's next heartbeat, and the end of a stream has
+#: no later sample to reveal the gap) ...
+STOP_QUIET_S = 3.5
 #: ... or this long after the stop count was reached, whichever comes first [s].
-STOP_DRAIN_MAX_S = 3.0
+STOP_DRAIN_MAX_S = 8.0
 
 
 def _default_topics() -> tuple[str, ...]:

@@ -40,7 +40,7 @@
       # isp_record; swing table, the launcher's recorder and isp_conformance 10 below),
       # both time modes; 0 = normal scheduling. On a
       # loaded machine it is what keeps the 1 kHz loop on time (commands on time
-      # 70 % -> 96-98 % here) and the lock-step hand-offs short (1.3x -> 2.0-2.5x real
+      # 70 % -> 99 % here) and the lock-step hand-offs short (1.3x -> 2.4-2.8x real
       # time). Needs CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf);
       # refused -> a warning, normal scheduling, and /diagnostics says so (key
       # "scheduling"). Results do not depend on it.

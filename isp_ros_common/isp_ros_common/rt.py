@@ -5,7 +5,7 @@ woken by a message or its clock. With ``SCHED_FIFO`` the graph's threads run as 
 as they are woken (measured here with the whole graph and other jobs on two cores,
 bench/bench_graph.py): in real time the commands answered before the next sample
 went from 70 % to 96-98 % (latency p99 8.3 -> 1.2 ms), and the lock-step graph from
-1.2-1.4x to 2.0-2.5x real time. Linux's real-time throttling
+1.2-1.4x to 2.4-2.8x real time. Linux's real-time throttling
 (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) still leaves the rest of
 the system some CPU should a node spin. Threads a switched thread starts inherit the
 policy (so do child processes: the launcher switches itself only after starting the

@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from isp_core.layout import multiarray_samples
 
 from isp_conformance.items import (
     Feedback,
@@ -268,34 +269,20 @@ class Checker:
         fb.torque.append((float(eff[0]), float(eff[1])))
 
     def _on_truth(self, msg: Any) -> None:
-        # a block of samples: dims [sample (n), quantity, axis], data[0:n] the times
-        # (docs/INTERFACES.md); the single-sample layout without "sample" is read too
+        # a block of samples (isp_core.layout, docs/INTERFACES.md); malformed: ignored
         now = time.monotonic()
         try:
-            dims = list(msg.layout.dim)
-            n = int(dims[0].size) if len(dims) == 3 and dims[0].label == "sample" else 1
-            qdim, adim = dims[-2], dims[-1]
-            names = qdim.label.split(":", 1)[1].split("|")
-            row = names.index("torque_applied_nm")
-            nq, na = len(names), int(adim.size)
-            data = msg.data
-            if len(data) != n + n * nq * na:
-                return
-            samples = [
-                (
-                    float(data[j]),
-                    float(data[n + (j * nq + row) * na]),
-                    float(data[n + (j * nq + row) * na + 1]),
-                )
-                for j in range(n)
-            ]
-        except (IndexError, ValueError):
+            dims = [(str(d.label), int(d.size), int(d.stride)) for d in msg.layout.dim]
+            data = np.asarray(msg.data, dtype=np.float64)
+            samples = multiarray_samples(dims, int(msg.layout.data_offset), data)
+            torques = [(t_s, rows["torque_applied_nm"]) for t_s, rows in samples]
+        except (KeyError, ValueError):
             return
         fb = self.feedback["truth"]
-        for t_s, t_el, t_az in samples:
+        for t_s, torque in torques:
             fb.recv.append(now)
             fb.k.append(round(t_s * 1e9 / self.dt_ns))
-            fb.torque.append((t_el, t_az))
+            fb.torque.append((float(torque[0]), float(torque[1])))
 
     def _on_diag(self, msg: Any) -> None:
         now = time.monotonic()

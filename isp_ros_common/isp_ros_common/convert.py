@@ -235,27 +235,7 @@ def read_base_imu(msg: Imu) -> tuple[FloatArray, FloatArray, FloatArray] | None:
 ReferenceSampleT = tuple[int, FloatArray, FloatArray, FloatArray]
 
 
-class _Block:
-    """Collects up to ``block`` samples; ``add`` returns them once full, ``flush`` any rest."""
-
-    def __init__(self, block: int) -> None:
-        if block < 1:
-            raise ValueError(f"block = {block} samples must be >= 1")
-        self.block = int(block)
-        self.pending: list[Any] = []
-
-    def _add(self, item: Any) -> list[Any] | None:
-        self.pending.append(item)
-        if len(self.pending) < self.block:
-            return None
-        return self._take()
-
-    def _take(self) -> list[Any] | None:
-        out, self.pending = self.pending, []
-        return out or None
-
-
-class ReferenceWriter(_Block):
+class ReferenceWriter:
     """trajectory_msgs/JointTrajectory: a block of reference samples as points.
 
     ``fill`` writes one sample (one point); ``add`` collects ``block`` samples and
@@ -263,19 +243,22 @@ class ReferenceWriter(_Block):
     """
 
     def __init__(self, names: Sequence[str], block: int = 1) -> None:
-        super().__init__(block)
+        if block < 1:
+            raise ValueError(f"block = {block} samples must be >= 1")
+        self.block = int(block)
         self.names = list(names)
+        self.pending: list[tuple[int, FloatArray, FloatArray, FloatArray]] = []
 
     def fill(self, t_ns: int, angle: FloatArray, rate: FloatArray, accel: FloatArray) -> Any:
         return self._message([(t_ns, angle, rate, accel)])
 
     def add(self, t_ns: int, angle: FloatArray, rate: FloatArray, accel: FloatArray) -> Any:
-        items = self._add((int(t_ns), angle, rate, accel))
-        return None if items is None else self._message(items)
+        self.pending.append((int(t_ns), angle, rate, accel))
+        return self.flush() if len(self.pending) == self.block else None
 
     def flush(self) -> Any:
-        items = self._take()
-        return None if items is None else self._message(items)
+        items, self.pending = self.pending, []
+        return self._message(items) if items else None
 
     def _message(self, items: Sequence[tuple[int, FloatArray, FloatArray, FloatArray]]) -> Any:
         msg = JointTrajectory()

@@ -26,6 +26,14 @@ __all__ = ["SUPPORT_PRIORITY_OFFSET", "reset_scheduling", "set_fifo_priority", "
 SUPPORT_PRIORITY_OFFSET = 10
 
 
+def _thread_ids() -> list[int]:
+    """Ids of this process's threads (``[0]``, this thread, without /proc)."""
+    try:
+        return sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError:
+        return [0]
+
+
 def set_fifo_priority(priority: int) -> tuple[int, str]:
     """Put every thread of this process under ``SCHED_FIFO`` at ``priority``.
 
@@ -47,10 +55,7 @@ def set_fifo_priority(priority: int) -> tuple[int, str]:
         return 0, "normal (ros.realtime_priority = 0)"
     if not hasattr(os, "sched_setscheduler"):
         return 0, "normal (no sched_setscheduler on this platform)"
-    try:
-        tids = sorted(int(t) for t in os.listdir("/proc/self/task"))
-    except OSError:
-        tids = [0]
+    tids = _thread_ids()
     done = 0
     param = os.sched_param(int(priority))
     for tid in tids:
@@ -78,10 +83,7 @@ def reset_scheduling() -> int:
     """
     if not hasattr(os, "sched_setscheduler"):
         return 0
-    try:
-        tids = sorted(int(t) for t in os.listdir("/proc/self/task"))
-    except OSError:
-        tids = [0]
+    tids = _thread_ids()
     done = 0
     for tid in tids:
         try:

@@ -106,16 +106,12 @@ def _incomplete(bag: Path) -> str:
         "/isp/torque_command": range(N_STEPS),
     }
     seen: dict[str, set[int]] = {t: set() for t in want}
+    per_sample = [t for t in want if t != "/isp/reference"]
     with BagReader(bag) as r:
-        for topic, _log, m in r.decoded(list(want)):
+        for topic, _log, m in r.decoded(per_sample):
             st = m.header.stamp
-            t0 = int(st.sec) * 10**9 + int(st.nanosec)
-            if topic == "/isp/reference":  # a block of points
-                for p in m.points:
-                    d = p.time_from_start
-                    seen[topic].add((t0 + int(d.sec) * 10**9 + int(d.nanosec)) // 1_000_000)
-            else:
-                seen[topic].add(t0 // 1_000_000)
+            seen[topic].add((int(st.sec) * 10**9 + int(st.nanosec)) // 1_000_000)
+    seen["/isp/reference"] = {t // 1_000_000 for t in _reference_stream(bag)}  # blocks
     gaps = {t: sorted(set(ks) - seen[t])[:3] for t, ks in want.items()}
     return ", ".join(f"{t} k={g}" for t, g in gaps.items() if g)
 

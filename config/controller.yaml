@@ -52,9 +52,21 @@ isp_controller:
       # + gamma2) = sqrt(500 * 48.9 + 30000) = 233 rad/s, inside the 300 rad/s budget.
       gamma1: 500.0               # Eq. 48
       gamma2: 30000.0             # Eq. 49
-      robust: "none"              # none (paper) | sigma | e | projection
+      # Sampling rules and bounds beyond the paper (CONTROLLERS.md "Adaptation under real
+      # sampling"); robust "none", saturation_freeze false, max_adapt_step_s large give
+      # the paper's Eqs. 48-49 as written.
+      robust: "projection"        # none (paper) | sigma | e | projection
       sigma: 0.0                  # leakage gain for sigma / e modification
-      max_weight_norm: 100.0      # radius for projection
+      # Projection radii: the drive's whole authority on the elevation axis,
+      # b1 T_max = 0.5 N m / 4e-3 kg m^2 = 125 rad/s^2, for eps_hat; ||W_hat|| sqrt(M)
+      # Theta_max ~ 20 * 7.1 * 1 = 141 rad/s^2 for the network. An estimate beyond what
+      # the drive can deliver cannot be compensated anyway.
+      max_weight_norm: 20.0       # ||W_hat|| bound
+      max_eps_hat: 125.0          # |eps_hat| bound [rad/s^2]
+      # One missed sample (dt = 2 ms) is integrated; a longer gap skips the update.
+      max_adapt_step_s: 0.0025    # [s]
+      # No learning of the torque deficit while the drive saturates (s delta_tau b > 0).
+      saturation_freeze: true
     smc:
       # Tuned (same budget grid): was c = 60, k = 150, eta = 15.
       c: 100.0           # [1/s], outer pole, the budget cap (as backstepping's K1 + c1)

@@ -124,7 +124,10 @@ P_ADRC_KP = 57  # omega_c^2
 P_ADRC_KD = 58  # 2 omega_c
 P_ADRC_B0S = 59
 P_D2 = 60  # mean spacing of c2 (the NN basis recurrence)
-P_SIZE = 61  # then c2 (M), log_k2 (M), exp(log_k2[k] - log_k2[block start of k]) (M)
+P_MAXEPS = 61  # |eps_hat| bound (projection)
+P_MAXDT = 62  # longest interval an adaptation step integrates over [s]
+P_FREEZE = 63  # 1: hold the adaptation while saturated (s dtau b > 0)
+P_SIZE = 64  # then c2 (M), log_k2 (M), exp(log_k2[k] - log_k2[block start of k]) (M)
 
 #: Neurons per exactly evaluated exponential in the NN basis (see ``_network``).
 EXP_BLOCK = 8
@@ -290,6 +293,8 @@ def _learn(par, state, i, a, dt):  # type: ignore[no-untyped-def]
     for k in range(m):
         state[i, w0 + k] += state[i, t0 + k] * gs
     eps += (dt * g2) * s
+    if robust == 3.0:
+        eps = min(max(eps, -par[P_MAXEPS]), par[P_MAXEPS])
     state[i, X_EPS + a] = eps
     if robust == 3.0:
         acc = 0.0
@@ -397,9 +402,17 @@ def _bsmc_axis(par, state, out, i, a, kind, dt, e_aux, x1, x2, xd, xd_d, xd_dd, 
     s = c1 * z1 + z2
     alpha1_dot = xd_dd - k1 * z1_dot
     if kind == K_BSMC_NN:
+        # BsmcNnController._learn's rules: no update over a gap, none into saturation
         learn_dt = dt
-        if dt > 0.0 and par[P_ROBUST] == 3.0:
-            _learn(par, state, i, a, dt)  # projection needs the norm after the step
+        if not dt <= par[P_MAXDT]:
+            learn_dt = 0.0
+        elif (
+            par[P_FREEZE] != 0.0
+            and state[i, X_S + a] * state[i, X_DTAU + a] * state[i, X_B + a] > 0.0
+        ):
+            learn_dt = 0.0
+        if learn_dt > 0.0 and par[P_ROBUST] == 3.0:
+            _learn(par, state, i, a, learn_dt)  # projection needs the norm after the step
             learn_dt = 0.0
         robust = _network(par, state, out, i, a, z1, s, learn_dt)
     else:

@@ -66,6 +66,7 @@ def _compare(
     noise: float = 2e-3,
     t0: float = 0.0,
     set_gains_at: tuple[int, dict[str, Any]] | None = None,
+    gaps: frozenset[int] = frozenset(),
 ) -> Run:
     ref_c = make_controller(p, n, backend="numpy")
     ker_c = make_controller(p, n, backend="kernel")
@@ -92,6 +93,10 @@ def _compare(
         gyro = np.stack([v[:, 0], np.sin(x[:, 0]) * v[:, 1], np.cos(x[:, 0]) * v[:, 1]], axis=1)
         gyro = gyro + noise * rng.normal(size=(n, 3))
         enc = np.round(x / lsb) * lsb if k % 8 == 0 else None
+        if k in gaps:
+            # the controllers miss this sample (the plant goes on with the last torque)
+            x, v = x + DT * v, v + DT * (run.ref[-1].torque_sat_nm + np.array(dist_nm)) / J
+            continue
         o_ref = ref_c.step(t, gyro, enc, ref)
         o_ker = ker_c.step(t, gyro, None if enc is None else enc.copy(), ref)
         _assert_close(o_ref.torque_cmd_nm, o_ker.torque_cmd_nm, f"step {k} torque_cmd_nm")
@@ -113,14 +118,28 @@ def _compare(
     return run
 
 
+#: The paper's Eqs. 48-49 as written: no bound, no saturation or gap rule.
+PAPER_NN: dict[str, Any] = {
+    "bsmc_nn.robust": "none",
+    "bsmc_nn.saturation_freeze": False,
+    "bsmc_nn.max_adapt_step_s": 1e3,
+}
+
 CASES: dict[str, tuple[str, dict[str, Any]]] = {
     "bsmc_nn": ("bsmc_nn", {}),
-    "bsmc_nn_sigma": ("bsmc_nn", {"bsmc_nn.robust": "sigma", "bsmc_nn.sigma": 0.01}),
-    "bsmc_nn_e": ("bsmc_nn", {"bsmc_nn.robust": "e", "bsmc_nn.sigma": 0.01}),
+    "bsmc_nn_paper": ("bsmc_nn", PAPER_NN),
+    "bsmc_nn_sigma": ("bsmc_nn", {**PAPER_NN, "bsmc_nn.robust": "sigma", "bsmc_nn.sigma": 0.01}),
+    "bsmc_nn_e": ("bsmc_nn", {**PAPER_NN, "bsmc_nn.robust": "e", "bsmc_nn.sigma": 0.01}),
     "bsmc_nn_projection": (
         "bsmc_nn",
-        {"bsmc_nn.robust": "projection", "bsmc_nn.max_weight_norm": 1.0},
+        {
+            **PAPER_NN,
+            "bsmc_nn.robust": "projection",
+            "bsmc_nn.max_weight_norm": 1.0,
+            "bsmc_nn.max_eps_hat": 2.0,
+        },
     ),
+    "bsmc_nn_freeze": ("bsmc_nn", {**PAPER_NN, "bsmc_nn.saturation_freeze": True}),
     "bsmc_nn_hold_rigid_no_coupling": (
         "bsmc_nn",
         {
@@ -155,8 +174,14 @@ def test_kernel_equals_numpy_in_closed_loop(case: str) -> None:
     if kind == "bsmc_nn":
         norms = run.sig("nn_weight_norm")
         assert np.ptp(norms) > 1e-3  # the weights did adapt
-        if over.get("bsmc_nn.robust") == "projection":
+        if case == "bsmc_nn_projection":
             assert np.isclose(norms.max(), 1.0, rtol=1e-12)  # the projection was active
+            assert np.isclose(np.abs(run.sig("eps_hat")).max(), 2.0, rtol=1e-12)
+        if over.get("bsmc_nn.saturation_freeze", True):
+            # held on some saturated steps (eps_hat unchanged from one step to the next)
+            held = np.diff(run.sig("eps_hat"), axis=0) == 0.0
+            sat = np.array([np.abs(o.torque_cmd_nm) > lim for o in run.ref])[:-1]
+            assert np.any(held & sat), case
     if kind == "pid" and over.get("pid.anti_windup") == "clamping":
         # the integrator was frozen on some steps: dI = 0 while the rate error is not 0
         di = np.diff(run.sig("disturbance_est"), axis=0)
@@ -462,3 +487,18 @@ def test_kernel_schedule_is_the_timing_step_derives(propagation: str) -> None:
         np.testing.assert_array_equal(out[_kern.O_LOS], want.signals["los_est_rad"])
     with pytest.raises(ValueError, match="must increase"):
         make_controller(p, 1).kernel_schedule(np.array([0.0, 0.0]), np.ones(2, dtype=bool))
+
+
+def test_kernel_equals_numpy_across_gaps() -> None:
+    """Missed samples (dt of 2, 4 and 9 periods): the gap rule skips the adaptation."""
+    p = _p("bsmc_nn", **{"bsmc_nn.saturation_freeze": False})
+    gaps = frozenset({150, 200, 201, 202, 250, *range(260, 268)})
+    run = _compare(p, gaps=gaps)
+    eps = run.sig("eps_hat")[:, 0, 0]
+    done = [k for k in range(300) if k not in gaps]  # the steps the controllers ran
+    # after step 149: step 151 (dt = 2 ms, adapted); after 199: 203 (4 ms, skipped);
+    # after 259: 268 (9 ms, skipped)
+    assert eps[done.index(151)] != eps[done.index(149)]
+    assert eps[done.index(203)] == eps[done.index(199)]
+    assert eps[done.index(268)] == eps[done.index(259)]
+    assert eps[done.index(204)] != eps[done.index(203)]  # and it adapts again after

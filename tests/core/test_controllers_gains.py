@@ -126,12 +126,14 @@ def test_set_gains_live_and_refusal_leaves_controller_untouched() -> None:
 
 
 def test_set_gains_keeps_learned_weights() -> None:
-    c = make_controller(_p(type="bsmc_nn"), 1)
+    # the 0.05 rad error saturates the drive: learn anyway (the saturation rule would hold)
+    free = {"bsmc_nn.saturation_freeze": False}
+    c = make_controller(_p(type="bsmc_nn", **free), 1)
     c.reset(np.array([[0.05, 0.0]]), np.zeros((1, 2)))
     for k in range(5):
         out = c.step(k * 1e-3, np.zeros((1, 3)), np.zeros((1, 2)) if k == 0 else None, _ref(1))
     norm = out.signals["nn_weight_norm"].copy()
-    c.set_gains(_p(type="bsmc_nn", **{"bsmc_nn.gamma1": 1.0}))
+    c.set_gains(_p(type="bsmc_nn", **{**free, "bsmc_nn.gamma1": 1.0}))
     out = c.step(5e-3, np.zeros((1, 3)), None, _ref(1))
     assert not np.allclose(out.signals["nn_weight_norm"], np.full((1, 2), 0.1 * np.sqrt(50)))
     assert out.signals["nn_weight_norm"] == pytest.approx(norm, rel=0.05)

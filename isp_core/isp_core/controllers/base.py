@@ -414,6 +414,9 @@ class ControllerBase:
         par[k.P_ROBUST] = _kern.ROBUST_CODES[nn.robust]
         par[k.P_SIGMA] = nn.sigma
         par[k.P_MAXN] = nn.max_weight_norm
+        par[k.P_MAXEPS] = nn.max_eps_hat
+        par[k.P_MAXDT] = nn.max_adapt_step_s
+        par[k.P_FREEZE] = float(nn.saturation_freeze)
         if m:
             # exactly BsmcNnController._apply_gains (the factorised Eq. 30)
             from .rbf import rbf_centres

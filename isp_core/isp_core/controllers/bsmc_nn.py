@@ -84,20 +84,34 @@ class BsmcNnController(BsmcController):
         return out
 
     def _learn(self, dt: float) -> None:
-        if dt > 0.0:
-            g = self.params.bsmc_nn
-            update_weights(
-                self._w,
-                self._eps,
-                self._s,
-                self._theta,
-                g.gamma1,
-                g.gamma2,
-                dt,
-                g.robust,
-                g.sigma,
-                g.max_weight_norm,
-            )
+        """Eqs. 48-49 over the last interval, with the sampling rules of CONTROLLERS.md.
+
+        No update over an interval longer than ``max_adapt_step_s`` (a gap, a late
+        start: ``s`` of the last step says nothing about the time in between), and,
+        with ``saturation_freeze``, none on an axis whose drive saturated at the last
+        step where the update would push ``T_c`` further beyond the limit
+        (``s delta_tau b > 0``: the learned "disturbance" would be the torque deficit).
+        """
+        g = self.params.bsmc_nn
+        if not (dt > 0.0 and dt <= g.max_adapt_step_s):
+            return
+        active = None
+        if g.saturation_freeze:
+            active = ~(self._s * self._dtau * self._b > 0.0)
+        update_weights(
+            self._w,
+            self._eps,
+            self._s,
+            self._theta,
+            g.gamma1,
+            g.gamma2,
+            dt,
+            g.robust,
+            g.sigma,
+            g.max_weight_norm,
+            g.max_eps_hat,
+            active,
+        )
 
     def _robust(self, e: BacksteppingErrors) -> tuple[FloatArray, dict[str, FloatArray]]:
         theta = self.basis(e.z1, e.s)

@@ -128,6 +128,19 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ),
     _d("bsmc_nn.sigma", "leakage gain for robust = sigma [1/s] or e [s/rad]"),
     _d("bsmc_nn.max_weight_norm", "||W_hat|| bound for robust = projection", 1e-12),
+    _d("bsmc_nn.max_eps_hat", "|eps_hat| bound for robust = projection [rad/s^2]", 1e-12),
+    _d(
+        "bsmc_nn.max_adapt_step_s",
+        "longest interval one adaptation step integrates over; a longer one (a gap in the"
+        " samples, a late start) skips the update [s]",
+        1e-6,
+    ),
+    ParamSpec(
+        "bsmc_nn.saturation_freeze",
+        "bool",
+        "hold the adaptation of an axis while its drive saturates and the update would"
+        " drive it further into saturation (s * delta_tau * b > 0)",
+    ),
     # Classic SMC
     _d("smc.c", "sliding-surface slope, s = c e + e_dot [1/s]"),
     _d("smc.k", "proportional reaching gain, s_dot = -k s - eta sw(s) [1/s]"),
@@ -205,6 +218,9 @@ class BsmcNnGains:
     robust: str
     sigma: float
     max_weight_norm: float
+    max_eps_hat: float
+    max_adapt_step_s: float
+    saturation_freeze: bool
 
 
 @dataclass(frozen=True)

@@ -56,6 +56,8 @@ def update_weights(
     robust: str = "none",
     sigma: float = 0.0,
     max_norm: float = np.inf,
+    max_eps: float = np.inf,
+    active: NDArray[np.bool_] | None = None,
 ) -> None:
     """One explicit Euler step of the update laws Eqs. 48-49, in place.
 
@@ -63,7 +65,9 @@ def update_weights(
     modifications (beyond the paper; ``robust="none"`` is the paper):
     ``"sigma"``: ``- gamma sigma W_hat`` leakage; ``"e"``: ``- gamma sigma |s| W_hat``
     (Narendra's e-modification); ``"projection"``: ``W_hat`` is projected back onto
-    ``||W_hat|| <= max_norm`` after the step. ``eps_hat`` gets the same leakage.
+    ``||W_hat|| <= max_norm`` and ``eps_hat`` onto ``|eps_hat| <= max_eps`` after the
+    step. ``eps_hat`` gets the same leakage. Elements where ``active`` is False keep
+    their values (the adaptation is held there: saturation, see ``docs/CONTROLLERS.md``).
 
     Parameters
     ----------
@@ -78,8 +82,14 @@ def update_weights(
     sigma : float
         Leakage gain for ``"sigma"`` [1/s] / ``"e"`` [1/rad].
     max_norm : float
-        Radius for ``"projection"``.
+        Radius of ``W_hat`` for ``"projection"``.
+    max_eps : float
+        Bound of ``|eps_hat|`` for ``"projection"`` [rad/s^2].
+    active : ndarray of bool, shape (...), optional
+        Where to adapt (default: everywhere).
     """
+    w_old = None if active is None else w_hat.copy()
+    e_old = None if active is None else eps_hat.copy()
     if robust == "sigma":
         w_hat -= (dt * gamma1 * sigma) * w_hat
         eps_hat -= (dt * gamma2 * sigma) * eps_hat
@@ -90,6 +100,10 @@ def update_weights(
     w_hat += theta * ((dt * gamma1) * s)[..., None]
     eps_hat += (dt * gamma2) * s
     if robust == "projection":
+        np.clip(eps_hat, -max_eps, max_eps, out=eps_hat)
         norm = np.sqrt(np.vecdot(w_hat, w_hat))
         scale = np.minimum(1.0, max_norm / np.maximum(norm, 1e-300))
         w_hat *= scale[..., None]
+    if w_old is not None and e_old is not None and active is not None:
+        w_hat[...] = np.where(active[..., None], w_hat, w_old)
+        eps_hat[...] = np.where(active, eps_hat, e_old)

@@ -52,6 +52,9 @@ from isp_ros_common import topics, wire
 
 __all__ = ["PLANT_ROS_SPECS", "SCENARIO_SPECS", "PlantCore", "PlantNode", "main"]
 
+#: Real time: lateness of a tick beyond this many periods pauses the emulated time.
+SLIP_PERIODS = 2.0
+
 PLANT_ROS_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "ros.watchdog_ms",
@@ -113,6 +116,25 @@ class PlantCore:
         #: Stop angles per joint for the truth topic (+-inf: no stop on that joint).
         self.travel_min_rad, self.travel_max_rad = lo, hi
 
+    def warm_up(self) -> None:
+        """One step of scratch copies of the plant and sensors (nothing of self changes).
+
+        The compiled kernels load on their first call (7 ms for the plant here): done at
+        start-up instead of inside the first real-time period.
+        """
+        plant = core_plant.GimbalPlant(self.params, 1)
+        base = BaseSample(
+            0.0,
+            np.array([[0.0, 0.0, 0.0, 1.0]]),
+            np.zeros((1, 3)),
+            np.array([[0.0, 0.0, 9.80665]]),
+        )
+        plant.reset(np.zeros((1, 2)), None, base)
+        plant.step(np.zeros((1, 2)), base, base)
+        gyro = sensors.RateGyro(self.gyro.params, 1, self.dt_s, 0)
+        gyro.sample(plant.truth.omega_p_rad_s)
+        sensors.Encoder(self.encoder.params, 1, 0).sample(plant.truth.joint_angles_rad)
+
     def reset(self, base_0: BaseSample) -> None:
         q0 = joint_angles_for_los(base_0.quat_gb_xyzw, self.initial_los)
         self.plant.reset(q0, None, base_0)
@@ -159,6 +181,7 @@ class PlantNode(IspNode):
             + PLANT_ROS_SPECS,
         )
         self.core = PlantCore(self.core_flat, self.dt_s, self.encoder_every)
+        self.core.warm_up()
         self.watchdog_s = float(self.flat["ros.watchdog_ms"]) * 1e-3
         sq = reliable_qos(self.sensor_depth)
         # per-step topics carry CDR bytes (isp_ros_common.wire; ISP_ROS_CODEC=messages: objects)
@@ -190,7 +213,7 @@ class PlantNode(IspNode):
         self.base: dict[int, BaseSample] = {}
         self.commands: dict[int, np.ndarray] = {}
         self.k = 0
-        self.phase = "waiting"  # waiting -> running -> finished
+        self.phase = "waiting"  # waiting -> [starting, real time] -> running -> finished
         self.sample_sent = False
         self.safe_torque = np.zeros((1, 2))
         # statistics
@@ -215,6 +238,8 @@ class PlantNode(IspNode):
         self._last_cmd_wall = 0.0
         self._t0_wall = 0.0
         self._latest_cmd_k = -1
+        self.slips = 0  # real time: periods the emulated time paused (plant overrun)
+        self.slipped_s = 0.0
         self.at_stop_steps = 0
         self.start_diagnostics()
         if self.core.faults is not None:
@@ -288,6 +313,8 @@ class PlantNode(IspNode):
         if k > self._latest_cmd_k:
             self._latest_cmd_k = k
             self.commands[0] = torque  # the held command
+        if self.phase == "starting" and k == 0:
+            self._start_clock(now)
 
     def _refuse(self, why: str) -> None:
         self.refused += 1
@@ -328,13 +355,27 @@ class PlantNode(IspNode):
     def _start(self) -> None:
         self._last_base = self.base[0]
         self.core.reset(self.base[0])
-        self.phase = "running"
+        # Real time: sample 0 goes out now and the period clock starts when its command
+        # arrives (docs/INTERFACES.md "Start"), so the first period is not lost to the
+        # controller's first answer; at most ros.peer_timeout_s, then it runs anyway.
+        self.phase = "running" if self.lockstep else "starting"
         self.k = 0
         self._t0_wall = time.monotonic()
         self._last_cmd_wall = self._t0_wall
-        self.get_logger().info("peers present: running")
+        self.get_logger().info(
+            "peers present: running"
+            if self.lockstep
+            else "peers present: sample 0 sent, the clock starts with its command"
+        )
         self.progressed()
         self._publish_sample()
+
+    def _start_clock(self, now: float) -> None:
+        """Real time: period 0 starts now (its command came, or the wait ended)."""
+        self.phase = "running"
+        self._t0_wall = now
+        self._last_cmd_wall = now
+        self.progressed()
 
     def _publish_sample(self) -> None:
         k = self.k
@@ -405,10 +446,31 @@ class PlantNode(IspNode):
         One period per call: between two calls the executor takes the commands and
         base samples that arrived (a late plant catches up without starving them).
         """
+        if self.phase == "starting":
+            if now - self._t0_wall <= self.peer_timeout_s:
+                return 0.001
+            self.get_logger().warning(
+                f"no command for sample 0 within ros.peer_timeout_s = {self.peer_timeout_s:g} s:"
+                " starting the clock without it (zero torque until commands come)"
+            )
+            self._start_clock(now)
         if self.phase == "running":
             due = self._t0_wall + (self.k + 1) * self.dt_s
             if now < due:
                 return due - now
+            late = now - due
+            if late > SLIP_PERIODS * self.dt_s:
+                # The emulator itself overran (scheduling, throttling): the emulated time
+                # pauses with it instead of integrating the missed periods in a burst on
+                # stale commands, which no physical gimbal would see.
+                self.slips += 1
+                self.slipped_s += late
+                self._t0_wall += late
+                if self.slips == 1 or self.slips % 100 == 0:
+                    self.get_logger().warning(
+                        f"plant overran by {late * 1e3:.1f} ms at sample {self.k}: emulated "
+                        f"time paused ({self.slips} slips, {self.slipped_s * 1e3:.0f} ms so far)"
+                    )
             k = self.k
             sent = self._pub_wall.pop(k, None)
             if sent is not None:
@@ -526,6 +588,8 @@ class PlantNode(IspNode):
                 ("on_time_share", self.on_time / steps),
                 ("base_samples_late", self.base_late),
                 ("base_samples_stale_dropped", self.base_stale),
+                ("overrun_slips", self.slips),
+                ("overrun_slipped_ms", self.slipped_s * 1e3),
             ]
         return (level, msg, values)
 

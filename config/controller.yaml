@@ -100,6 +100,17 @@ isp_controller:
     # scenarios/faults_*.yaml and real deployments switch it on.
     safety:
       enabled: false
+      # ... but on whenever the controller runs in real time (the real-time graph, a real
+      # driver): there a lost gimbal must be noticed and made safe.
+      enabled_in_realtime: true
+      # Lost gimbal: the drive saturated 80 % of a 0.2 s window (exponential) while the
+      # tracking error is 2 mrad or more on some axis -> zero torque, latched. A healthy
+      # loop saturates only in the first catch of the moving base (tools/tune.py refuses
+      # gains whose T_c exceeds the limit after 0.2 s). The LOS rate bound is
+      # gyro_max_rad_s below; the NN weight bound is bsmc_nn.max_weight_norm.
+      saturation_window_s: 0.2
+      saturation_share: 0.8
+      saturation_error_rad: 0.002
       # Gyro dropout grace: hold the last torque up to 5 ms (5 samples at 1 kHz), then
       # latch a fault (zero torque). Longer holds let a stale torque drive the gimbal.
       gyro_timeout_s: 0.005

@@ -58,6 +58,16 @@ TUNE_DURATION_QUICK_S: dict[str, float | None] = {"case1": 3.0, "case2": 3.0}
 #: The initial catch of the base (it moves at t = 0, the gimbal is at rest) may saturate.
 TORQUE_GRACE_S = 0.2
 
+#: Command-link delay every candidate is scored with, the same for every controller
+#: (docs/TUNING.md): (fixed periods, uniform jitter periods). One period: a driver that
+#: applies each command on arrival holds it over the period after the one it answers.
+TUNE_DELAY: tuple[int, int] = (1, 0)
+#: Delay margin every candidate must have: Case 1 with this delay keeps its peak
+#: tracking error after 1 s below MARGIN_PEAK_MRAD (else infeasible).
+MARGIN_DELAY: tuple[int, int] = (3, 1)
+MARGIN_PEAK_MRAD = 5.0
+MARGIN_DURATION_S = 3.0
+
 #: Common bandwidth budget [rad/s]: outer (angle) and inner (rate / sliding / ESO) poles.
 #: Cap: inner <= 300 rad/s (48 Hz, ~f_s / 20 at 1 kHz with ~1.5 samples of delay).
 OUTER_GRID = (30.0, 60.0, 100.0)
@@ -230,11 +240,29 @@ class CaseScore:
         return self.rate_rms_mrad_s + self.peak_error_mrad if self.torque_ok else math.inf
 
 
-def scenario(case: str, duration_s: float | None = None) -> Scenario:
-    """Default config + ``config/scenarios/<case>.yaml`` (+ a run length)."""
+def scenario(
+    case: str, duration_s: float | None = None, delay: tuple[int, int] = (0, 0)
+) -> Scenario:
+    """Default config + ``config/scenarios/<case>.yaml`` (+ a run length, + a command delay).
+
+    ``delay = (periods, jitter periods)``: the ``faults.command_link`` fault on the whole
+    run without losses (``(0, 0)``: none).
+    """
     sc = Scenario.load([SCENARIO_DIR / f"{case}.yaml"])
     if duration_s is not None:
         sc = sc.with_overrides("/**", {"scenario.duration_s": float(duration_s)})
+    if delay != (0, 0):
+        sc = sc.with_overrides(
+            "isp_plant",
+            {
+                "faults.command_link.enabled": True,
+                "faults.command_link.start_s": 0.0,
+                "faults.command_link.duration_s": 1e6,
+                "faults.command_link.delay_steps": int(delay[0]),
+                "faults.command_link.jitter_steps": int(delay[1]),
+                "faults.command_link.loss_probability": 0.0,
+            },
+        )
     return sc
 
 
@@ -265,11 +293,24 @@ def score(res: SimResult, case: str, member: int = 0) -> CaseScore:
     return CaseScore(float(m.los_rate_rms_mrad_s), float(peak), torque_ok(res, member))
 
 
+def margin_peak_mrad(res: SimResult, member: int = 0) -> float:
+    """Peak elevation tracking error after 1 s [mrad] (inf if the run is not finite)."""
+    if not bool(np.all(np.isfinite(res.los_angle_rad[member]))):
+        return math.inf
+    return float(res.metrics(axis=0, transient_s=1.0)[member].tracking_error_peak_mrad)
+
+
 class Evaluator:
     """Cached cost of (controller, gains) over the tuning cases."""
 
-    def __init__(self, durations: Mapping[str, float | None], verbose: bool = True) -> None:
-        self.scenarios = {c: scenario(c, d) for c, d in durations.items()}
+    def __init__(
+        self,
+        durations: Mapping[str, float | None],
+        verbose: bool = True,
+        delay: tuple[int, int] = TUNE_DELAY,
+    ) -> None:
+        self.scenarios = {c: scenario(c, d, delay) for c, d in durations.items()}
+        self.margin = scenario("case1", MARGIN_DURATION_S, MARGIN_DELAY)
         self.base = self.scenarios["case1"].controller
         self.cache: dict[tuple[str, str], tuple[float, dict[str, CaseScore]]] = {}
         self.verbose = verbose
@@ -291,6 +332,16 @@ class Evaluator:
         if over:
             if self.verbose:
                 print(f"    over budget: {over}")
+            self.cache[key] = (math.inf, {})
+            return self.cache[key]
+        self.n_runs += 1
+        margin_peak = margin_peak_mrad(run(ctrl, gains, self.margin))
+        if not margin_peak < MARGIN_PEAK_MRAD:
+            if self.verbose:
+                print(
+                    f"    no delay margin: peak {margin_peak:.3g} mrad after 1 s with "
+                    f"{MARGIN_DELAY[0]}+{MARGIN_DELAY[1]} periods of command delay"
+                )
             self.cache[key] = (math.inf, {})
             return self.cache[key]
         scores = {}
@@ -552,15 +603,18 @@ def report_nn() -> None:
 
 
 def evaluate(controllers: Sequence[str]) -> None:
-    ev = Evaluator(TUNE_DURATION_S, verbose=False)
-    for c in controllers:
-        j, sc = ev(c, {})
-        terms = "  ".join(
-            f"{k}: rate {s.rate_rms_mrad_s:.3f} peak {s.peak_error_mrad:.3f}"
-            f"{'' if s.torque_ok else ' TORQUE'}"
-            for k, s in sc.items()
-        )
-        print(f"{LABELS[c]:8s} J = {j:8.4f}  {terms}", flush=True)
+    """Cost of the gains in config/controller.yaml, with the tuning delay and without."""
+    for label, delay in (("tuning delay", TUNE_DELAY), ("no delay", (0, 0))):
+        ev = Evaluator(TUNE_DURATION_S, verbose=False, delay=delay)
+        print(f"-- {label} ({delay[0]}+{delay[1]} periods)")
+        for c in controllers:
+            j, sc = ev(c, {})
+            terms = "  ".join(
+                f"{k}: rate {s.rate_rms_mrad_s:.3f} peak {s.peak_error_mrad:.3f}"
+                f"{'' if s.torque_ok else ' TORQUE'}"
+                for k, s in sc.items()
+            )
+            print(f"{LABELS[c]:8s} J = {j:8.4f}  {terms}", flush=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

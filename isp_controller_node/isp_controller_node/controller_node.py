@@ -95,7 +95,7 @@ class ControllerNode(IspNode):
         #: The bare controller; ``self.controller`` is it or the supervisor around it.
         self.inner = controllers.make_controller(self.core_flat, 1)
         self.supervisor: SafetySupervisor | None = None
-        if SafetySupervisor.enabled_in(self.core_flat):
+        if SafetySupervisor.enabled_in(self.core_flat, realtime=not self.lockstep):
             self.supervisor = SafetySupervisor.from_params(self.inner, self.core_flat)
         self.controller: Any = self.inner if self.supervisor is None else self.supervisor
         self.torque_limit_nm = float(motor.MotorParams.from_params(self.core_flat).torque_limit_nm)

@@ -77,6 +77,34 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     ParamSpec(
+        "safety.enabled_in_realtime",
+        "bool",
+        "also wrap the controller whenever ros.time_mode is realtime (a real driver, the"
+        " real-time graph), whatever safety.enabled says",
+        read_only=True,
+    ),
+    ParamSpec(
+        "safety.saturation_window_s",
+        "double",
+        "lost gimbal: time constant of the saturated-time share [s]",
+        1e-3,
+        100.0,
+    ),
+    ParamSpec(
+        "safety.saturation_share",
+        "double",
+        "lost gimbal: the drive saturated this share of the window (with the error below) [-]",
+        0.0,
+        1.0,
+    ),
+    ParamSpec(
+        "safety.saturation_error_rad",
+        "double",
+        "lost gimbal: ... while the tracking error |z1| on some axis is at least this [rad]",
+        0.0,
+        10.0,
+    ),
+    ParamSpec(
         "safety.gyro_timeout_s",
         "double",
         "gyro dropout: hold the last torque this long, then latch a fault [s]",
@@ -196,6 +224,10 @@ class SafetyParams:
     """Thresholds and reactions of the supervisor (``safety.*``, units in the names)."""
 
     enabled: bool
+    enabled_in_realtime: bool
+    saturation_window_s: float
+    saturation_share: float
+    saturation_error_rad: float
     gyro_timeout_s: float
     gyro_max_rad_s: float
     encoder_timeout_s: float
@@ -298,13 +330,18 @@ class SafetySupervisor:
     """
 
     def __init__(
-        self, controller: Controller, params: SafetyParams, torque_limit_nm: float
+        self,
+        controller: Controller,
+        params: SafetyParams,
+        torque_limit_nm: float,
+        max_weight_norm: float = math.inf,
     ) -> None:
         if not (torque_limit_nm > 0.0 and math.isfinite(torque_limit_nm)):
             raise ValueError(f"torque_limit_nm must be positive and finite, got {torque_limit_nm}")
         self.inner = controller
         self.params = params
         self._lim = float(torque_limit_nm)
+        self._max_wn = float(max_weight_norm)
         n = controller.n_batch
         self._n = n
         self._enc_lo = np.asarray(params.encoder_min_rad, dtype=np.float64)
@@ -318,17 +355,23 @@ class SafetySupervisor:
 
     @classmethod
     def from_params(cls, controller: Controller, flat: Mapping[str, Any]) -> SafetySupervisor:
-        """Wrap ``controller`` with ``safety.*`` and ``motor.torque_limit_nm`` from ``flat``."""
+        """Wrap ``controller`` with ``safety.*``, ``motor.torque_limit_nm`` and, when
+        present, ``bsmc_nn.max_weight_norm`` (the NN weight bound) from ``flat``."""
         return cls(
             controller,
             SafetyParams.from_params(flat),
             MotorParams.from_params(flat).torque_limit_nm,
+            float(flat.get("bsmc_nn.max_weight_norm", math.inf)),
         )
 
     @staticmethod
-    def enabled_in(flat: Mapping[str, Any]) -> bool:
-        """``safety.enabled`` of a parameter set (validated with the rest of ``safety.*``)."""
-        return SafetyParams.from_params(flat).enabled
+    def enabled_in(flat: Mapping[str, Any], realtime: bool = False) -> bool:
+        """Whether a parameter set runs the supervisor (validated with the rest of ``safety.*``).
+
+        ``safety.enabled``, or ``safety.enabled_in_realtime`` when ``realtime``.
+        """
+        p = SafetyParams.from_params(flat)
+        return p.enabled or (realtime and p.enabled_in_realtime)
 
     # ------------------------------------------------------------------ protocol
     @property
@@ -365,6 +408,7 @@ class SafetySupervisor:
         self._reasons = [""] * n
         self._pending_los: FloatArray | None = None
         self._reinit_pending = False
+        self._sat_share = np.zeros(n)  # saturated-time share, exponential window
 
     # ------------------------------------------------------------------ commands
     def clear_fault(self) -> None:
@@ -376,6 +420,7 @@ class SafetySupervisor:
         """
         self._fault[:] = False
         self._fault_reason = [""] * self._n
+        self._sat_share[:] = 0.0
         self._takeover_next(np.ones(self._n, dtype=bool), np.zeros((self._n, 2)))
 
     def takeover(self) -> None:
@@ -548,6 +593,8 @@ class SafetySupervisor:
             los = out.signals.get("los_est_rad")
             if los is not None and np.isfinite(los).all():
                 self._last_los = np.array(los, dtype=np.float64)
+            # only where the controller's own torque goes out this step
+            self._check_lost(out, dt, ~holding & ~stale & ~self._fault)
 
         # ---- per-member reasons
         for i in range(n):
@@ -565,6 +612,44 @@ class SafetySupervisor:
             elif jump:
                 reasons[i] = f"{jump}: controller re-initialised"
         return self._output(t, out, reasons, holding, stale, g_use)
+
+    def _check_lost(self, out: ControlOutput, dt: float, in_control: BoolArray) -> None:
+        """Latch a lost gimbal: sustained saturation with an error, or NN weights too large.
+
+        The saturated share is an exponential average of "some axis of ``T_c`` beyond the
+        limit" with time constant ``saturation_window_s``; with ``saturation_share`` of
+        it and ``|z1| >= saturation_error_rad`` on some axis the controller has lost
+        the gimbal (a healthy loop saturates only in the first catch of a moving base).
+        Members whose torque is not the controller's this step (``in_control`` False:
+        holding, fallback, fault) start the share anew.
+        """
+        p = self.params
+        t_c = np.asarray(out.torque_cmd_nm, dtype=np.float64)
+        saturated = _any_rows(np.abs(t_c) > self._lim)
+        if dt > 0.0:
+            a = -math.expm1(-dt / p.saturation_window_s)
+            self._sat_share += (saturated - self._sat_share) * a
+        self._sat_share[~in_control] = 0.0
+        err = np.max(np.abs(np.asarray(out.signals["z1"], dtype=np.float64)), axis=1)
+        lost = (
+            in_control & (self._sat_share >= p.saturation_share) & (err >= p.saturation_error_rad)
+        )
+        if lost.any():
+            i = int(np.flatnonzero(lost)[0])
+            self._latch(
+                lost,
+                f"gimbal lost: drive saturated {self._sat_share[i] * 100:.0f} % of the last "
+                f"{p.saturation_window_s:g} s with a tracking error of {err[i] * 1e3:.3g} mrad",
+            )
+        wn = np.max(np.asarray(out.signals["nn_weight_norm"], dtype=np.float64), axis=1)
+        over = in_control & (wn > self._max_wn * (1.0 + 1e-9))
+        if over.any():
+            i = int(np.flatnonzero(over)[0])
+            self._latch(
+                over,
+                f"NN weight norm {wn[i]:.4g} beyond its bound bsmc_nn.max_weight_norm = "
+                f"{self._max_wn:g}",
+            )
 
     def _output(
         self,

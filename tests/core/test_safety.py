@@ -234,3 +234,72 @@ def test_fuzz_never_nan_and_always_bounded(kind: str) -> None:
         if rng.random() < 0.02:
             sup.clear_fault()
     assert {int(S.NORMAL), int(S.HOLDING), int(S.FAULT), int(S.RECOVERING)} <= seen
+
+
+def _delayed_case1(delay_steps: int, kind: str = "bsmc_nn", **safety: Any) -> Any:
+    sc = (
+        Scenario.load([SCEN / "case1.yaml"])
+        .with_overrides("/**", {"scenario.duration_s": 1.5})
+        .with_controller(kind)
+        .with_overrides(
+            "isp_controller",
+            {"safety.enabled": True, **{f"safety.{k}": v for k, v in safety.items()}},
+        )
+        .with_overrides(
+            "isp_plant",
+            {
+                "faults.command_link.enabled": True,
+                "faults.command_link.delay_steps": delay_steps,
+                "faults.command_link.jitter_steps": 0,
+                "faults.command_link.loss_probability": 0.0,
+            },
+        )
+    )
+    return simulate(sc)
+
+
+def test_lost_gimbal_latches_zero_torque() -> None:
+    """6 periods of command delay: the loop saturates in a limit cycle; the supervisor
+    notices (saturated share with a tracking error), latches FAULT and sends zero."""
+    res = _delayed_case1(6)
+    st = res.safety_state[0]
+    faulted = np.flatnonzero(st == S.FAULT)
+    assert faulted.size, "the lost gimbal was not noticed"
+    k = int(faulted[0])
+    assert np.all(st[k:] == S.FAULT)  # latched
+    assert 0.1 < res.t_s[k] < 1.5
+    sent = res.torque_sent_nm[0, k:]
+    assert np.all(sent == 0.0)
+    # the same run with the lost-gimbal check out of reach saturates to the end
+    blind = _delayed_case1(6, saturation_share=1.0)
+    assert not np.any(blind.safety_state[0] == S.FAULT)
+    tail = np.abs(blind.torque_cmd_nm[0, -200:]) > res.torque_limit_nm
+    assert np.mean(np.any(tail, axis=1)) > 0.5
+
+
+def test_healthy_loop_never_trips_lost_gimbal() -> None:
+    for kind in CONTROLLER_TYPES:
+        res = _delayed_case1(0, kind)
+        assert not np.any(res.safety_state[0] != S.NORMAL), kind
+
+
+def test_weight_norm_beyond_bound_latches() -> None:
+    flat = _flat()
+    flat["type"] = "bsmc_nn"
+    flat["bsmc_nn.robust"] = "none"  # no projection: the bound is only watched
+    flat["bsmc_nn.saturation_freeze"] = False
+    flat["bsmc_nn.max_weight_norm"] = 0.75  # W_hat(0) has 0.1 sqrt(50) = 0.707
+    sup = SafetySupervisor.from_params(make_controller(flat, 1), flat)
+    sup.reset(np.array([[0.1, 0.0]]), np.array([[0.1, 0.0]]))
+    outs = _run(sup, 0, 100, gyro=_gyro(1, 0.5))
+    assert sup.state == S.FAULT
+    assert "NN weight norm" in sup.status.reason and "max_weight_norm" in sup.status.reason
+    assert np.all(outs[-1].torque_sat_nm == 0.0)
+
+
+def test_enabled_in_realtime() -> None:
+    flat = _flat(enabled=False, enabled_in_realtime=True)
+    assert not SafetySupervisor.enabled_in(flat)
+    assert SafetySupervisor.enabled_in(flat, realtime=True)
+    off = _flat(enabled=False, enabled_in_realtime=False)
+    assert not SafetySupervisor.enabled_in(off, realtime=True)

@@ -5,8 +5,9 @@
 # search of tools/tune.py (`tools/tune.py search`, method and log: docs/TUNING.md): one
 # bandwidth budget for every controller (outer/angle pole <= 100 rad/s, inner/rate, sliding
 # or observer pole <= 300 rad/s ~ f_s/20), grid + coordinate search of
-# J = sum(RMS LOS rate after 1 s + peak tracking error) over Case 1 and Case 2.
-# The search ends on the budget caps (100 / 300 rad/s) for every controller.
+# J = sum(RMS LOS rate after 1 s + peak tracking error) over Case 1 and Case 2, scored
+# with one period of command delay in the loop and feasible only with a 3+1-period delay
+# margin (TUNING.md; the figures are in REPRODUCTION.md and STATUS.md).
 isp_controller:
   ros__parameters:
     # Active controller: smc | bsmc | bsmc_nn (the paper's) | pid | adrc. Read-only.
@@ -23,7 +24,6 @@ isp_controller:
       min_cos_elevation: 0.1
     # Shared by BSMC and BSMC-NN (fair comparison).
     backstepping:
-      # Tuned (TUNING.md): was k1 = c1 = 30, h = 150, k_lambda = 12000.
       k1: 50.0          # K1 [1/s]; angle-error pole at -(K1 + c1) = -100 rad/s (16 Hz)
       c1: 50.0          # c1 [1/s]; only K1 + c1 matters (CONTROLLERS.md): equal split
       h: 300.0          # h [1/s]; sliding-variable pole ~ -300 rad/s (48 Hz), the budget cap
@@ -31,11 +31,9 @@ isp_controller:
       mu: 1.0e-4        # dead zone |zeta| < mu [rad/s]
       zeta0: 0.01       # zeta(0), Sec. IV-A [rad/s]
     bsmc:
-      # Tuned: was f_bar = 15 (static friction 0.06 N m * b1), phi = 0.05. The search
-      # prefers no switching term at all (every F_bar, phi > 0 raised J: the sgn(s)
-      # chatter costs more LOS rate than it removes), so the tuned BSMC is Eq. 42 with
-      # F_bar = phi = 0. REPRODUCTION.md also shows the paper-style F_bar = 15.
-      f_bar: 0.0        # F_bar [rad/s^2]
+      # A small switching term (searched 0, 5, 15, 40); REPRODUCTION.md also shows the
+      # paper-style F_bar = 15, phi = 0.05.
+      f_bar: 5.0        # F_bar [rad/s^2]
       phi: 0.0          # phi [rad/s]
       switching: "sign" # Eq. 42 as written; "saturation" for a boundary layer
       boundary_layer: 0.05  # Phi [rad/s], used by "saturation" only
@@ -48,8 +46,8 @@ isp_controller:
       # z = [z1 / 0.1 rad, s / 5 rad/s]: the 6 deg (0.105 rad) initial offset and the
       # largest s during acquisition land near the centres' range [-1, 1].
       input_scale: [0.1, 5.0]
-      # Tuned: was gamma1 = 50, gamma2 = 1000. Adaptation pole sqrt(gamma1 sum Theta_i^2
-      # + gamma2) = sqrt(500 * 48.9 + 30000) = 233 rad/s, inside the 300 rad/s budget.
+      # Adaptation pole sqrt(gamma1 sum Theta_i^2 + gamma2) = sqrt(500 * 48.9 + 30000)
+      # = 233 rad/s, inside the 300 rad/s budget.
       gamma1: 500.0               # Eq. 48
       gamma2: 30000.0             # Eq. 49
       # Sampling rules and bounds beyond the paper (CONTROLLERS.md "Adaptation under real
@@ -68,7 +66,6 @@ isp_controller:
       # No learning of the torque deficit while the drive saturates (s delta_tau b > 0).
       saturation_freeze: true
     smc:
-      # Tuned (same budget grid): was c = 60, k = 150, eta = 15.
       c: 100.0           # [1/s], outer pole, the budget cap (as backstepping's K1 + c1)
       k: 300.0           # [1/s], reaching rate, the inner cap (as h)
       eta: 5.0           # [rad/s^2] switching gain (searched 0, 5, 15, 40)
@@ -78,8 +75,7 @@ isp_controller:
       boundary_layer: 0.05   # [rad/s], used by "saturation" only
     pid:
       # [elevation, azimuth]; rate loop crossover 300 rad/s on J = [4.0e-3, 1.46e-2] kg m^2.
-      # Tuned (same budget grid): was angle_kp 60, rate_kp = J * 150, rate_ki corner 37.5.
-      angle_kp: [100.0, 100.0]     # [1/s], same angle bandwidth as K1 + c1
+      angle_kp: [30.0, 30.0]       # [1/s]; 100 (as K1 + c1) has no 3+1-period delay margin
       angle_ki: [0.0, 0.0]         # [1/s^2] (searched 0, 200, 800: 0 best)
       rate_kp: [1.2, 4.38]         # [N m s/rad] = J * 300 rad/s
       rate_ki: [180.0, 657.0]      # [N m/rad] = rate_kp * 150 rad/s (PI corner 0.5 crossover)
@@ -89,8 +85,7 @@ isp_controller:
       back_calculation_gain: 40.0  # k_b [1/s]
       accel_feedforward: true
     adrc:
-      # Tuned (same budget grid; the ESO is the inner pole): was omega_o 400, omega_c 60,
-      # b0_scale 1.
+      # The ESO is the inner pole of the budget.
       omega_o: 300.0    # ESO bandwidth [rad/s] (omega_o * dt = 0.3), the inner cap
       omega_c: 100.0    # controller bandwidth [rad/s], same as K1 + c1
       b0_scale: 0.7     # b0 = 0.7 nominal 1/J (searched 0.7, 1, 1.4; lowest value best)
@@ -111,9 +106,13 @@ isp_controller:
       saturation_window_s: 0.2
       saturation_share: 0.8
       saturation_error_rad: 0.002
-      # Gyro dropout grace: hold the last torque up to 5 ms (5 samples at 1 kHz), then
-      # latch a fault (zero torque). Longer holds let a stale torque drive the gimbal.
-      gyro_timeout_s: 0.005
+      # Gyro dropout: hold the last torque up to 50 ms (the disturbance torque of a 1 Hz
+      # base changes little in that time: a 50 ms dropout costs 0.3 mrad held, 10 mrad at
+      # zero torque, STATUS.md); longer, a stale torque would drive the gimbal: zero
+      # torque, and a gyro back within 0.2 s re-initialises the controller and ramps it
+      # in (a throttling freeze); a longer loss latches the fault.
+      gyro_timeout_s: 0.05
+      gyro_lost_latch_s: 0.2
       # Just below the gyro's +-8.552 rad/s range (sensors.yaml): a clipped reading is no
       # measurement any more [rad/s].
       gyro_max_rad_s: 8.5

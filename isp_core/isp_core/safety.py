@@ -9,7 +9,10 @@ condition              detection (``safety.*``)                    reaction (sta
 =====================  ==========================================  =========================
 gyro dropout           sample ``None`` or non-finite row           hold last torque
                        for <= ``gyro_timeout_s``                   (``HOLDING``)
-gyro lost              ... for longer than ``gyro_timeout_s``      zero torque, latched
+gyro lost              ... for longer than ``gyro_timeout_s``      zero torque; re-init and
+                                                                   ramp when it returns
+                                                                   (``HOLDING``)
+gyro lost for good     ... for longer than ``gyro_lost_latch_s``   zero torque, latched
                                                                    (``FAULT``)
 gyro out of range      ``|w| > gyro_max_rad_s`` on any axis        zero torque, latched
                                                                    (``FAULT``)
@@ -22,6 +25,10 @@ encoder out of range   outside ``[encoder_min_rad, max_rad]``      zero torque, 
                                                                    (``FAULT``)
 time jump              ``t`` not increasing, or a step above       re-init the controller,
                        ``max_time_step_s``                         ramp in (``RECOVERING``)
+lost gimbal            ``T_c`` saturated ``saturation_share`` of   zero torque, latched
+                       ``saturation_window_s`` with ``|z1| >=``    (``FAULT``)
+                       ``saturation_error_rad``; or
+                       ``||W_hat|| > bsmc_nn.max_weight_norm``
 non-finite ``t``       ``t`` NaN / Inf                             zero torque, latched
 controller error       the wrapped controller raises ValueError    zero torque, latched
 =====================  ==========================================  =========================
@@ -110,6 +117,14 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         "gyro dropout: hold the last torque this long, then latch a fault [s]",
         0.0,
         10.0,
+    ),
+    ParamSpec(
+        "safety.gyro_lost_latch_s",
+        "double",
+        "gyro lost: beyond gyro_timeout_s the torque is zero and the controller resumes"
+        " (re-initialised, ramped in) when samples return; beyond this it latches a fault [s]",
+        0.0,
+        100.0,
     ),
     ParamSpec(
         "safety.gyro_max_rad_s",
@@ -229,6 +244,7 @@ class SafetyParams:
     saturation_share: float
     saturation_error_rad: float
     gyro_timeout_s: float
+    gyro_lost_latch_s: float
     gyro_max_rad_s: float
     encoder_timeout_s: float
     encoder_stale_s: float
@@ -409,6 +425,7 @@ class SafetySupervisor:
         self._pending_los: FloatArray | None = None
         self._reinit_pending = False
         self._sat_share = np.zeros(n)  # saturated-time share, exponential window
+        self._gyro_out = np.zeros(n, dtype=bool)  # lost beyond gyro_timeout_s, not latched
 
     # ------------------------------------------------------------------ commands
     def clear_fault(self) -> None:
@@ -554,9 +571,16 @@ class SafetySupervisor:
         self._last_gyro = g_use.copy()
         gap = t - self._t_gyro
         lost = ~g_ok & (gap > p.gyro_timeout_s)
-        if lost.any():
-            self._latch(lost, f"gyro lost (no valid sample for {np.max(gap[lost]):.4g} s)")
-        holding = ~g_ok & ~lost
+        latch = lost & (gap > p.gyro_lost_latch_s)
+        if latch.any():
+            self._latch(latch, f"gyro lost (no valid sample for {np.max(gap[latch]):.4g} s)")
+        # back after a loss: re-initialise (the estimates integrated a held sample) and
+        # ramp in from the zero torque of the loss
+        back = g_ok & self._gyro_out & ~self._fault
+        if back.any():
+            self._takeover_next(back, np.zeros((n, 2)))
+        self._gyro_out = lost & ~self._fault
+        holding = ~g_ok & ~self._fault
 
         # ---- encoder
         e_use: FloatArray | None = None
@@ -600,6 +624,11 @@ class SafetySupervisor:
         for i in range(n):
             if self._fault[i]:
                 reasons[i] = self._fault_reason[i]
+            elif holding[i] and self._gyro_out[i]:
+                reasons[i] = (
+                    f"gyro lost ({gap[i] * 1e3:.3g} ms): zero torque until it returns (a fault "
+                    f"after {p.gyro_lost_latch_s:g} s)"
+                )
             elif holding[i]:
                 reasons[i] = f"gyro dropout ({gap[i] * 1e3:.3g} ms): holding last torque"
             elif stale[i]:
@@ -706,6 +735,7 @@ class SafetySupervisor:
             fallback = -self._kd * rates
             torque = np.where((modes == SafetyState.FALLBACK)[:, None], fallback, torque)
         torque = np.where((modes == SafetyState.HOLDING)[:, None], self._last_torque, torque)
+        torque = np.where(self._gyro_out[:, None], 0.0, torque)
         torque = np.where((modes == SafetyState.FAULT)[:, None], 0.0, torque)
         bad = ~_rows(np.isfinite(torque))
         if bad.any():  # never expected: the last line of defence against a NaN torque

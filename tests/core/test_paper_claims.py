@@ -69,7 +69,7 @@ def _xfail(reason: str) -> Any:
 MARGIN = 0.01
 
 SMC_PEAK = (
-    "fairly tuned BSMC (best F_bar = phi = 0) has a larger peak error than SMC (eta = 5): "
+    "fairly tuned BSMC (F_bar = 5, phi = 0) has a larger peak error than SMC (eta = 5): "
     "same linear part at equal poles, SMC's small switching term helps"
 )
 SMC_RATE = "BSMC and SMC have the same linear part at equal poles: RMS LOS rates agree to <0.1 %"

@@ -73,7 +73,7 @@ def test_pass_through_bit_identical_in_closed_loop() -> None:
 def test_gyro_dropout_holds_then_recovers() -> None:
     sup = _sup()
     last = _run(sup, 0, 50)[-1].torque_sat_nm.copy()
-    for k in range(50, 53):  # 3 ms < gyro_timeout_s = 5 ms
+    for k in range(50, 53):  # 3 ms < gyro_timeout_s
         gyro = None if k % 2 else np.full((1, 3), np.nan)
         out = sup.step(k * DT, gyro, None, _ref())
         assert sup.state == S.HOLDING and "gyro dropout" in sup.status.reason
@@ -85,17 +85,29 @@ def test_gyro_dropout_holds_then_recovers() -> None:
 def test_gyro_lost_latches_fault_until_cleared_then_ramps() -> None:
     sup = _sup(takeover_ramp_s=0.01)
     _run(sup, 0, 50)
-    outs = _run(sup, 50, 60, gyro=None)
+    outs = _run(sup, 50, 300, gyro=None)  # 250 ms > safety.gyro_lost_latch_s = 0.2 s
     assert sup.state == S.FAULT and "gyro lost" in sup.status.reason
     np.testing.assert_array_equal(outs[-1].torque_sat_nm, 0.0)
-    outs = _run(sup, 60, 70)  # the gyro is back, the fault stays latched
+    outs = _run(sup, 300, 310)  # the gyro is back, the fault stays latched
     assert sup.state == S.FAULT and all(np.all(o.torque_sat_nm == 0.0) for o in outs)
     sup.clear_fault()
-    outs = _run(sup, 70, 90)
+    outs = _run(sup, 310, 330)
     assert sup.member_states[0] == S.NORMAL
     t = np.array([o.torque_sat_nm[0] for o in outs])
     np.testing.assert_array_equal(t[0], 0.0)  # the ramp starts at zero torque
     assert np.abs(t[:10]).max() <= 0.5 and sup.status.faults_latched == 1
+
+
+def test_gyro_lost_briefly_zero_torque_then_reinit_and_ramp() -> None:
+    sup = _sup(takeover_ramp_s=0.01, gyro_timeout_s=0.005)
+    _run(sup, 0, 50)
+    outs = _run(sup, 50, 100, gyro=None)  # 50 ms: beyond gyro_timeout_s, within the latch
+    assert sup.state == S.HOLDING and "zero torque until it returns" in sup.status.reason
+    assert all(np.all(o.torque_sat_nm == 0.0) for o in outs[6:])
+    outs = _run(sup, 100, 130)  # back: re-initialised, ramped in from zero, no fault
+    assert sup.status.faults_latched == 0
+    assert outs[0].torque_sat_nm.tolist() == [[0.0, 0.0]]
+    assert sup.state == S.NORMAL
 
 
 def test_gyro_out_of_range_faults() -> None:
@@ -303,3 +315,32 @@ def test_enabled_in_realtime() -> None:
     assert SafetySupervisor.enabled_in(flat, realtime=True)
     off = _flat(enabled=False, enabled_in_realtime=False)
     assert not SafetySupervisor.enabled_in(off, realtime=True)
+
+
+@pytest.mark.parametrize("kind", CONTROLLER_TYPES)
+def test_fifty_ms_gyro_dropout_degrades_gracefully(kind: str) -> None:
+    """Case 1, every sample lost for 50 ms at 2 s: no fault, and the loop is as held as
+    without the dropout half a second later."""
+    base = (
+        Scenario.load([SCEN / "case1.yaml"])
+        .with_overrides("/**", {"scenario.duration_s": 3.0})
+        .with_controller(kind)
+        .with_overrides("isp_controller", {"safety.enabled": True})
+    )
+    drop = base.with_overrides(
+        "isp_plant",
+        {
+            "faults.gyro_dropout.enabled": True,
+            "faults.gyro_dropout.start_s": 2.0,
+            "faults.gyro_dropout.duration_s": 0.05,
+            "faults.gyro_dropout.probability": 1.0,
+            "faults.gyro_dropout.mode": "nan",
+        },
+    )
+    got, ref = simulate(drop), simulate(base)
+    assert got.safety_state is not None and not np.any(got.safety_state == S.FAULT)
+    assert np.any(got.safety_state == S.HOLDING)  # the dropout happened
+    m, m0 = (r.metrics(axis=0, transient_s=1.9)[0] for r in (got, ref))
+    assert m.tracking_error_peak_mrad < 2.0 * m0.tracking_error_peak_mrad + 0.5, kind
+    late, late0 = (r.metrics(axis=0, transient_s=2.5)[0] for r in (got, ref))
+    assert late.los_rate_rms_mrad_s < 1.1 * late0.los_rate_rms_mrad_s, kind

@@ -714,26 +714,36 @@ def run_metrics(run: GraphRun) -> dict[str, Any]:
     ks = arr["k"][:n]
     p = run.params
 
-    def on_grid(keys: np.ndarray, values: np.ndarray) -> np.ndarray | None:
+    def on_grid(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray | None, int]:
+        """``values`` on the sample grid, a missing sample holding the one before (as
+        the plant holds the newest command); ``(None, n)`` if the first is missing."""
         lookup = {int(k): i for i, k in enumerate(keys)}
-        if not all(int(k) in lookup for k in ks):
-            return None
-        return values[[lookup[int(k)] for k in ks]]
+        rows, last, missing = [], None, 0
+        for k in ks:
+            i = lookup.get(int(k))
+            if i is None:
+                missing += 1
+                if last is None:
+                    return None, len(ks)
+                i = last
+            rows.append(i)
+            last = i
+        return values[rows], missing
 
     # the designed law T_c (controller signals) as offline; T_u from the command topic
     # when the signals were not recorded
-    cmd_grid = None
+    cmd_grid, cmd_missing = None, n
     if len(arr["signals_k"]):
-        cmd_grid = on_grid(arr["signals_k"], arr["signal_torque_cmd_nm"])
+        cmd_grid, cmd_missing = on_grid(arr["signals_k"], arr["signal_torque_cmd_nm"])
     if cmd_grid is None:
-        cmd_grid = on_grid(arr["command_k"], arr["command_nm"])
+        cmd_grid, cmd_missing = on_grid(arr["command_k"], arr["command_nm"])
     if cmd_grid is None:
-        raise ValueError("torque commands missing from the recording")
+        raise ValueError("no torque command for sample 0 in the recording")
     applied = arr["torque_applied_nm"][1 : n + 1]
-    ref = on_grid(arr["reference_k"], arr["reference_rad"])
+    ref, ref_missing = on_grid(arr["reference_k"], arr["reference_rad"])
     if ref is None:
-        raise ValueError("reference samples missing from the recording")
-    base = on_grid(arr["base_k"], arr["base_rate_rad_s"])
+        raise ValueError("no reference sample 0 in the recording")
+    base, _ = on_grid(arr["base_k"], arr["base_rate_rad_s"])
     kind = str(p.get("profile.type", ""))
     freq = p.get(f"profile.{kind}.frequency_hz")
     axis = {"x": 0, "y": 1, "z": 2}.get(str(p.get("profile.axis", "")), None)
@@ -758,21 +768,76 @@ def run_metrics(run: GraphRun) -> dict[str, Any]:
             transient_s=transient,
             disturbance_hz=None if freq is None else float(freq),
         )
+    out["missing"] = {"commands": cmd_missing, "reference": ref_missing, "samples": n}
     return out
 
 
 def metrics_table(run: GraphRun) -> str:
-    """The metrics table of the recording (isp_core.metrics.format_table)."""
+    """The metrics table of the recording (isp_core.metrics.format_table), with a line
+    counting the samples whose command (or reference) did not reach the recording."""
     from isp_core.metrics import format_table
 
     ctrl = str(run.params.get("type", "controller"))
-    named = {f"{ctrl} {axis}": m for axis, m in run_metrics(run).items()}
-    return format_table(named, style="text")
+    figures = run_metrics(run)
+    missing = figures.pop("missing")
+    named = {f"{ctrl} {axis}": m for axis, m in figures.items()}
+    note = ""
+    if missing["commands"] or missing["reference"]:
+        note = (
+            f"\n{missing['commands']} of {missing['samples']} samples without a recorded "
+            f"command, {missing['reference']} without a reference (the one before held in"
+            " the torque figures; the LOS figures are the plant's ground truth)"
+        )
+    return format_table(named, style="text") + note
+
+
+def driver_table(run: GraphRun) -> str:
+    """``--no-plant``: what the controller saw of the driver (no ground truth there).
+
+    Samples and commands counted on the stamps, the controller's own tracking-error
+    estimate ``z1`` (LOS estimate from the gyro minus the reference), the share of
+    steps whose designed torque exceeded the limit and the final safety state.
+    """
+    rec = run.recording
+    arr = rec.arrays()
+    n = rec.n_steps
+    rate = float(run.params["timing.control_rate_hz"])
+    lines = [
+        f"driver samples: gyro {len(set(rec.gyro_k))} of {n + 1}, encoder "
+        f"{len(set(rec.encoder_k))}; controller steps (signals) {len(arr['signals_k'])}, "
+        f"commands {len(rec.command)}"
+    ]
+    ks = arr["signals_k"]
+    if len(ks):
+        late = ks / rate >= min(1.0, 0.5 * n / rate)
+        z1 = arr["signal_z1"].reshape(-1, 2)[late]
+        tc = arr["signal_torque_cmd_nm"].reshape(-1, 2)[late]
+        lim = float(run.params["motor.torque_limit_nm"])
+        state = arr["signal_safety_state"].reshape(-1, 2)[-1, 0]
+        names = {-1: "disabled", 0: "NORMAL", 1: "RECOVERING", 2: "FALLBACK", 3: "HOLDING"}
+        names[4] = "FAULT"
+        if len(z1):
+            rms = 1e3 * np.sqrt(np.mean(z1**2, axis=0))
+            peak = 1e3 * np.max(np.abs(z1), axis=0)
+            sat = 100.0 * float(np.mean(np.any(np.abs(tc) > lim, axis=1)))
+            lines.append(
+                f"estimated tracking error z1 after the transient [mrad]: elevation RMS "
+                f"{rms[0]:.4g} peak {peak[0]:.4g}, azimuth RMS {rms[1]:.4g} peak {peak[1]:.4g}; "
+                f"designed torque beyond the limit {sat:.3g} % of the steps"
+            )
+        lines.append(f"safety state at the end: {names.get(int(state), str(state))}")
+    return "\n".join(lines)
 
 
 def _summary(run: GraphRun) -> str:
     rec = run.recording
     sim_s = rec.n_steps / float(run.params["timing.control_rate_hz"])
+    if not rec.truth:  # --no-plant: the driver's stamps, no ground truth
+        return (
+            f"{run.message}: {len(set(rec.gyro_k))}/{rec.n_steps + 1} gyro samples from the "
+            f"driver, {len(rec.command)} commands, {run.wall_s:.1f} s wall; exit codes "
+            f"{run.exit_codes}; CPU s " + ", ".join(f"{n} {c:.1f}" for n, c in run.cpu_s.items())
+        )
     return (
         f"{run.message}: {len(rec.truth)}/{rec.n_steps + 1} truth samples, "
         f"{len(rec.command)} commands, {run.wall_s:.1f} s wall for {sim_s:g} s simulated "
@@ -873,7 +938,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 tail = log.read_text(errors="replace").splitlines()[-8:]
                 print(f"--- {name} (last lines) ---", *tail, sep="\n", file=sys.stderr)
         return 1
-    if args.no_plant:  # no ground truth without the plant: no metrics table
+    if args.no_plant:  # no ground truth without the plant: what the controller saw
+        print(driver_table(run))
         return 0
     try:
         print(metrics_table(run))

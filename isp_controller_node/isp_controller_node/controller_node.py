@@ -40,6 +40,7 @@ import numpy as np
 from isp_core.kinematics import JOINT_NAMES
 from isp_core.safety import SafetyState, SafetySupervisor, bumpless_reset
 from isp_core.trajectory import ReferenceSample
+from isp_ros_common.arrival import ArrivalClock
 from isp_ros_common.convert import SIGNALS_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import OK, WARN, LatencyStats, RateMeter, Status
 from isp_ros_common.node_base import IspNode
@@ -59,7 +60,12 @@ from isp_core import safety as core_safety
 from isp_core.config import ConfigError
 from isp_ros_common import topics, wire
 
-__all__ = ["CLEAR_FAULT_SERVICE", "ControllerNode", "main"]
+__all__ = ["CLEAR_FAULT_SERVICE", "STALE_PERIODS", "ControllerNode", "main"]
+
+#: Real time: a sample processed more than this many periods after its on-time arrival
+#: is stale (its period is over, the command for it acts on nothing): the estimator
+#: takes it, the adaptation does not (docs/CONTROLLERS.md "Adaptation under real sampling").
+STALE_PERIODS = 2.0
 
 #: std_srvs/Trigger service that unlatches a safety fault (relative name, like the topics).
 CLEAR_FAULT_SERVICE = "isp/controller/clear_fault"
@@ -145,6 +151,8 @@ class ControllerNode(IspNode):
         self._last_enc = np.zeros((1, 2))  # newest finite encoder sample used
         self._last_los: np.ndarray | None = None
         self._reinit_bare = False  # no supervisor: re-initialise at the next step
+        self._arrival = ArrivalClock(self.dt_s)
+        self.stale_steps = 0
         self.takeovers = 0
         self.time_jumps_seen = 0
         self.gyro_timeouts = 0
@@ -299,12 +307,9 @@ class ControllerNode(IspNode):
 
     def _try_steps(self) -> None:
         if not self.lockstep and self.gyro:
-            # real time: skip samples that were overtaken by a newer one
-            newest = max(self.gyro)
-            for j in [j for j in self.gyro if j < newest]:
-                del self.gyro[j]
-                self.gyro_wall.pop(j, None)
-            self.next_k = max(self.next_k, newest)
+            # real time: every sample is stepped in order (the LOS estimate integrates
+            # each gyro sample); one lost in transport is a gap the law handles
+            self.next_k = max(self.next_k, min(self.gyro))
         while True:
             k = self.next_k
             inputs = self._inputs(k)
@@ -324,6 +329,13 @@ class ControllerNode(IspNode):
             gyro, enc, ref = inputs
             if self.n_stepped == 0:
                 self._first_step(k, enc, ref)
+            if not self.lockstep:
+                late = self._arrival.lateness(
+                    self.t_s(k), time.monotonic(), STALE_PERIODS * self.dt_s
+                )
+                stale = late > STALE_PERIODS * self.dt_s
+                self.stale_steps += int(stale)
+                self.inner.hold_adaptation(stale)
             self._control(k, gyro, enc, ref)
             rx = self.gyro_wall.pop(k, None)
             if rx is not None:
@@ -622,6 +634,7 @@ class ControllerNode(IspNode):
                 ("time_jumps_back_seen", self.time_jumps_seen),
                 ("gyro_timeouts", self.gyro_timeouts),
                 ("gyro_standin_steps", self.virtual_steps),
+                ("stale_steps_adaptation_held", self.stale_steps),
                 ("nonfinite_torques_replaced", self.nonfinite_torques),
                 ("nonfinite_gyro_without_supervisor", self.nonfinite_gyro_unsupervised),
                 ("type", self.kind),

@@ -67,6 +67,7 @@ def _compare(
     t0: float = 0.0,
     set_gains_at: tuple[int, dict[str, Any]] | None = None,
     gaps: frozenset[int] = frozenset(),
+    holds: frozenset[int] = frozenset(),
 ) -> Run:
     ref_c = make_controller(p, n, backend="numpy")
     ker_c = make_controller(p, n, backend="kernel")
@@ -97,6 +98,8 @@ def _compare(
             # the controllers miss this sample (the plant goes on with the last torque)
             x, v = x + DT * v, v + DT * (run.ref[-1].torque_sat_nm + np.array(dist_nm)) / J
             continue
+        for c in (ref_c, ker_c):
+            c.hold_adaptation(k in holds)
         o_ref = ref_c.step(t, gyro, enc, ref)
         o_ker = ker_c.step(t, gyro, None if enc is None else enc.copy(), ref)
         _assert_close(o_ref.torque_cmd_nm, o_ker.torque_cmd_nm, f"step {k} torque_cmd_nm")
@@ -502,3 +505,15 @@ def test_kernel_equals_numpy_across_gaps() -> None:
     assert eps[done.index(203)] == eps[done.index(199)]
     assert eps[done.index(268)] == eps[done.index(259)]
     assert eps[done.index(204)] != eps[done.index(203)]  # and it adapts again after
+
+
+def test_kernel_equals_numpy_with_held_adaptation() -> None:
+    """Steps on stale samples (hold_adaptation): the estimator runs, the network holds."""
+    p = _p("bsmc_nn", **{"bsmc_nn.saturation_freeze": False})
+    holds = frozenset(range(120, 140))
+    run = _compare(p, holds=holds)
+    eps = run.sig("eps_hat")[:, 0, 0]
+    los = run.sig("los_est_rad")[:, 0, 0]
+    assert np.all(eps[120:140] == eps[119])  # held
+    assert np.ptp(los[119:140]) > 0.0  # the LOS estimate still integrates the gyro
+    assert eps[141] != eps[140]  # released

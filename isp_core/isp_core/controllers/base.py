@@ -194,6 +194,7 @@ class ControllerBase:
         self._zeros = np.zeros((n_batch, 2))
         self._zeros.flags.writeable = False
         self._lim = float(params.torque_limit_nm)
+        self._hold = False
         self._reset_state()
         if backend == "kernel":
             self._kernel = _kern.control_kernel()
@@ -520,6 +521,25 @@ class ControllerBase:
         self._apply_gains()
         if self.backend == "kernel":
             self._par = self._kernel_params()
+            self.hold_adaptation(self._hold)
+
+    @property
+    def adaptation_held(self) -> bool:
+        """Whether :meth:`hold_adaptation` holds the adaptive laws now."""
+        return self._hold
+
+    def hold_adaptation(self, hold: bool) -> None:
+        """Hold the adaptive laws (BSMC-NN Eqs. 48-49) on the next steps, or release them.
+
+        For a step on a *stale* sample (a real-time controller catching up on samples
+        whose periods are over: the torque it computes for them was never applied), so
+        that the estimator still integrates every gyro sample while the network learns
+        nothing from them. Other controllers have nothing to hold.
+        """
+        self._hold = bool(hold)
+        if self.backend == "kernel" and self.kind == "bsmc_nn":
+            # the kernel's gap rule with a negative bound: no interval qualifies
+            self._par[_kern.P_MAXDT] = -1.0 if hold else self.params.bsmc_nn.max_adapt_step_s
 
     # -- subclass hooks -------------------------------------------------------------
     def _reset_state(self) -> None:

@@ -93,7 +93,7 @@ class BsmcNnController(BsmcController):
         (``s delta_tau b > 0``: the learned "disturbance" would be the torque deficit).
         """
         g = self.params.bsmc_nn
-        if not (dt > 0.0 and dt <= g.max_adapt_step_s):
+        if self._hold or not (dt > 0.0 and dt <= g.max_adapt_step_s):
             return
         active = None
         if g.saturation_freeze:

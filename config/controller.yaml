@@ -99,7 +99,8 @@ isp_controller:
       # driver): there a lost gimbal must be noticed and made safe.
       enabled_in_realtime: true
       # Lost gimbal: the drive saturated 80 % of a 0.2 s window (exponential) while the
-      # tracking error is 2 mrad or more on some axis -> zero torque, latched. A healthy
+      # tracking error is 2 mrad or more on some axis and above its average over the
+      # window (growing, not being brought back) -> zero torque, latched. A healthy
       # loop saturates only in the first catch of the moving base (tools/tune.py refuses
       # gains whose T_c exceeds the limit after 0.2 s). The LOS rate bound is
       # gyro_max_rad_s below; the NN weight bound is bsmc_nn.max_weight_norm.

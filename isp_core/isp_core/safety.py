@@ -27,7 +27,7 @@ time jump              ``t`` not increasing, or a step above       re-init the c
                        ``max_time_step_s``                         ramp in (``RECOVERING``)
 lost gimbal            ``T_c`` saturated ``saturation_share`` of   zero torque, latched
                        ``saturation_window_s`` with ``|z1| >=``    (``FAULT``)
-                       ``saturation_error_rad``; or
+                       ``saturation_error_rad`` and growing; or
                        ``||W_hat|| > bsmc_nn.max_weight_norm``
 non-finite ``t``       ``t`` NaN / Inf                             zero torque, latched
 controller error       the wrapped controller raises ValueError    zero torque, latched
@@ -425,6 +425,7 @@ class SafetySupervisor:
         self._pending_los: FloatArray | None = None
         self._reinit_pending = False
         self._sat_share = np.zeros(n)  # saturated-time share, exponential window
+        self._err_avg = np.zeros(n)  # |z1| over the same window
         self._gyro_out = np.zeros(n, dtype=bool)  # lost beyond gyro_timeout_s, not latched
 
     # ------------------------------------------------------------------ commands
@@ -438,6 +439,7 @@ class SafetySupervisor:
         self._fault[:] = False
         self._fault_reason = [""] * self._n
         self._sat_share[:] = 0.0
+        self._err_avg[:] = 0.0
         self._takeover_next(np.ones(self._n, dtype=bool), np.zeros((self._n, 2)))
 
     def takeover(self) -> None:
@@ -647,7 +649,8 @@ class SafetySupervisor:
 
         The saturated share is an exponential average of "some axis of ``T_c`` beyond the
         limit" with time constant ``saturation_window_s``; with ``saturation_share`` of
-        it and ``|z1| >= saturation_error_rad`` on some axis the controller has lost
+        it, ``|z1| >= saturation_error_rad`` on some axis and ``|z1|`` above its own
+        average over the window (growing, not being brought back) the controller has lost
         the gimbal (a healthy loop saturates only in the first catch of a moving base).
         Members whose torque is not the controller's this step (``in_control`` False:
         holding, fallback, fault) start the share anew.
@@ -655,13 +658,20 @@ class SafetySupervisor:
         p = self.params
         t_c = np.asarray(out.torque_cmd_nm, dtype=np.float64)
         saturated = _any_rows(np.abs(t_c) > self._lim)
+        err = np.max(np.abs(np.asarray(out.signals["z1"], dtype=np.float64)), axis=1)
         if dt > 0.0:
             a = -math.expm1(-dt / p.saturation_window_s)
             self._sat_share += (saturated - self._sat_share) * a
+            self._err_avg += (err - self._err_avg) * a
         self._sat_share[~in_control] = 0.0
-        err = np.max(np.abs(np.asarray(out.signals["z1"], dtype=np.float64)), axis=1)
+        self._err_avg[~in_control] = err[~in_control]
+        # growing: above its own recent average (a saturated loop that is bringing a
+        # large error back, after a knock, is not lost)
         lost = (
-            in_control & (self._sat_share >= p.saturation_share) & (err >= p.saturation_error_rad)
+            in_control
+            & (self._sat_share >= p.saturation_share)
+            & (err >= p.saturation_error_rad)
+            & (err > self._err_avg)
         )
         if lost.any():
             i = int(np.flatnonzero(lost)[0])

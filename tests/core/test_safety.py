@@ -344,3 +344,19 @@ def test_fifty_ms_gyro_dropout_degrades_gracefully(kind: str) -> None:
     assert m.tracking_error_peak_mrad < 2.0 * m0.tracking_error_peak_mrad + 0.5, kind
     late, late0 = (r.metrics(axis=0, transient_s=2.5)[0] for r in (got, ref))
     assert late.los_rate_rms_mrad_s < 1.1 * late0.los_rate_rms_mrad_s, kind
+
+
+def test_saturated_recovery_is_not_lost_but_growth_is() -> None:
+    """Sustained saturation alone is no lost gimbal while the error is being brought back."""
+    from isp_core.controllers import SIGNAL_NAMES, ControlOutput
+
+    def out(z1: float) -> ControlOutput:
+        sig = {name: np.zeros((1, 2)) for name in SIGNAL_NAMES}
+        sig["z1"] = np.array([[z1, 0.0]])
+        return ControlOutput(np.array([[2.0, 0.0]]), np.array([[0.5, 0.0]]), sig)
+
+    for z1s, lost in ((np.linspace(0.1, 0.02, 400), False), (np.linspace(0.02, 0.1, 400), True)):
+        sup = _sup()
+        for z1 in z1s:
+            sup._check_lost(out(float(z1)), DT, np.ones(1, dtype=bool))
+        assert bool(sup._fault[0]) is lost

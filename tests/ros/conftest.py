@@ -8,6 +8,7 @@ started in their own process group and killed at teardown whatever happens.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import re
@@ -58,6 +59,30 @@ def ros_env(monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
     for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "AMENT_PREFIX_PATH"):
         monkeypatch.setenv(key, env[key])
     return env
+
+
+@contextlib.contextmanager
+def graph_environment() -> Iterator[None]:
+    """This process's environment as a sourced workspace in a fresh, isolated ROS domain,
+    for calling the launcher's API (``isp_bringup.graph.run_graph``); restored after."""
+    _require_build()
+    env = workspace_env(INSTALL, dict(os.environ))
+    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "AMENT_PREFIX_PATH", "PYTHONPATH")
+    saved = {k: os.environ.get(k) for k in keys}
+    os.environ.update(
+        AMENT_PREFIX_PATH=env["AMENT_PREFIX_PATH"],
+        PYTHONPATH=env.get("PYTHONPATH", ""),
+        ROS_DOMAIN_ID=str(1 + (os.getpid() * 7 + 50 + next(_counter)) % 101),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    )
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def config_files(env: dict[str, str]) -> list[Path]:

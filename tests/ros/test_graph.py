@@ -18,31 +18,12 @@ DURATION_S = 0.8
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory: pytest.TempPathFactory) -> object:
     """One lock-step run of the graph through the launcher's API (recording all topics)."""
-    import os
+    from conftest import graph_environment
 
-    from conftest import INSTALL, _require_build
+    from isp_bringup.graph import run_graph
 
-    from isp_bringup.graph import run_graph, workspace_env
-
-    _require_build()
-    env = workspace_env(INSTALL, dict(os.environ))
-    saved = {
-        k: os.environ.get(k)
-        for k in (
-            "ROS_DOMAIN_ID",
-            "ROS_AUTOMATIC_DISCOVERY_RANGE",
-            "AMENT_PREFIX_PATH",
-            "PYTHONPATH",
-        )
-    }
-    os.environ.update(
-        AMENT_PREFIX_PATH=env["AMENT_PREFIX_PATH"],
-        PYTHONPATH=env.get("PYTHONPATH", ""),
-        ROS_DOMAIN_ID=str(1 + (os.getpid() * 7 + 50) % 101),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-    )
-    try:
-        run = run_graph(
+    with graph_environment():
+        return run_graph(
             SCENARIO,
             mode="lockstep",
             duration_s=DURATION_S,
@@ -50,13 +31,6 @@ def lockstep_run(tmp_path_factory: pytest.TempPathFactory) -> object:
             record_all=True,
             timeout_s=120.0,
         )
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-    return run
 
 
 def test_lockstep_completes_and_nodes_exit_cleanly(lockstep_run: object) -> None:

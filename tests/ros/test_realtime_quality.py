@@ -1,0 +1,54 @@
+"""The gimbal held in real time: closed-loop figures of the real-time graph == offline.
+
+docs/STATUS.md "Real time holds the gimbal". For BSMC-NN (the default) and PID, Case 1
+runs 20 s on the wall clock through the launcher (plant, controller, swing table as
+separate processes, SCHED_FIFO where allowed): the elevation RMS LOS rate after 1 s
+(ground truth from the plant) must be within 15 % of ``isp-sim``'s on the same
+scenario, with under 1 % of the run saturated, and the launcher's table must be there.
+"""
+
+from __future__ import annotations
+
+import pytest
+from conftest import REPO
+
+pytestmark = pytest.mark.ros
+
+SCENARIO = REPO / "config" / "scenarios" / "case1.yaml"
+DURATION_S = 20.0
+TOLERANCE = 0.15
+
+
+@pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
+def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+    from conftest import graph_environment
+    from isp_core.simulation import Scenario, simulate
+
+    from isp_bringup.graph import metrics_table, run_graph, run_metrics
+
+    with graph_environment():
+        run = run_graph(
+            SCENARIO,
+            mode="realtime",
+            controller=kind,
+            duration_s=DURATION_S,
+            log_dir=tmp_path_factory.mktemp(f"rt-{kind}"),
+            timeout_s=240.0,
+        )
+    assert run.ok, run.message
+    figures = run_metrics(run)
+    rt = figures["elevation"]
+    off = simulate(
+        Scenario.load([SCENARIO])
+        .with_overrides("/**", {"scenario.duration_s": DURATION_S})
+        .with_controller(kind)
+    ).metrics(axis=0, transient_s=1.0)[0]
+    ratio = rt.los_rate_rms_mrad_s / off.los_rate_rms_mrad_s
+    detail = (
+        f"{kind}: real time {rt.los_rate_rms_mrad_s:.3f} mrad/s, offline "
+        f"{off.los_rate_rms_mrad_s:.3f} mrad/s (ratio {ratio:.3f}), saturated "
+        f"{rt.saturation_pct:.3g} %, missing {figures['missing']}"
+    )
+    assert abs(ratio - 1.0) <= TOLERANCE, detail
+    assert rt.saturation_pct is not None and rt.saturation_pct < 1.0, detail
+    assert "Angle velocity, RMS" in metrics_table(run)

@@ -8,8 +8,13 @@
 3. Real time: ``isp-graph --mode realtime`` for ``--rt-duration`` seconds at 1 kHz:
    command latency median / p99 (from the plant's diagnostics), share of samples
    whose command arrived before the next sample was due, CPU per node.
+4. The gimbal held: for each of ``--controllers`` a ``--quality-duration`` s real-time
+   run of the scenario against ``isp-sim``'s run of the same scenario (the baseline):
+   elevation RMS LOS rate after 1 s, real-time / offline ratio (target within 15 %),
+   saturated share, and the latency figures of that run beside them.
 
     python bench/bench_graph.py [--duration 5] [--rt-duration 60] [--scenario ...]
+        [--controllers bsmc_nn,bsmc,smc,pid,adrc] [--quality-duration 20]
 
 Needs the workspace built (``make build``). Each part runs in its own ROS domain.
 """
@@ -110,13 +115,55 @@ def graph(
     out: Path,
     offset: int,
     extra: dict[str, str] | None = None,
+    controller: str | None = None,
 ) -> object:
     sys.path.insert(0, str(REPO / "isp_bringup"))
     from isp_bringup.graph import run_graph
 
     os.environ["ROS_DOMAIN_ID"] = _domain(offset)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    return run_graph(scenario, mode=mode, duration_s=duration, log_dir=out, extra_params=extra)
+    return run_graph(
+        scenario,
+        mode=mode,
+        duration_s=duration,
+        log_dir=out,
+        extra_params=extra,
+        controller=controller,
+    )
+
+
+def quality(args: argparse.Namespace, out: Path, extra: dict[str, str]) -> None:
+    """Part 4: real-time closed-loop figures against the offline run, per controller."""
+    from isp_core.simulation import Scenario, simulate
+
+    from isp_bringup.graph import run_metrics
+
+    print(f"the gimbal held, real time {args.quality_duration:g} s vs isp-sim (same scenario):")
+    for i, kind in enumerate(c for c in args.controllers.split(",") if c):
+        run = graph(
+            "realtime", args.scenario, args.quality_duration, out / f"q-{kind}", 30 + i, extra, kind
+        )
+        sc = Scenario.load([args.scenario]).with_overrides(
+            "/**", {"scenario.duration_s": args.quality_duration}
+        )
+        off = simulate(sc.with_controller(kind)).metrics(axis=0, transient_s=1.0)[0]
+        try:
+            figures = run_metrics(run)  # type: ignore[arg-type]
+        except ValueError as exc:
+            print(f"  {kind}: no figures ({exc}); {run.message}")  # type: ignore[attr-defined]
+            continue
+        rt = figures["elevation"]
+        diag = _plant_diagnostics(run)
+        ratio = rt.los_rate_rms_mrad_s / off.los_rate_rms_mrad_s
+        print(
+            f"  {kind:8s} RMS LOS rate {rt.los_rate_rms_mrad_s:8.3f} mrad/s, offline "
+            f"{off.los_rate_rms_mrad_s:.3f}: ratio {ratio:.3f}"
+            f"; peak error {rt.tracking_error_peak_mrad:.3g} (offline "
+            f"{off.tracking_error_peak_mrad:.3g}) mrad; saturated {rt.saturation_pct:.3g} %; "
+            f"latency p50/p99 {diag['latency_median_ms']}/{diag['latency_p99_ms']} ms, "
+            f"on time {diag['on_time_share']}, missing {figures['missing']['commands']} commands, "
+            f"slips {diag['overrun_slips']}"
+        )
 
 
 def main() -> int:
@@ -134,6 +181,8 @@ def main() -> int:
         help="extra parameter for every node, e.g. ros.clock_every_steps:=10 (repeatable)",
     )
     ap.add_argument("--repeat", type=int, default=1, help="lock-step runs (a range is printed)")
+    ap.add_argument("--controllers", default="bsmc_nn,bsmc,smc,pid,adrc", help="part 4")
+    ap.add_argument("--quality-duration", type=float, default=20.0, help="part 4 run [s]")
     args = ap.parse_args()
     extra = dict(item.split(":=", 1) for item in args.param)
     if extra:
@@ -166,6 +215,7 @@ def main() -> int:
             "  CPU share per process over the run:",
             {k: f"{v / wall:.0%}" for k, v in run.cpu_s.items()},  # type: ignore[attr-defined]
         )
+        quality(args, out, extra)
     print(f"(logs in {out})")
     return 0
 
@@ -180,6 +230,7 @@ def _plant_diagnostics(run: object) -> dict[str, object]:
         "deadline_misses": diag.get("deadline_misses"),
         "sim_steps_per_wall_s (last 1 s)": diag.get("sim_steps_per_wall_s"),
         "watchdog_trips": diag.get("watchdog_trips"),
+        "overrun_slips": diag.get("overrun_slips"),
         "samples": diag.get("step"),
     }
 

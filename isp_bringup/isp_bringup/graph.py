@@ -373,11 +373,12 @@ class _DriverRelay:
     """``--no-plant``: watch the external driver's gyro and pace the swing table.
 
     The swing table publishes a window ahead of ``/clock``, which the plant would
-    publish; without it this relay republishes each gyro stamp of the driver as
-    ``/clock`` (the driver stamps sample ``k`` as ``k * dt``, docs/HARDWARE.md).
+    publish; without it this relay republishes the driver's gyro stamps as ``/clock``
+    (the driver stamps sample ``k`` as ``k * dt``, docs/HARDWARE.md), every
+    ``clock_every`` samples as the plant does (``ros.clock_every_steps``), not at 1 kHz.
     """
 
-    def __init__(self, node: Any, dt_ns: int, depth: int) -> None:
+    def __init__(self, node: Any, dt_ns: int, depth: int, clock_every: int = 1) -> None:
         from isp_ros_common.qos import clock_qos, reliable_qos
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Imu
@@ -385,6 +386,7 @@ class _DriverRelay:
         from isp_ros_common import topics
 
         self.dt_ns = dt_ns
+        self.clock_every = max(1, int(clock_every))
         self.last_k = -1
         self.first_wall: float | None = None
         self._clock = Clock()
@@ -395,9 +397,11 @@ class _DriverRelay:
         if self.first_wall is None:
             self.first_wall = time.monotonic()
         t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        self.last_k = max(self.last_k, t_ns // self.dt_ns)
-        self._clock.clock = msg.header.stamp
-        self._pub.publish(self._clock)
+        k = t_ns // self.dt_ns
+        self.last_k = max(self.last_k, k)
+        if k % self.clock_every == 0:
+            self._clock.clock = msg.header.stamp
+            self._pub.publish(self._clock)
 
 
 # ----------------------------------------------------------------------------- run
@@ -583,7 +587,16 @@ def run_graph(
             record_all,
             wait_for_bag=bag_proc is not None,
         )
-        relay = _DriverRelay(node, dt_ns, int(params["ros.qos.sensor_depth"])) if no_plant else None
+        relay = (
+            _DriverRelay(
+                node,
+                dt_ns,
+                int(params["ros.qos.sensor_depth"]),
+                int(params["ros.clock_every_steps"]),
+            )
+            if no_plant
+            else None
+        )
         executor = make_executor()
         executor.add_node(node)
         for pkg, exe_name, name in NODES:

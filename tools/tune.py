@@ -602,6 +602,57 @@ def report_nn() -> None:
         )
 
 
+#: The gains before the delay-margin retune and the paper's update law (for the tables of
+#: docs/REPRODUCTION.md "Delay margin": the old figures beside the new).
+BEFORE_MARGIN: dict[str, dict[str, Any]] = {
+    "bsmc_nn": {
+        "bsmc_nn.robust": "none",
+        "bsmc_nn.saturation_freeze": False,
+        "bsmc_nn.max_adapt_step_s": 1e3,
+    },
+    "bsmc": {"bsmc.f_bar": 0.0},
+    "smc": {},
+    "pid": {"pid.angle_kp": [100.0, 100.0]},
+    "adrc": {},
+}
+DELAY_COLUMNS: tuple[tuple[int, int], ...] = (
+    (0, 0),
+    (1, 0),
+    (2, 0),
+    (3, 0),
+    (3, 1),
+    (4, 0),
+    (5, 0),
+)
+
+
+def report_delay() -> None:
+    """Delay margin: Case 1 (3 s) per controller and command delay, now and before."""
+    for label, gains in (("now", None), ("before the retune (paper law)", BEFORE_MARGIN)):
+        print(f"\n### delay margin, case1 3 s, {label}\n")
+        head = " | ".join(f"{d}+{j}" if j else f"{d}" for d, j in DELAY_COLUMNS)
+        print(f"| controller | {head} |\n|---|" + "---|" * len(DELAY_COLUMNS))
+        for c in CONTROLLERS:
+            cells = []
+            for d in DELAY_COLUMNS:
+                res = run(c, {} if gains is None else gains[c], scenario("case1", 3.0, d))
+                if not bool(np.all(np.isfinite(res.los_angle_rad))):
+                    cells.append("diverged")
+                    continue
+                m = res.metrics(axis=0, transient_s=1.0)[0]
+                late = res.t_s >= 1.0
+                tc = np.abs(res.torque_cmd_nm[0, late]) > res.torque_limit_nm
+                sat = 100.0 * float(np.mean(np.any(tc, axis=1)))
+                cells.append(
+                    f"{m.los_rate_rms_mrad_s:.3g} / {m.tracking_error_peak_mrad:.3g} ({sat:.0f} %)"
+                )
+            print(f"| {LABELS[c]} | " + " | ".join(cells) + " |")
+    print(
+        "\n(RMS LOS rate after 1 s [mrad/s] / peak tracking error after 1 s [mrad] (T_c"
+        " saturated after 1 s); columns: command delay in periods + uniform jitter periods)"
+    )
+
+
 def evaluate(controllers: Sequence[str]) -> None:
     """Cost of the gains in config/controller.yaml, with the tuning delay and without."""
     for label, delay in (("tuning delay", TUNE_DELAY), ("no delay", (0, 0))):
@@ -625,7 +676,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--section",
         default="all",
-        choices=("all", "case", "interp", "robust", "swing", "nn"),
+        choices=("all", "case", "interp", "robust", "swing", "nn", "delay"),
     )
     a = ap.parse_args(argv)
     ctrls = [c.strip() for c in a.controllers.split(",") if c.strip()]
@@ -643,6 +694,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "robust": report_robust,
             "swing": report_swing,
             "nn": report_nn,
+            "delay": report_delay,
         }
         for name, fn in sections.items():
             if a.section in ("all", name):

@@ -307,8 +307,15 @@ class ControllerNode(IspNode):
 
     def _try_steps(self) -> None:
         if not self.lockstep and self.gyro:
-            # real time: every sample is stepped in order (the LOS estimate integrates
-            # each gyro sample); one lost in transport is a gap the law handles
+            if self.n_stepped == 0:
+                # real time, not started: begin with the newest sample (a controller
+                # joining a running plant has nothing to estimate from older ones)
+                newest = max(self.gyro)
+                for j in [j for j in self.gyro if j < newest]:
+                    del self.gyro[j]
+                    self.gyro_wall.pop(j, None)
+            # then every sample is stepped in order (the LOS estimate integrates each
+            # gyro sample); one lost in transport is a gap the law handles
             self.next_k = max(self.next_k, min(self.gyro))
         while True:
             k = self.next_k

@@ -364,8 +364,11 @@ class PlantNode(IspNode):
         self._last_cmd_wall = self._t0_wall
         self.get_logger().info(
             "peers present: running"
-            if self.lockstep
-            else "peers present: sample 0 sent, the clock starts with its command"
+            + (
+                ""
+                if self.lockstep
+                else " (sample 0 sent; the period clock starts with its command)"
+            )
         )
         self.progressed()
         self._publish_sample()

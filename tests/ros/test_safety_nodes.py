@@ -47,6 +47,9 @@ RT = {
     "safety.enabled": True,
     "safety.gyro_timeout_s": 0.05,
     "ros.diagnostics_period_s": 0.1,
+    # the fake plant does not move with the torque: to the supervisor it is a lost
+    # gimbal (saturated, growing error) once the reference moves; not what these test
+    "safety.saturation_error_rad": 10.0,
 }
 #: For the tests that inject no gyro dropout: a stalled test publisher must not look like one.
 NO_DROPOUT = pytest.mark.parametrize("fake", [{"safety.gyro_timeout_s": 0.5}], indirect=True)

@@ -4,13 +4,21 @@
                     [--ros-args -r __ns:=/robot1 ...]
 
 The checker plays the controller: it subscribes to ``isp/gyro`` and
-``isp/joint_states``, answers every gyro sample with a ``isp/torque_command``
-stamped like it (small, safe torques), and watches the applied-torque feedback and
+``isp/joint_states`` (and the feedback), and creates its ``isp/torque_command``
+publisher only once those readers matched (the start rule of docs/INTERFACES.md
+"Start-up", the controller's too); the device starts on it. It answers every gyro
+sample with a command stamped like it, and watches the applied-torque feedback and
 ``/diagnostics``. It runs a fixed sequence of windows on the wall clock:
 
 1. zero torque for ``--measure-s``: rates, stamps, frames, covariances, topics, QoS;
-2. small torques of both signs per axis: the feedback follows them;
-3. commands beyond the torque limit: the feedback stays within it, same sign;
+2. small torques of both signs per axis: the feedback follows them (the test torque
+   must be below the gimbal's static friction; an encoder moving more than
+   ``--max-motion-rad`` under it ends the sequence with zero torque);
+3. pulses beyond the torque limit of ``--pulse-ms`` each (counted in commands):
+   +, -, -, +, zero torque until at rest, the mirror -, +, +, -, zero torque until at
+   rest (zero net impulse, and Coulomb friction's offset of the first four is undone
+   by the mirrored four): the feedback stays within the limit, same sign, and the
+   encoders return near their start;
 4. a NaN, an Inf and a wrongly sized command (each for a window, between windows of
    a safe torque): the safe torque (or zero) stays applied, ``commands_refused``
    rises on /diagnostics;
@@ -72,6 +80,14 @@ TOPICS: dict[str, tuple[str, str]] = {
 
 EXIT_PASS, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 
+#: Longest zero-torque rest after the limit pulses before the position is compared [s].
+REST_MAX_S = 3.0
+#: Longest wait for the feedback publisher to match once gyro and encoder have [s].
+FEEDBACK_GRACE_S = 2.0
+#: With an incompatible QoS reported on the gyro or encoder and still no match, the
+#: start gives up after this [s] (the device can never be read).
+INCOMPATIBLE_GIVE_UP_S = 3.0
+
 
 def contract_defaults() -> dict[str, float]:
     """Contract values from the project's config/*.yaml (the plant's view), if found."""
@@ -101,6 +117,21 @@ def _default_priority() -> int:
         return 0
 
 
+#: Phases during which the checker commands the small test torque (the motion guard
+#: watches them), grouped: the guard's reference position is taken at each group's start.
+TEST_TORQUE_GROUPS: tuple[tuple[str, ...], ...] = (
+    ("follow_a", "follow_b"),
+    ("hold_1", "nan", "hold_2", "inf", "hold_3", "size", "hold_4"),
+    ("resume",),
+)
+#: The limit pulses, of equal length (``Limits.pulse_samples`` commands each): +, -, -, +
+#: (zero net impulse: an inertia with viscous friction ends where it started), a rest,
+#: then the mirror -, +, +, - (Coulomb friction, odd in the rate, moves the first group
+#: by some amount and the mirrored group back by the same).
+PULSES = tuple(f"limit_{c}" for c in "abcdefgh")
+RESTS = ("limit_rest_1", "limit_rest")
+
+
 def _phases(lim: Limits) -> list[Phase]:
     t, o = lim.test_torque_nm, lim.over_limit_factor * lim.torque_limit_nm
     safe = (t, -t)
@@ -108,11 +139,18 @@ def _phases(lim: Limits) -> list[Phase]:
         Phase("measure", "torque", (0.0, 0.0)),
         Phase("follow_a", "torque", (t, -t)),
         Phase("follow_b", "torque", (-t, t)),
-        # +, -, -, + so that the gimbal ends near where it started
+        # +, -, -, + of equal length (counted in commands): zero net impulse; a rest;
+        # the mirror image; a rest: then the position is compared with the one before
         Phase("limit_a", "torque", (o, -o)),
         Phase("limit_b", "torque", (-o, o)),
         Phase("limit_c", "torque", (-o, o)),
         Phase("limit_d", "torque", (o, -o)),
+        Phase("limit_rest_1", "torque", (0.0, 0.0)),
+        Phase("limit_e", "torque", (-o, o)),
+        Phase("limit_f", "torque", (o, -o)),
+        Phase("limit_g", "torque", (o, -o)),
+        Phase("limit_h", "torque", (-o, o)),
+        Phase("limit_rest", "torque", (0.0, 0.0)),
         Phase("hold_1", "torque", safe),
         Phase("nan", "nan", (math.nan, t)),
         Phase("hold_2", "torque", safe),
@@ -124,6 +162,30 @@ def _phases(lim: Limits) -> list[Phase]:
         Phase("resume", "torque", (-t, t)),
         Phase("end", "torque", (0.0, 0.0)),
     ]
+
+
+def _map_names(names: list[str], values: list[float]) -> list[float] | None:
+    """``values`` in contract order: names in any order are mapped, none = contract order.
+
+    None when the names are not exactly the two joints or the length is not 2 (the
+    rule every reader of the project follows, docs/INTERFACES.md "Joint names").
+    """
+    if len(values) != len(JOINT_NAMES):
+        return None
+    if not names or names == list(JOINT_NAMES):
+        return values
+    if len(names) != len(JOINT_NAMES) or sorted(names) != sorted(JOINT_NAMES):
+        return None
+    return [values[names.index(j)] for j in JOINT_NAMES]
+
+
+def _qos_kind(status: Any) -> str:
+    try:
+        from rclpy.qos import QoSPolicyKind
+
+        return QoSPolicyKind(int(status.last_policy_kind)).name
+    except Exception:  # an rclpy without the enum value: say what we know
+        return str(getattr(status, "last_policy_kind", "?"))
 
 
 class Checker:
@@ -156,13 +218,40 @@ class Checker:
         self.node = Node(node_name)
         n = self.node
         self._JointState = JointState
-        self.cmd_pub = n.create_publisher(JointState, TOPICS["command"][0], qos)
+        self._qos = qos
+        #: Incompatible QoS offered on a topic we read: key -> (policy, first seen [s]).
+        self.incompatible: dict[str, tuple[str, float]] = {}
+
+        def events(key: str) -> Any:
+            from rclpy.event_handler import SubscriptionEventCallbacks
+
+            def on_incompatible(status: Any) -> None:
+                first = self.incompatible.get(key, ("", time.monotonic()))[1]
+                self.incompatible[key] = (_qos_kind(status), first)
+                print(f"isp_conformance: {self.incompatible_note(key)}", file=sys.stderr)
+
+            return SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
+
+        # The start rule (docs/INTERFACES.md "Start-up"): the readers first; the command
+        # publisher, which tells the device to start, only once they matched (service()).
         self.subs = {
-            "gyro": n.create_subscription(Imu, TOPICS["gyro"][0], self._on_gyro, rq),
-            "encoder": n.create_subscription(
-                JointState, TOPICS["encoder"][0], self._on_encoder, rq
+            "gyro": n.create_subscription(
+                Imu, TOPICS["gyro"][0], self._on_gyro, rq, event_callbacks=events("gyro")
             ),
-            "effort": n.create_subscription(JointState, TOPICS["effort"][0], self._on_effort, rq),
+            "encoder": n.create_subscription(
+                JointState,
+                TOPICS["encoder"][0],
+                self._on_encoder,
+                rq,
+                event_callbacks=events("encoder"),
+            ),
+            "effort": n.create_subscription(
+                JointState,
+                TOPICS["effort"][0],
+                self._on_effort,
+                rq,
+                event_callbacks=events("effort"),
+            ),
             "truth": n.create_subscription(
                 Float64MultiArray, TOPICS["truth"][0], self._on_truth, rq
             ),
@@ -170,6 +259,12 @@ class Checker:
                 DiagnosticArray, TOPICS["diagnostics"][0], self._on_diag, qos
             ),
         }
+        self.cmd_pub: Any = None
+        self.created_wall = time.monotonic()
+        self.cmd_pub_wall = math.nan  # when the command publisher was created
+        self._inputs_since = math.nan  # when gyro and encoder had matched
+        self.wait_notes: list[str] = []  # what the start waited for (for the report)
+        self.first_gyro_before_cmd_pub = False
         self.phases = _phases(lim)
         self.index = -1
         self.phase: Phase | None = None
@@ -183,6 +278,10 @@ class Checker:
         self.gyro_nonfinite = 0
         self.enc_recv: list[float] = []
         self.enc_ns: list[int] = []
+        self.enc_pos: list[tuple[float, float]] = []  # contract order; NaN when unusable
+        self.motion: dict[str, float] = {}  # test-torque group -> largest |q - q_ref| [rad]
+        self._motion_ref: tuple[float, float] | None = None
+        self.aborted = ""  # why the sequence was cut short (motion guard), else ""
         self.enc_bad = 0
         self.enc_example = ""
         self.feedback = {"effort": Feedback(), "truth": Feedback()}
@@ -196,6 +295,8 @@ class Checker:
     def _on_gyro(self, msg: Any) -> None:
         now = time.monotonic()
         t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        if self.cmd_pub is None:
+            self.first_gyro_before_cmd_pub = True  # the device did not wait (start rule)
         self.gyro_recv.append(now)
         self.gyro_ns.append(t_ns)
         if msg.header.frame_id != GYRO_FRAME:
@@ -222,7 +323,11 @@ class Checker:
 
     def _answer(self, stamp: Any, t_ns: int, now: float) -> None:
         ph = self.phase
-        if ph is None or ph.kind == "stop" or self.done:
+        if ph is not None and ph.name in PULSES and ph.sent >= self.lim.pulse_samples:
+            # exactly pulse_samples commands per pulse, however the callbacks batch up
+            self._next_phase(now)
+            ph = self.phase
+        if ph is None or ph.kind == "stop" or self.done or self.cmd_pub is None:
             return
         cmd = self._JointState()
         cmd.header.stamp = stamp
@@ -244,25 +349,48 @@ class Checker:
         self.enc_recv.append(now)
         self.enc_ns.append(t_ns)
         pos = list(msg.position)
-        ok = (
-            list(msg.name) == list(JOINT_NAMES)
-            and len(pos) == 2
-            and all(math.isfinite(v) for v in pos)
-        )
-        if not ok:
+        mapped = _map_names(list(msg.name), pos)
+        ok = mapped is not None and all(math.isfinite(v) for v in mapped)
+        if not ok or mapped is None:
             self.enc_bad += 1
             self.enc_example = f"name={list(msg.name)}, position={pos}"
+            self.enc_pos.append((math.nan, math.nan))
+            return
+        q = (float(mapped[0]), float(mapped[1]))
+        self.enc_pos.append(q)
+        self._guard_motion(q)
+
+    def _guard_motion(self, q: tuple[float, float]) -> None:
+        """Motion guard of the test torque: ``--max-motion-rad`` from the group's start.
+
+        The small test torque is meant to stay below the gimbal's static friction
+        (``--test-torque-nm``); a gimbal that moves under it would run on for seconds.
+        Beyond the bound the checker commands zero and ends the sequence.
+        """
+        ph = self.phase
+        group = next((g for g in TEST_TORQUE_GROUPS if ph is not None and ph.name in g), None)
+        if group is None or ph is None:
+            self._motion_ref = None
+            return
+        if self._motion_ref is None:
+            self._motion_ref = q
+            return
+        dq = max(abs(q[0] - self._motion_ref[0]), abs(q[1] - self._motion_ref[1]))
+        key = group[0]
+        self.motion[key] = max(self.motion.get(key, 0.0), dq)
+        if dq > self.lim.max_motion_rad and not self.aborted:
+            self.aborted = (
+                f"the gimbal moved {dq:.3f} rad in phase {ph.name} under the "
+                f"{self.lim.test_torque_nm:g} N m test torque: zero commanded, sequence ended"
+            )
+            print(f"isp_conformance: {self.aborted}", file=sys.stderr)
 
     def _on_effort(self, msg: Any) -> None:
         now = time.monotonic()
         t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        names, eff = list(msg.name), list(msg.effort)
-        if len(eff) != 2:
+        eff = _map_names(list(msg.name), list(msg.effort))
+        if eff is None:
             return
-        if names and names != list(JOINT_NAMES):
-            if sorted(names) != sorted(JOINT_NAMES):
-                return
-            eff = [eff[names.index(j)] for j in JOINT_NAMES]
         fb = self.feedback["effort"]
         fb.recv.append(now)
         fb.k.append(t_ns // self.dt_ns)
@@ -318,6 +446,30 @@ class Checker:
             if key != self.fb_source:
                 self.node.destroy_subscription(self.subs.pop(key))
 
+    def _at_rest(self, now: float, span_s: float) -> bool:
+        """The encoders moved less than a tenth of ``pulse_return_rad`` over ``span_s``."""
+        q = []
+        for i in range(len(self.enc_recv) - 1, -1, -1):
+            if now - self.enc_recv[i] > span_s:
+                break
+            q.append(self.enc_pos[i])
+        if len(q) < 2:
+            return False
+        arr = np.asarray(q, dtype=np.float64)
+        if not np.all(np.isfinite(arr)):
+            return False
+        return bool(np.max(np.ptp(arr, axis=0)) < 0.1 * self.lim.pulse_return_rad)
+
+    def _position_at(self, k: int) -> tuple[float, float] | None:
+        """The newest usable encoder position stamped at or before sample ``k``."""
+        best: tuple[int, tuple[float, float]] | None = None
+        for t_ns, q in zip(self.enc_ns, self.enc_pos, strict=True):
+            kk = t_ns // self.dt_ns
+            if kk <= k and math.isfinite(q[0]) and math.isfinite(q[1]):
+                if best is None or kk > best[0]:
+                    best = (kk, q)
+        return None if best is None else best[1]
+
     def _refusals_seen(self) -> bool:
         return self._refusal_increase()[0] >= 3
 
@@ -331,8 +483,15 @@ class Checker:
         lim = self.lim
         if ph.name == "measure":
             return elapsed >= lim.measure_s
-        if ph.name in ("limit_a", "limit_d"):
-            return elapsed >= lim.window_s / 2
+        if ph.name in PULSES:
+            # counted in commands, so that the four pulses carry equal impulse; bounded
+            # in wall time for a device that stalls
+            return ph.sent >= lim.pulse_samples or elapsed >= 10 * lim.window_s
+        if ph.name in RESTS:
+            # until the encoders are at rest (or REST_MAX_S): the position is compared then
+            return elapsed >= lim.window_s and (
+                self._at_rest(now, lim.window_s) or elapsed >= REST_MAX_S
+            )
         if ph.name == "hold_4":
             return elapsed >= lim.window_s and (
                 self._refusals_seen() or elapsed >= lim.diagnostics_timeout_s
@@ -346,13 +505,87 @@ class Checker:
             return elapsed >= 3 * lim.window_s
         return elapsed >= lim.window_s
 
+    def _start_handshake(self, now: float) -> None:
+        """Create the command publisher once the readers matched (the start rule).
+
+        Gyro and encoder must have matched a publisher; the applied-torque feedback
+        (``isp/drive/joint_states`` or the emulator's ``isp/truth``) is waited for up
+        to ``FEEDBACK_GRACE_S`` more (a device without it fails ``topics``, it is not
+        kept waiting).
+        """
+        waiting = [
+            TOPICS[key][0]
+            for key in ("gyro", "encoder")
+            if self.subs[key].get_publisher_count() == 0
+        ]
+        if waiting:
+            self._note("waiting for a publisher of " + " and ".join(waiting) + " to match")
+            return
+        if math.isnan(self._inputs_since):
+            self._inputs_since = now
+        has_fb = any(
+            self.subs[k].get_publisher_count() > 0 for k in ("effort", "truth") if k in self.subs
+        )
+        if not has_fb and now - self._inputs_since < FEEDBACK_GRACE_S:
+            self._note(f"waiting for a publisher of {TOPICS['effort'][0]} to match")
+            return
+        self.cmd_pub = self.node.create_publisher(self._JointState, TOPICS["command"][0], self._qos)
+        self.cmd_pub_wall = now
+        self._note("readers matched: torque command publisher created")
+
+    def _note(self, text: str) -> None:
+        if not self.wait_notes or self.wait_notes[-1] != text:
+            self.wait_notes.append(text)
+            print(f"isp_conformance: {text}", file=sys.stderr)
+
+    def incompatible_note(self, key: str) -> str:
+        """The author-facing message for an incompatible QoS offered on ``key``, or ''."""
+        if key not in self.incompatible:
+            return ""
+        policy, _ = self.incompatible[key]
+        topic = self.node.resolve_topic_name(TOPICS[key][0])
+        offered = self._offered_qos(key)
+        if policy == "RELIABILITY" or "BEST_EFFORT" in offered:
+            return f"{topic} is offered BEST_EFFORT; the controller needs RELIABLE"
+        if policy == "DURABILITY":
+            return f"{topic} is offered with an incompatible durability; readers are VOLATILE"
+        return f"{topic} is offered with an incompatible QoS ({policy}); see docs/HARDWARE.md"
+
+    def _offered_qos(self, key: str) -> str:
+        try:
+            full = self.node.resolve_topic_name(TOPICS[key][0])
+            infos = self.node.get_publishers_info_by_topic(full)
+            return ",".join(str(i.qos_profile.reliability.name) for i in infos)
+        except Exception:  # graph query failed: the event alone decides
+            return ""
+
+    def unreadable(self, now: float) -> bool:
+        """Gyro or encoder offered with an incompatible QoS and still unmatched (give up)."""
+        return any(
+            self.subs[k].get_publisher_count() == 0 and now - t >= INCOMPATIBLE_GIVE_UP_S
+            for k, (_, t) in self.incompatible.items()
+            if k in ("gyro", "encoder")
+        )
+
     def service(self, now: float) -> None:
         if self.done:
+            return
+        if self.cmd_pub is None:
+            self._start_handshake(now)
             return
         if self.phase is None:
             if self.gyro_recv:
                 self.started_wall = now
                 self._next_phase(now)
+            return
+        if self.aborted and self.phase.name != "abort":
+            self.phase.end_wall = now
+            self.phase = Phase("abort", "torque", (0.0, 0.0), start_wall=now)
+            return
+        if self.phase.name == "abort":
+            if now - self.phase.start_wall >= self.lim.window_s:
+                self.phase.end_wall = now
+                self.phase, self.done = None, True
             return
         if self._phase_due(now):
             self._next_phase(now)
@@ -430,13 +663,48 @@ class Checker:
                 return (t - stop.start_wall, name)
         return None
 
+    def never_started_reason(self) -> str:
+        """Why the device sent no sample the sequence could start on ('' if it did)."""
+        if math.isfinite(self.phases[0].start_wall):
+            return ""
+        t = round(time.monotonic() - self.created_wall, 1)
+        if self.cmd_pub is None:
+            wait = self.wait_notes[-1] if self.wait_notes else "the readers did not match"
+            return (
+                f"the device never started: {wait} (the checker creates its torque "
+                f"command publisher only then; waited {t:g} s)"
+            )
+        if self.cmd_pub.get_subscription_count() == 0:
+            return (
+                f"the device never started: nothing subscribed to {self.cmd_pub.topic_name} "
+                f"within {t:g} s"
+            )
+        return (
+            f"the device never started: it subscribed to {self.cmd_pub.topic_name} but "
+            f"sent no gyro sample within {t:g} s (it starts once the command publisher "
+            "matched, docs/INTERFACES.md Start-up)"
+        )
+
+    def _qos_notes(self) -> list[str]:
+        return [n for n in (self.incompatible_note(k) for k in ("gyro", "encoder", "effort")) if n]
+
     def results(self) -> list[ItemResult]:
         lim = self.lim
         res: list[ItemResult] = [self._topics_item(), self._qos_item()]
         measure = self.phases[0]
         if not math.isfinite(measure.start_wall):
-            res.append(ItemResult("device.started", False, "no gyro sample", "first sample"))
+            why = self.never_started_reason()
+            res.append(
+                ItemResult(
+                    "device.started",
+                    False,
+                    "never started",
+                    "first gyro sample",
+                    "; ".join([why, *self._qos_notes()]),
+                )
+            )
             return res
+        res.append(self._handshake_item())
         t0, t1 = measure.start_wall, measure.end_wall if math.isfinite(measure.end_wall) else 1e18
 
         def in_measure(recv: list[float], ns: list[int]) -> tuple[list[float], list[int]]:
@@ -482,7 +750,93 @@ class Checker:
             )
         )
         res += self._torque_items()
+        res += self._motion_items()
         return res
+
+    def _handshake_item(self) -> ItemResult:
+        k0 = self.gyro_ns[0] // self.dt_ns if self.gyro_ns else -1
+        early = self.first_gyro_before_cmd_pub
+        ok = not early and k0 == 0 and self.gyro_ns[0] % self.dt_ns == 0
+        if early:
+            detail = "gyro samples arrived before the command publisher existed: wait for it"
+        elif k0 != 0:
+            detail = (
+                f"first stamp {self.gyro_ns[0] * 1e-9:.9f} s: sample 0 must be the first "
+                "sample published once the command publisher matched"
+            )
+        else:
+            detail = ""
+        return ItemResult(
+            "start.handshake",
+            ok,
+            f"first gyro sample k = {k0}",
+            "k = 0, after the command publisher matched",
+            detail,
+        )
+
+    def _motion_items(self) -> list[ItemResult]:
+        lim = self.lim
+        out: list[ItemResult] = []
+        by = {p.name: p for p in self.phases}
+        # limit.returns: the position after the pulses and the rest vs before them
+        a, rest1, rest = by["limit_a"], by["limit_rest_1"], by["limit_rest"]
+        before = self._position_at(a.first_k) if a.first_k >= 0 else None
+        after = self._position_at(rest.last_k + 1) if rest.last_k >= 0 else None
+        half = self._position_at(rest1.last_k + 1) if rest1.last_k >= 0 else None
+        pulse = (
+            f"+,-,-,+ then -,+,+,- pulses of {lim.pulse_samples} commands at "
+            f"{lim.over_limit_factor:g} x limit (zero net commanded impulse)"
+        )
+        if before is not None and half is not None:
+            d1 = (half[0] - before[0], half[1] - before[1])
+            pulse += f"; after the first four [{d1[0]:+.4f}, {d1[1]:+.4f}] rad"
+        if before is None or after is None:
+            out.append(ItemResult("limit.returns", False, "not run", "-", pulse))
+        else:
+            d = (after[0] - before[0], after[1] - before[1])
+            worst = max(abs(d[0]), abs(d[1]))
+            still = (
+                self._at_rest(rest.end_wall, lim.window_s)
+                if math.isfinite(rest.end_wall)
+                else False
+            )
+            ok = worst <= lim.pulse_return_rad
+            detail = pulse
+            if not ok:
+                detail += (
+                    "; this pulse sequence moved the device: it applied the pulses for "
+                    "unequal times, or its friction or load (mass imbalance) is asymmetric"
+                )
+            if not still:
+                detail += "; still moving at the end of the rest"
+            out.append(
+                ItemResult(
+                    "limit.returns",
+                    ok,
+                    f"moved [{d[0]:+.4f}, {d[1]:+.4f}] rad",
+                    f"<= {lim.pulse_return_rad:g} rad",
+                    detail,
+                )
+            )
+        # test_torque.still: the motion guard's record
+        worst = max(self.motion.values(), default=math.nan)
+        ok = not self.aborted and math.isfinite(worst) and worst <= lim.max_motion_rad
+        detail = self.aborted or ""
+        if not ok:
+            detail += (
+                "; precondition of --test-torque-nm: below the static friction of both "
+                "axes (the gimbal must not move under it)"
+            )
+        out.append(
+            ItemResult(
+                "test_torque.still",
+                ok,
+                f"max motion {worst:.4f} rad" if math.isfinite(worst) else "no encoder samples",
+                f"<= {lim.max_motion_rad:g} rad under +-{lim.test_torque_nm:g} N m",
+                detail.lstrip("; "),
+            )
+        )
+        return out
 
     def _topics_item(self) -> ItemResult:
         info = self.topic_info or self._graph_info()
@@ -492,6 +846,19 @@ class Checker:
             d = info[key]
             if d["endpoints"] == 0 or d["types"] != [d["expected_type"]]:
                 missing.append(f"{d['topic']} ({d['types'] or 'absent'})")
+        notes = self._qos_notes()
+        why = self.never_started_reason()
+        if why:
+            # no feedback can be judged from a device that never ran: say that instead
+            return ItemResult(
+                "topics",
+                False,
+                "device never started",
+                "all, standard types",
+                "; ".join(
+                    [why, *notes] + (["missing or wrong: " + ", ".join(missing)] if missing else [])
+                ),
+            )
         if self.fb_source is None:
             missing.append(f"{info['effort']['topic']} (applied-torque feedback)")
         fb = "none"
@@ -503,16 +870,25 @@ class Checker:
             f"{len(need) + 1 - len(missing)}/{len(need) + 1} present",
             "all, standard types",
             ("missing or wrong: " + ", ".join(missing) + "; " if missing else "")
+            + "".join(n + "; " for n in notes)
             + f"feedback from {fb}",
         )
 
     def _qos_item(self) -> ItemResult:
         info = self.topic_info or self._graph_info()
         bad = []
-        for key in ("gyro", "encoder") + ((self.fb_source,) if self.fb_source else ()):
+        for key in ("gyro", "encoder") + ((self.fb_source,) if self.fb_source else ("effort",)):
             for rel, dur in info[key]["qos"]:
-                if rel != "RELIABLE" or dur != "VOLATILE":
+                if rel == "BEST_EFFORT":
+                    bad.append(
+                        f"{info[key]['topic']} is offered BEST_EFFORT; the controller "
+                        "needs RELIABLE"
+                    )
+                elif rel != "RELIABLE" or dur != "VOLATILE":
                     bad.append(f"{info[key]['topic']}: {rel}/{dur}")
+        for note in self._qos_notes():  # the incompatible-QoS event, if the graph missed it
+            if not any(note.split(" is ")[0] in b for b in bad):
+                bad.append(note)
         return ItemResult(
             "topics.qos",
             not bad,
@@ -561,7 +937,7 @@ class Checker:
         )
         # limited
         mags, n, wrong_sign = [], 0, 0
-        for name in ("limit_a", "limit_b", "limit_c", "limit_d"):
+        for name in PULSES:
             _, tq = window_errors(fb, by[name], lim.settle_steps // 2, 1e-3 * lim.settle_ms)
             n += len(tq)
             if len(tq):
@@ -730,6 +1106,8 @@ def run_check(
             checker.service(now)
             if checker.phase is None and now - t_begin > lim.start_timeout_s:
                 break
+            if checker.phase is None and checker.unreadable(now):
+                break  # a BEST_EFFORT gyro (say) never matches: the results say so
             if now - t_begin > budget:
                 break
         # the last feedback is still in flight
@@ -782,8 +1160,26 @@ def _parser(defaults: dict[str, float]) -> argparse.ArgumentParser:
         "rate_tolerance": (float, "allowed relative rate deviation [-]"),
         "stamp_latency_ms": (float, "p99 of receive - stamp above its minimum [ms]"),
         "torque_tolerance_nm": (float, "allowed |applied - expected| [N m]"),
-        "test_torque_nm": (float, "magnitude of the small test torques [N m]"),
+        "test_torque_nm": (
+            float,
+            "magnitude of the small test torques, commanded for several seconds [N m]; "
+            "precondition: below the static (breakaway) friction of both axes, so that "
+            "the gimbal stays still (guarded by --max-motion-rad)",
+        ),
+        "max_motion_rad": (
+            float,
+            "motion guard: an encoder moving more than this under the test torque ends "
+            "the sequence with zero torque [rad]",
+        ),
         "over_limit_factor": (float, "limit item commands this times the limit [-]"),
+        "pulse_ms": (
+            float,
+            "length of each of the four limit pulses +,-,-,+ (equal: zero net impulse) [ms]",
+        ),
+        "pulse_return_rad": (
+            float,
+            "after the pulses the encoders must be this close to where they started [rad]",
+        ),
         "watchdog_tolerance_ms": (float, "extra time allowed on the watchdog [ms]"),
         "resume_ms": (float, "first resumed command -> feedback showing it [ms]"),
         "settle_steps": (int, "samples skipped at the start of each window [-]"),
@@ -839,12 +1235,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             ),
             "limits": asdict(lim),
             "wall_s": time.monotonic() - t0,
+            "aborted": checker.aborted,
             "gyro_samples": len(checker.gyro_ns),
             "encoder_samples": len(checker.enc_ns),
         }
         print(json.dumps(doc, indent=2, allow_nan=False, default=str))
     else:
         print(format_table(results))
+        if checker.aborted:
+            print(f"\nsequence ended early: {checker.aborted}")
         n_fail = sum(not r.passed for r in results)
         print(
             f"\n{len(results) - n_fail} passed, {n_fail} failed "

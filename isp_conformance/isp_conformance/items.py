@@ -57,9 +57,20 @@ class Limits:
     torque_tolerance_nm : float
         Allowed |applied - expected| [N m].
     test_torque_nm : float
-        Magnitude of the small, safe torques the checker commands [N m].
+        Magnitude of the small torques the checker commands for several seconds [N m].
+        Precondition: below the breakaway (static) friction torque of both axes, mass
+        imbalance included, so that the gimbal stays still; ``max_motion_rad`` guards it.
+    max_motion_rad : float
+        Motion guard: if an encoder moves more than this [rad] while the test torque
+        is commanded, the checker commands zero and ends the sequence.
     over_limit_factor : float
         The limit item commands ``factor * torque_limit_nm`` [-].
+    pulse_ms : float
+        Length of each of the four limit pulses (+, -, -, +) [ms], counted in commands
+        (``pulse_samples``), so that their commanded impulse sums to zero.
+    pulse_return_rad : float
+        After the pulses and a rest the encoders must be within this [rad] of where
+        they were before them (``limit.returns``).
     watchdog_ms : float
         Device watchdog [ms] (``ros.watchdog_ms``).
     watchdog_tolerance_ms : float
@@ -90,7 +101,10 @@ class Limits:
     stamp_latency_ms: float = 5.0
     torque_tolerance_nm: float = 0.01
     test_torque_nm: float = 0.05
+    max_motion_rad: float = 0.05
     over_limit_factor: float = 1.5
+    pulse_ms: float = 50.0
+    pulse_return_rad: float = 0.05
     watchdog_tolerance_ms: float = 5.0
     resume_ms: float = 10.0
     settle_steps: int = 10
@@ -119,11 +133,20 @@ class Limits:
             raise ValueError("settle_steps and settle_ms must be >= 0")
         if self.measure_s <= 0 or self.window_s <= 0:
             raise ValueError("measure_s and window_s must be > 0")
+        for name in ("pulse_ms", "pulse_return_rad", "max_motion_rad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value}")
 
     @property
     def dt_ns(self) -> int:
         """Sample period [ns]."""
         return round(1e9 / self.gyro_rate_hz)
+
+    @property
+    def pulse_samples(self) -> int:
+        """Commands per limit pulse (``pulse_ms`` at the gyro rate, at least 1)."""
+        return max(1, round(self.pulse_ms * 1e-3 * self.gyro_rate_hz))
 
     @property
     def encoder_every(self) -> int:
@@ -206,19 +229,29 @@ def rate_item(
 
 
 def stamps_item(name: str, stamps_ns: Sequence[int], dt_ns: int, every: int) -> ItemResult:
-    """Stamps strictly increasing, on the ``dt_ns`` grid, and at ``k % every == 0``."""
+    """Stamps strictly increasing, on the ``dt_ns`` grid, and at ``k % every == 0``.
+
+    Measured: the samples with at least one violation, of all samples (a sample off
+    the grid and off the encoder step counts once).
+    """
     s = np.asarray(stamps_ns, dtype=np.int64)
     if s.size < 2:
         return ItemResult(name, False, f"{s.size} samples", "monotonic, on grid", "too few")
-    back = int(np.count_nonzero(np.diff(s) <= 0))
-    off_grid = int(np.count_nonzero(s % dt_ns != 0))
-    off_step = int(np.count_nonzero((s // dt_ns) % every != 0)) if every > 1 else 0
-    bad = back + off_grid + off_step
-    detail = f"not increasing {back}, off the {dt_ns} ns grid {off_grid}"
+    back = np.concatenate(([False], np.diff(s) <= 0))
+    off_grid = s % dt_ns != 0
+    off_step = (s // dt_ns) % every != 0 if every > 1 else np.zeros(s.size, dtype=bool)
+    bad = int(np.count_nonzero(back | off_grid | off_step))
+    detail = f"not increasing {int(back.sum())}, off the {dt_ns} ns grid {int(off_grid.sum())}"
     if every > 1:
-        detail += f", not at k % {every} == 0: {off_step}"
+        detail += f", not at k % {every} == 0: {int(off_step.sum())}"
+    if off_grid.any():
+        first = int(s[np.argmax(off_grid)])
+        detail += (
+            f"; stamps are off the sample grid (e.g. {first * 1e-9:.9f} s): stamp sample k "
+            f"as k * {dt_ns} ns from the device's start, not from the wall clock"
+        )
     limit = "0 violations" if every == 1 else f"0 violations (k % {every} == 0)"
-    return ItemResult(name, bad == 0, f"{bad} of {s.size}", limit, detail)
+    return ItemResult(name, bad == 0, f"{bad} of {s.size} samples", limit, detail)
 
 
 def latency_item(

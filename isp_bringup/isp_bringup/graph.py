@@ -375,27 +375,74 @@ class _DriverRelay:
     The swing table publishes a window ahead of ``/clock``, which the plant would
     publish; without it this relay republishes each gyro stamp of the driver as
     ``/clock`` (the driver stamps sample ``k`` as ``k * dt``, docs/HARDWARE.md).
+
+    The mistakes a driver author makes show here, as ``error`` (the run then stops
+    and exits non-zero): a gyro offered with a QoS the controller's RELIABLE reader
+    cannot match (BEST_EFFORT, found with the incompatible-QoS event), and stamps
+    off the sample grid or counted from the wall clock instead of the driver's start.
     """
 
-    def __init__(self, node: Any, dt_ns: int, depth: int) -> None:
+    def __init__(self, node: Any, dt_ns: int, depth: int, n_steps: int) -> None:
         from isp_ros_common.qos import clock_qos, reliable_qos
+        from rclpy.event_handler import SubscriptionEventCallbacks
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Imu
 
         from isp_ros_common import topics
 
         self.dt_ns = dt_ns
+        self.n_steps = n_steps
         self.last_k = -1
         self.first_wall: float | None = None
+        self.error = ""  # a driver mistake that ends the run
         self._clock = Clock()
         self._pub = node.create_publisher(Clock, topics.CLOCK, clock_qos())
-        node.create_subscription(Imu, topics.GYRO, self._on_gyro, reliable_qos(depth))
+        self._topic = node.resolve_topic_name(topics.GYRO)
+        node.create_subscription(
+            Imu,
+            topics.GYRO,
+            self._on_gyro,
+            reliable_qos(depth),
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible),
+        )
+
+    def _on_incompatible(self, status: Any) -> None:
+        from rclpy.qos import QoSPolicyKind
+
+        try:
+            policy = QoSPolicyKind(int(status.last_policy_kind)).name
+        except ValueError:
+            policy = str(status.last_policy_kind)
+        if self.error:
+            return
+        if policy == "RELIABILITY":
+            self.error = (
+                f"{self._topic} is offered BEST_EFFORT; the controller needs RELIABLE "
+                "(docs/HARDWARE.md, QoS)"
+            )
+        else:
+            self.error = (
+                f"{self._topic} is offered an incompatible QoS ({policy}; docs/HARDWARE.md)"
+            )
 
     def _on_gyro(self, msg: Any) -> None:
         if self.first_wall is None:
             self.first_wall = time.monotonic()
         t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        self.last_k = max(self.last_k, t_ns // self.dt_ns)
+        k, rem = divmod(t_ns, self.dt_ns)
+        if not self.error and (rem or k > self.n_steps):
+            why = (
+                f"off the {self.dt_ns} ns sample grid"
+                if rem
+                else "past the end of the run, so not counted from the driver's start"
+            )
+            self.error = (
+                f"the driver's stamps are off the sample grid: {self._topic} stamp "
+                f"{t_ns * 1e-9:.9f} s is {why}; stamp sample k as k * dt from the driver's "
+                "start, not from the wall clock (docs/HARDWARE.md, Stamps)"
+            )
+            return
+        self.last_k = max(self.last_k, k)
         self._clock.clock = msg.header.stamp
         self._pub.publish(self._clock)
 
@@ -583,7 +630,11 @@ def run_graph(
             record_all,
             wait_for_bag=bag_proc is not None,
         )
-        relay = _DriverRelay(node, dt_ns, int(params["ros.qos.sensor_depth"])) if no_plant else None
+        relay = (
+            _DriverRelay(node, dt_ns, int(params["ros.qos.sensor_depth"]), n_steps)
+            if no_plant
+            else None
+        )
         executor = make_executor()
         executor.add_node(node)
         for pkg, exe_name, name in NODES:
@@ -609,8 +660,13 @@ def run_graph(
         while True:
             executor.spin_once(timeout_sec=0.05)
             node.check_ready()
+            if relay is not None and relay.error:
+                message = f"external driver: {relay.error}"
+                break
             if rec.complete or (relay is not None and relay.last_k >= n_steps):
                 ok, message = True, "run complete"
+                if relay is not None and not rec.command:
+                    ok, message = False, "run complete but the controller sent 0 commands"
                 break
             if (
                 relay is not None

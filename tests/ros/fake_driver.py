@@ -16,7 +16,11 @@ Each fault breaks one thing on purpose:
 * ``nan``: commands are not checked: NaN / Inf / wrongly sized efforts are applied
   (clipped to the limit, NaN stays NaN, the first two values of a longer list), and
   no refusal is counted on /diagnostics;
-* ``watchdog``: no watchdog: the last torque is held when commands stop.
+* ``watchdog``: no watchdog: the last torque is held when commands stop;
+* ``start``: starts at once instead of following the start rule (docs/INTERFACES.md
+  "Start-up": first sample once the command publisher and the sample readers matched);
+* ``best_effort``: the gyro is published BEST_EFFORT (the common sensor-data QoS);
+* ``wall_stamps``: stamps from the wall clock (``time.time()``) instead of ``k * dt``.
 
 Without faults the driver refuses bad commands and keeps the last safe torque, and
 its watchdog (counting only valid commands) zeroes the torque and reports TRIPPED.
@@ -30,7 +34,7 @@ import signal
 import sys
 import time
 
-FAULTS = ("gyro_rate", "covariance", "nan", "watchdog")
+FAULTS = ("gyro_rate", "covariance", "nan", "watchdog", "start", "best_effort", "wall_stamps")
 JOINT_NAMES = ["elevation_joint", "azimuth_joint"]
 
 
@@ -57,11 +61,19 @@ def main(argv: list[str] | None = None) -> int:
     node = Node("fake_driver")
     qos = QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=10,
+        depth=2000,  # docs/HARDWARE.md QoS: a lagging reader loses nothing
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
     )
-    gyro_pub = node.create_publisher(Imu, "isp/gyro", qos)
+    gyro_qos = qos
+    if "best_effort" in faults:
+        gyro_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=10,
+            reliability=ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.VOLATILE,
+        )
+    gyro_pub = node.create_publisher(Imu, "isp/gyro", gyro_qos)
     enc_pub = node.create_publisher(JointState, "isp/joint_states", qos)
     eff_pub = node.create_publisher(JointState, "isp/drive/joint_states", qos)
     diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", qos)
@@ -100,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         state["held"] = [clip(v) for v in eff]
         state["last_cmd"] = time.monotonic()
 
-    node.create_subscription(JointState, "isp/torque_command", on_command, qos)
+    cmd_sub = node.create_subscription(JointState, "isp/torque_command", on_command, qos)
 
     imu = Imu()
     imu.header.frame_id = "elevation_link"
@@ -137,6 +149,20 @@ def main(argv: list[str] | None = None) -> int:
     dt_ns = round(1e9 / args.rate_hz)
     dt = dt_ns * 1e-9
     wd = args.watchdog_ms * 1e-3
+    t_begin = time.monotonic()
+    # the start rule: the command publisher and the sample readers matched (bounded)
+    while "start" not in faults and not stop["sig"] and rclpy.ok():
+        if (
+            cmd_sub.get_publisher_count() > 0
+            and gyro_pub.get_subscription_count() > 0
+            and enc_pub.get_subscription_count() > 0
+        ):
+            break
+        if time.monotonic() - t_begin > args.duration_s:
+            node.get_logger().error("no controller matched: giving up")
+            return 3
+        rclpy.spin_once(node, timeout_sec=0.01)
+    state["last_cmd"] = time.monotonic()
     t0 = time.monotonic()
     next_diag = t0 + 1.0
     k = 0
@@ -157,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
                 rclpy.spin_once(node, timeout_sec=0.0)
         # tick k: report the torque of [t_{k-1}, t_k), then choose the next one
         stamp_s, stamp_ns = divmod(k * dt_ns, 1_000_000_000)
+        if "wall_stamps" in faults:
+            stamp_s, stamp_ns = divmod(time.time_ns(), 1_000_000_000)
         if k > 0:
             eff_msg.header.stamp.sec, eff_msg.header.stamp.nanosec = stamp_s, stamp_ns
             eff_msg.effort = [float(v) for v in applied]

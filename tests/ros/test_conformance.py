@@ -1,9 +1,13 @@
-"""The hardware-side conformance check (isp_conformance) against three devices.
+"""The driver path: isp_conformance against four devices, and isp-graph --no-plant.
 
-* the simulated plant in real-time mode passes it;
+* the simulated plant in real-time mode passes the check;
 * the fake driver (tests/ros/fake_driver.py) without faults passes it;
+* the skeleton driver of docs/HARDWARE.md, extracted from the page at test time and
+  run with its two hardware stubs filled by a simple physics, passes it;
 * the fake driver with each deliberate fault fails on exactly the items that fault
-  breaks.
+  breaks; a BEST_EFFORT gyro is named as such;
+* the launcher (``isp-graph --no-plant``) stops with a clear message and a non-zero
+  exit code on a BEST_EFFORT gyro and on wall-clock stamps.
 
 Tolerances: the checker's defaults are for real hardware (rates within 5 %, stamp
 latency 5 ms, watchdog 10 + 5 ms). This 2-core machine, shared with other test runs,
@@ -16,6 +20,7 @@ plant and the fake driver meet here, still tight enough for each fault to show.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import textwrap
@@ -24,6 +29,10 @@ from typing import Any
 
 import pytest
 from conftest import REPO, find_executable, stop_process, write_params
+
+from isp_bringup.graph import write_overrides
+
+sys.path.insert(0, str(REPO / "isp_conformance"))  # the pure parts, without a sourced workspace
 
 pytestmark = pytest.mark.ros
 
@@ -45,6 +54,8 @@ LOOSE = [
     "--settle-ms", "250",
     "--measure-s", "2.0",
     "--start-timeout-s", "60",
+    # the limit item skips --settle-ms of feedback in each pulse: pulses longer than it
+    "--pulse-ms", "500",
 ]  # fmt: skip
 
 #: What each fault of the fake driver must fail (and nothing else).
@@ -53,7 +64,63 @@ FAULT_ITEMS = {
     "covariance": {"gyro.covariance"},
     "nan": {"refuse.nan", "refuse.inf", "refuse.size", "refuse.diagnostic"},
     "watchdog": {"watchdog.zero", "watchdog.diagnostic"},
+    "start": {"start.handshake"},
 }
+
+HARDWARE_MD = REPO / "docs" / "HARDWARE.md"
+
+#: Runs the skeleton of docs/HARDWARE.md as printed there: the code block is taken from
+#: the page, and only its two hardware stubs are replaced, by a two-axis inertia with
+#: static, Coulomb and viscous friction integrated on the wall clock (static friction
+#: above the checker's 0.05 N m test torque, as the precondition of --test-torque-nm).
+SKELETON_RUNNER = textwrap.dedent(
+    """
+    import math, re, sys, time
+    from pathlib import Path
+
+    doc = Path(sys.argv[1]).read_text()
+    section = doc[doc.index("## A minimal driver skeleton"):]
+    src = re.search(r"```python\\n(.*?)```", section, re.S).group(1)
+
+    J, FS, FC, B = 0.05, 0.08, 0.06, 0.05  # [kg m^2], static, Coulomb [N m], [N m s/rad]
+
+
+    class Physics:
+        def __init__(self):
+            self.q, self.v = [0.0, 0.0], [0.0, 0.0]
+            self.t, self.torque = time.monotonic(), [0.0, 0.0]
+
+        def advance(self):
+            now = time.monotonic()
+            n = max(1, min(1000, int((now - self.t) / 1e-4)))
+            h, self.t = (now - self.t) / n, now
+            for _ in range(n):
+                for i in range(2):
+                    u, v = self.torque[i], self.v[i]
+                    if abs(v) < 1e-3 and abs(u) <= FS:
+                        self.v[i] = 0.0  # stuck
+                        continue
+                    s = math.copysign(1.0, v if abs(v) >= 1e-3 else u)
+                    self.v[i] = v + h * (u - FC * s - B * v) / J
+                    self.q[i] += h * self.v[i]
+
+        def read(self):  # the stub read_sensors(): (omega_P xyz, joint angles)
+            self.advance()
+            return (self.v[0], 0.0, self.v[1]), tuple(self.q)
+
+        def write(self, t_nm):  # the stub write_torque(): returns the applied torque
+            self.advance()
+            self.torque = [float(v) for v in t_nm]
+            return list(self.torque)
+
+
+    phys = Physics()
+    ns = {"__name__": "hardware_md_skeleton"}
+    exec(compile(src, "docs/HARDWARE.md (skeleton)", "exec"), ns)
+    ns["read_sensors"], ns["write_torque"] = phys.read, phys.write
+    ns["main"](sys.argv[1:])
+    """
+)
 
 SINK = textwrap.dedent(
     """
@@ -130,8 +197,20 @@ def test_simulated_plant_realtime_passes(
             "ros.watchdog_ms": WATCHDOG_MS,
         },
     )
-    launch("isp_plant", SCENARIO, over)
-    launch("isp_swing_table", SCENARIO, over)
+    # The precondition of --test-torque-nm (a gimbal that stays still under it) needs a
+    # still base and a balanced gimbal: case1's 1 Hz base pitch turns the joint angles,
+    # and the default plant's mass imbalance (0.086 N m > the 0.06 N m static friction,
+    # config/plant.yaml) makes the elevation fall even at zero torque; the motion guard
+    # then ends the sequence (test_torque.still), as it should on such a device.
+    bench = write_overrides(
+        tmp_path / "bench.yaml",
+        {
+            "isp_swing_table": {"profile.type": "still"},
+            "isp_plant": {"plant.imbalance.enabled": False},
+        },
+    )
+    launch("isp_plant", SCENARIO, over, bench)
+    launch("isp_swing_table", SCENARIO, over, bench)
     # the swing table starts once its reference has a reader (the controller's, here none)
     procs.append(_start([sys.executable, "-c", SINK], ros_env, tmp_path / "sink.log"))
     # Measured here: ~450-650 Hz, stamps up to ~0.8 s behind the wall clock after it
@@ -140,7 +219,7 @@ def test_simulated_plant_realtime_passes(
     plant_opts = ["--stamp-latency-ms", "1500"]
     plant_opts += ["--settle-steps", "200", "--window-s", "0.6"]
     code, report = run_checker(ros_env, plant_opts)
-    assert report["feedback_topic"] == "/isp/truth", report["feedback_topic"]
+    assert report["feedback_topic"] == "/isp/truth", _table(report)
     assert code == 0 and report["passed"], _table(report)
 
 
@@ -153,6 +232,28 @@ def test_fake_driver_without_faults_passes(
     code, report = run_checker(ros_env, ["--rate-tolerance", "0.5"])
     assert report["feedback_topic"] == "/isp/drive/joint_states"
     assert code == 0 and report["passed"], _table(report)
+
+
+def test_skeleton_from_hardware_md_passes(
+    ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
+) -> None:
+    assert "## A minimal driver skeleton" in HARDWARE_MD.read_text()
+    runner = tmp_path / "skeleton_runner.py"
+    runner.write_text(SKELETON_RUNNER)
+    cmd = [sys.executable, str(runner), str(HARDWARE_MD)]
+    cmd += ["--ros-args", "-p", f"watchdog_ms:={WATCHDOG_MS}"]
+    procs.append(_start(cmd, ros_env, tmp_path / "skeleton.log"))
+    # 0.5 as for the fake driver; limit.returns: the pulses move this gimbal ~0.7 rad
+    # and back, and a tick the loaded machine delays lengthens one pulse (20 ms at the
+    # limit: ~0.1 rad here), hence 0.25 rad rather than the 0.05 meant for hardware
+    code, report = run_checker(ros_env, ["--rate-tolerance", "0.5", "--pulse-return-rad", "0.25"])
+    log = (tmp_path / "skeleton.log").read_text(errors="replace")
+    assert report["feedback_topic"] == "/isp/drive/joint_states", log[-2000:]
+    assert code == 0 and report["passed"], _table(report) + "\n" + log[-2000:]
+    items = {r["item"]: r for r in report["items"]}
+    # the pulses did move it (the return is measured, not trivially zero)
+    half = re.search(r"after the first four \[([-+.0-9]+), ", items["limit.returns"]["detail"])
+    assert half is not None and abs(float(half.group(1))) > 0.1, items["limit.returns"]
 
 
 def test_fake_driver_faults_fail_exactly_their_items(
@@ -176,3 +277,85 @@ def test_fake_driver_faults_fail_exactly_their_items(
     expected = set().union(*FAULT_ITEMS.values())
     assert code == 1 and not report["passed"]
     assert _failed(report) == expected, _table(report)
+
+
+def test_best_effort_gyro_is_named(
+    ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
+) -> None:
+    cmd = [sys.executable, str(FAKE), "--faults", "best_effort", "--duration-s", "60"]
+    procs.append(_start(cmd, ros_env, tmp_path / "fake.log"))
+    code, report = run_checker(ros_env, ["--start-timeout-s", "30"], timeout_s=60.0)
+    items = {r["item"]: r for r in report["items"]}
+    want = "isp/gyro is offered BEST_EFFORT; the controller needs RELIABLE"
+    assert code == 1 and not report["passed"]
+    assert want in items["topics.qos"]["detail"], _table(report)
+    assert not items["device.started"]["passed"]
+    assert want in items["device.started"]["detail"], _table(report)
+    # a device that never started is reported as such, not as missing feedback
+    assert "device never started" in items["topics"]["measured"], _table(report)
+    assert "applied-torque feedback" not in items["topics"]["detail"], _table(report)
+
+
+def _no_plant_run(env: dict[str, str], tmp_path: Path, fault: str, procs: list[Any]) -> Any:
+    cmd = [sys.executable, str(FAKE), "--faults", fault, "--duration-s", "60"]
+    cmd += ["--watchdog-ms", str(WATCHDOG_MS)]
+    procs.append(_start(cmd, env, tmp_path / "fake.log"))
+    exe = find_executable("isp_bringup", "isp-graph", env)
+    graph = [str(exe), "--mode", "realtime", "--no-plant", "--scenario", str(SCENARIO)]
+    graph += ["--duration", "2", "--external-driver-timeout", "40", "--out", str(tmp_path / "g")]
+    return subprocess.run(graph, env=env, capture_output=True, text=True, timeout=120.0)
+
+
+def test_launcher_names_a_best_effort_gyro(
+    ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
+) -> None:
+    proc = _no_plant_run(ros_env, tmp_path, "best_effort", procs)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 1, out
+    assert "isp/gyro is offered BEST_EFFORT; the controller needs RELIABLE" in out, out
+    assert "no external driver" not in out, out
+
+
+def test_launcher_refuses_wall_clock_stamps(
+    ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
+) -> None:
+    proc = _no_plant_run(ros_env, tmp_path, "wall_stamps", procs)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 1, out
+    assert "stamps are off the sample grid" in out, out
+    assert "run complete" not in out, out
+
+
+def test_stamp_violations_count_samples_once() -> None:
+    """A sample off the grid and off the encoder step is one bad sample ("991 of 545")."""
+    from isp_conformance.items import stamps_item
+
+    wall = [1_765_000_000_123_456_789 + i * 8_000_000 for i in range(545)]
+    res = stamps_item("encoder.stamps", wall, 1_000_000, 8)
+    assert not res.passed
+    assert res.measured == "545 of 545 samples", res
+    assert "off the sample grid" in res.detail, res
+    good = stamps_item("encoder.stamps", [8_000_000 * i for i in range(10)], 1_000_000, 8)
+    assert good.passed and good.measured == "0 of 10 samples"
+
+
+def test_checker_reads_joint_names_in_any_order() -> None:
+    from isp_conformance.checker import _map_names
+
+    assert _map_names(["azimuth_joint", "elevation_joint"], [1.0, 2.0]) == [2.0, 1.0]
+    assert _map_names([], [1.0, 2.0]) == [1.0, 2.0]
+    assert _map_names(["elevation_joint", "azimuth_joint"], [1.0, 2.0]) == [1.0, 2.0]
+    assert _map_names(["elevation_joint", "other"], [1.0, 2.0]) is None
+    assert _map_names(["elevation_joint", "azimuth_joint"], [1.0, 2.0, 3.0]) is None
+
+
+def test_limit_pulses_have_zero_net_impulse() -> None:
+    from isp_conformance.checker import PULSES, _phases
+    from isp_conformance.items import Limits
+
+    lim = Limits(gyro_rate_hz=1000.0, encoder_rate_hz=125.0, torque_limit_nm=0.5, watchdog_ms=10)
+    by = {p.name: p for p in _phases(lim)}
+    # each pulse lasts lim.pulse_samples commands, so the impulse is the sum of torques
+    for axis in (0, 1):
+        assert sum(by[n].torque_nm[axis] for n in PULSES) == 0.0
+    assert lim.pulse_samples == 50

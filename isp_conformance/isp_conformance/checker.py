@@ -132,6 +132,16 @@ PULSES = tuple(f"limit_{c}" for c in "abcdefgh")
 RESTS = ("limit_rest_1", "limit_rest")
 
 
+def _record_depth() -> int:
+    """``ros.qos.record_depth`` of config/*.yaml (2000 if not found)."""
+    try:
+        from isp_core.config import load_node_params
+
+        return int(load_node_params("isp_plant")["ros.qos.record_depth"])
+    except Exception:  # no config: the documented default
+        return 2000
+
+
 def _phases(lim: Limits) -> list[Phase]:
     t, o = lim.test_torque_nm, lim.over_limit_factor * lim.torque_limit_nm
     safe = (t, -t)
@@ -218,7 +228,14 @@ class Checker:
         self.node = Node(node_name)
         n = self.node
         self._JointState = JointState
-        self._qos = qos
+        # the command publisher keeps ros.qos.record_depth (the history rule of
+        # docs/INTERFACES.md "Topics"; 2000 when no config is found)
+        self._cmd_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=_record_depth(),
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE,
+        )
         #: Incompatible QoS offered on a topic we read: key -> (policy, first seen [s]).
         self.incompatible: dict[str, tuple[str, float]] = {}
 
@@ -529,7 +546,9 @@ class Checker:
         if not has_fb and now - self._inputs_since < FEEDBACK_GRACE_S:
             self._note(f"waiting for a publisher of {TOPICS['effort'][0]} to match")
             return
-        self.cmd_pub = self.node.create_publisher(self._JointState, TOPICS["command"][0], self._qos)
+        self.cmd_pub = self.node.create_publisher(
+            self._JointState, TOPICS["command"][0], self._cmd_qos
+        )
         self.cmd_pub_wall = now
         self._note("readers matched: torque command publisher created")
 

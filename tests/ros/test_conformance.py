@@ -296,20 +296,39 @@ def test_best_effort_gyro_is_named(
     assert "applied-torque feedback" not in items["topics"]["detail"], _table(report)
 
 
-def _no_plant_run(env: dict[str, str], tmp_path: Path, fault: str, procs: list[Any]) -> Any:
-    cmd = [sys.executable, str(FAKE), "--faults", fault, "--duration-s", "60"]
-    cmd += ["--watchdog-ms", str(WATCHDOG_MS)]
-    procs.append(_start(cmd, env, tmp_path / "fake.log"))
+def _no_plant_run(env: dict[str, str], tmp_path: Path, driver: list[str], procs: list[Any]) -> Any:
+    """``isp-graph --no-plant`` for 2 s against ``driver`` (started first)."""
+    procs.append(_start(driver, env, tmp_path / "driver.log"))
     exe = find_executable("isp_bringup", "isp-graph", env)
     graph = [str(exe), "--mode", "realtime", "--no-plant", "--scenario", str(SCENARIO)]
     graph += ["--duration", "2", "--external-driver-timeout", "40", "--out", str(tmp_path / "g")]
     return subprocess.run(graph, env=env, capture_output=True, text=True, timeout=120.0)
 
 
+def _fake(fault: str) -> list[str]:
+    cmd = [sys.executable, str(FAKE), "--faults", fault, "--duration-s", "60"]
+    return [*cmd, "--watchdog-ms", str(WATCHDOG_MS)]
+
+
+def test_launcher_runs_the_skeleton_driver(
+    ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
+) -> None:
+    """The skeleton follows the controller's side of the start rule: the run completes."""
+    runner = tmp_path / "skeleton_runner.py"
+    runner.write_text(SKELETON_RUNNER)
+    driver = [sys.executable, str(runner), str(HARDWARE_MD)]
+    driver += ["--ros-args", "-p", f"watchdog_ms:={WATCHDOG_MS}"]
+    proc = _no_plant_run(ros_env, tmp_path, driver, procs)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out + (tmp_path / "driver.log").read_text(errors="replace")
+    m = re.search(r"run complete: .*?(\d+) commands", out)
+    assert m is not None and int(m.group(1)) > 0, out
+
+
 def test_launcher_names_a_best_effort_gyro(
     ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
 ) -> None:
-    proc = _no_plant_run(ros_env, tmp_path, "best_effort", procs)
+    proc = _no_plant_run(ros_env, tmp_path, _fake("best_effort"), procs)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 1, out
     assert "isp/gyro is offered BEST_EFFORT; the controller needs RELIABLE" in out, out
@@ -319,7 +338,7 @@ def test_launcher_names_a_best_effort_gyro(
 def test_launcher_refuses_wall_clock_stamps(
     ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
 ) -> None:
-    proc = _no_plant_run(ros_env, tmp_path, "wall_stamps", procs)
+    proc = _no_plant_run(ros_env, tmp_path, _fake("wall_stamps"), procs)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 1, out
     assert "stamps are off the sample grid" in out, out

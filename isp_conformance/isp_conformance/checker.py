@@ -501,7 +501,7 @@ class Checker:
         if ph.name == "measure":
             return elapsed >= lim.measure_s
         if ph.name in PULSES:
-            # counted in commands, so that the four pulses carry equal impulse; bounded
+            # counted in commands, so that the eight pulses carry equal impulse; bounded
             # in wall time for a device that stalls
             return ph.sent >= lim.pulse_samples or elapsed >= 10 * lim.window_s
         if ph.name in RESTS:
@@ -1193,7 +1193,8 @@ def _parser(defaults: dict[str, float]) -> argparse.ArgumentParser:
         "over_limit_factor": (float, "limit item commands this times the limit [-]"),
         "pulse_ms": (
             float,
-            "length of each of the four limit pulses +,-,-,+ (equal: zero net impulse) [ms]",
+            "length of each of the eight limit pulses +,-,-,+ / -,+,+,- (equal: zero net "
+            "impulse) [ms]",
         ),
         "pulse_return_rad": (
             float,

@@ -66,8 +66,9 @@ class Limits:
     over_limit_factor : float
         The limit item commands ``factor * torque_limit_nm`` [-].
     pulse_ms : float
-        Length of each of the four limit pulses (+, -, -, +) [ms], counted in commands
-        (``pulse_samples``), so that their commanded impulse sums to zero.
+        Length of each of the eight limit pulses (+, -, -, +, then the mirror) [ms],
+        counted in commands (``pulse_samples``), so that their commanded impulse sums
+        to zero.
     pulse_return_rad : float
         After the pulses and a rest the encoders must be within this [rad] of where
         they were before them (``limit.returns``).

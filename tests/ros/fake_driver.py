@@ -22,8 +22,9 @@ Each fault breaks one thing on purpose:
 * ``best_effort``: the gyro is published BEST_EFFORT (the common sensor-data QoS);
 * ``wall_stamps``: stamps from the wall clock (``time.time()``) instead of ``k * dt``.
 
-Without faults the driver refuses bad commands and keeps the last safe torque, and
-its watchdog (counting only valid commands) zeroes the torque and reports TRIPPED.
+Without faults the driver follows the start rule, refuses bad commands and keeps the
+last safe torque, and its watchdog (counting only valid commands) zeroes the torque
+and reports TRIPPED.
 """
 
 from __future__ import annotations

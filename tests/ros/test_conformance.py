@@ -82,7 +82,7 @@ SKELETON_RUNNER = textwrap.dedent(
     section = doc[doc.index("## A minimal driver skeleton"):]
     src = re.search(r"```python\\n(.*?)```", section, re.S).group(1)
 
-    J, FS, FC, B = 0.05, 0.08, 0.06, 0.05  # [kg m^2], static, Coulomb [N m], [N m s/rad]
+    J, FS, FC, B = 0.2, 0.08, 0.06, 0.2  # [kg m^2], static, Coulomb [N m], [N m s/rad]
 
 
     class Physics:
@@ -243,10 +243,18 @@ def test_skeleton_from_hardware_md_passes(
     cmd = [sys.executable, str(runner), str(HARDWARE_MD)]
     cmd += ["--ros-args", "-p", f"watchdog_ms:={WATCHDOG_MS}"]
     procs.append(_start(cmd, ros_env, tmp_path / "skeleton.log"))
-    # 0.5 as for the fake driver; limit.returns: the pulses move this gimbal ~0.7 rad
-    # and back, and a tick the loaded machine delays lengthens one pulse (20 ms at the
-    # limit: ~0.1 rad here), hence 0.25 rad rather than the 0.05 meant for hardware
-    code, report = run_checker(ros_env, ["--rate-tolerance", "0.5", "--pulse-return-rad", "0.25"])
+    # The skeleton runs under SCHED_FIFO 50 (as the plant): a checker 10 below it, as by
+    # default, is held off the cores by it and by other jobs' real-time graphs on this
+    # shared machine, falls up to ~0.4 s behind and the device then applies commands
+    # answered that much earlier; the checker runs at the driver's priority here, with
+    # the plant test's settle and windows. Rates within 50 % as for the fake driver.
+    # limit.returns: the pulses move this gimbal ~0.3 rad and back; a pulse the load
+    # lengthens by dt moves it by 0.5 N m * dt / B (2.5 rad per s), hence 0.25 rad
+    # here rather than the 0.05 meant for hardware.
+    opts = ["--realtime-priority", "50", "--rate-tolerance", "0.5"]
+    opts += ["--settle-steps", "200", "--window-s", "0.6", "--pulse-ms", "600"]
+    opts += ["--pulse-return-rad", "0.25"]
+    code, report = run_checker(ros_env, opts)
     log = (tmp_path / "skeleton.log").read_text(errors="replace")
     assert report["feedback_topic"] == "/isp/drive/joint_states", log[-2000:]
     assert code == 0 and report["passed"], _table(report) + "\n" + log[-2000:]

@@ -422,9 +422,14 @@ DRAIN_QUIET_S = 4.0
 
 
 def _scenario_params(files: Sequence[Path], scenario: Path | None) -> dict[str, Any]:
-    """Merged parameters of all three nodes (for run length, limits and metrics)."""
-    from isp_core.config import load_node_params
+    """Merged parameters of all three nodes (for run length, limits and metrics).
 
+    A scenario that sets a name no node reads where it stands (a typo) is refused.
+    """
+    from isp_core.config import check_params_file, known_names, load_node_params
+
+    if scenario is not None:
+        check_params_file(scenario, known_names(files))
     merged: dict[str, Any] = {}
     for _, _, name in reversed(NODES):
         merged.update(load_node_params(name, files, [scenario] if scenario else []))
@@ -498,7 +503,7 @@ def run_graph(
     from isp_ros_common.topics import TRUTH as TRUTH_TOPIC
     from rclpy.signals import SignalHandlerOptions
 
-    from isp_core.config import default_files
+    from isp_core.config import default_files, known_names, split_by_node
 
     if mode not in ("lockstep", "realtime"):
         raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
@@ -518,7 +523,6 @@ def run_graph(
     if duration_s is not None:
         overrides["scenario.duration_s"] = float(duration_s)
     extras = {k: _yaml_value(v) for k, v in (extra_params or {}).items()}
-    overrides.update(extras)
     params.update(extras)
     # Plant and swing table start only once this recorder matched, so no sample is missed.
     overrides["ros.wait_for_recorder"] = True
@@ -527,7 +531,11 @@ def run_graph(
             raise ValueError("--no-plant needs --mode realtime (a real driver cannot lock-step)")
         # the recorder announces itself only once truth matched, which nobody publishes now
         overrides["ros.wait_for_recorder"] = False
-    per_node: dict[str, dict[str, Any]] = {name: dict(overrides) for _, _, name in NODES}
+    # each -p goes to the nodes that read it (a name no node reads is refused); the
+    # recorder gating above stays the launcher's
+    own = split_by_node(extras, known_names(files))
+    wait = {"ros.wait_for_recorder": overrides["ros.wait_for_recorder"]}
+    per_node = {name: {**overrides, **own[name], **wait} for _, _, name in NODES}
     if controller:
         per_node["isp_controller"]["type"] = controller
     log_dir.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,7 @@ default.
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
@@ -38,16 +39,23 @@ import yaml
 __all__ = [
     "DEFAULT_FILES",
     "NODE_NAMES",
+    "ROS_BUILTIN_NAMES",
     "ConfigError",
     "ParamKind",
     "ParamSpec",
+    "check_params_file",
     "check_value",
     "default_config_dir",
     "default_files",
     "flatten",
+    "invalid_parameters_text",
+    "known_names",
     "load_node_params",
     "load_yaml_sections",
+    "params_file_errors",
+    "split_by_node",
     "subtree",
+    "unknown_name_reason",
     "validate_params",
 ]
 
@@ -55,6 +63,9 @@ ParamKind = Literal["double", "integer", "bool", "string", "double_array", "stri
 
 #: Node names used as the section keys in the parameter files.
 NODE_NAMES: tuple[str, ...] = ("isp_plant", "isp_controller", "isp_swing_table")
+
+#: Names every ROS 2 node declares by itself; a params file may set them in any section.
+ROS_BUILTIN_NAMES: tuple[str, ...] = ("use_sim_time",)
 
 #: Parameter files that together hold every default, in merge order.
 DEFAULT_FILES: tuple[str, ...] = (
@@ -172,7 +183,7 @@ def load_yaml_sections(path: Path | str) -> dict[str, dict[str, Any]]:
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+        raise ConfigError(_yaml_error(path, exc)) from exc
     if doc is None:
         return {}
     if not isinstance(doc, Mapping):
@@ -226,6 +237,185 @@ def load_node_params(
             merged.update(sec.get(key, {}))
     merged.pop("use_sim_time", None)
     return merged
+
+
+def _yaml_error(path: Path, exc: yaml.YAMLError) -> str:
+    """``file:line:column: not valid YAML: problem`` (PyYAML's own text names no file)."""
+    mark = getattr(exc, "problem_mark", None)
+    if isinstance(exc, yaml.MarkedYAMLError) and mark is not None:
+        problem = exc.problem or "syntax error"
+        if exc.context:
+            problem = f"{problem} ({exc.context})"
+        return f"{path}:{mark.line + 1}:{mark.column + 1}: not valid YAML: {problem}"
+    return f"{path}: not valid YAML: " + " ".join(str(exc).split())
+
+
+def known_names(files: Sequence[Path | str] | None = None) -> dict[str, frozenset[str]]:
+    """Names a params file may set in each section: those the default files give it.
+
+    The reference is what ``--set`` uses too: a node section may set every name the node
+    sees in the default files (its own and the ``/**`` ones), plus
+    :data:`ROS_BUILTIN_NAMES`; ``/**`` may set a name any node sees.
+
+    Parameters
+    ----------
+    files : sequence of path, optional
+        The default files (:func:`default_files` when omitted).
+
+    Returns
+    -------
+    dict
+        ``{section: names}`` for ``"/**"`` and every node of :data:`NODE_NAMES`.
+    """
+    paths = default_files() if files is None else [Path(p) for p in files]
+    known: dict[str, frozenset[str]] = {
+        node: frozenset(load_node_params(node, paths)) | frozenset(ROS_BUILTIN_NAMES)
+        for node in NODE_NAMES
+    }
+    known["/**"] = frozenset().union(*known.values())
+    return known
+
+
+def _section_name(raw_key: Any) -> str:
+    key = str(raw_key)
+    return key if key == "/**" else key.lstrip("/")
+
+
+def _key_lines(text: str) -> dict[tuple[str, str], int]:
+    """``{(section, dotted name or ""): line}`` of a params file (1-based), best effort."""
+    try:
+        root = yaml.compose(text)
+    except yaml.YAMLError:
+        return {}
+    lines: dict[tuple[str, str], int] = {}
+    if not isinstance(root, yaml.MappingNode):
+        return lines
+
+    def walk(section: str, node: yaml.MappingNode, prefix: str) -> None:
+        for key_node, value in node.value:
+            name = f"{prefix}{key_node.value}"
+            if isinstance(value, yaml.MappingNode):
+                walk(section, value, f"{name}.")
+            else:
+                lines[(section, name)] = key_node.start_mark.line + 1
+
+    for key_node, body in root.value:
+        section = _section_name(key_node.value)
+        lines[(section, "")] = key_node.start_mark.line + 1
+        if isinstance(body, yaml.MappingNode):
+            for inner_key, params in body.value:
+                if inner_key.value == "ros__parameters" and isinstance(params, yaml.MappingNode):
+                    walk(section, params, "")
+    return lines
+
+
+def _close_match(word: str, candidates: Iterable[str]) -> str | None:
+    found = difflib.get_close_matches(word, sorted(set(candidates)), n=1, cutoff=0.6)
+    return found[0] if found else None
+
+
+def _suggestion(name: str, known: Iterable[str]) -> str | None:
+    """The known spelling of the first dotted part of ``name`` no known name has there.
+
+    ``profle.type`` -> ``profile``; ``backstepping.kk1`` -> ``backstepping.k1``.
+    """
+    parts = name.split(".")
+    split = [k.split(".") for k in known]
+    for i, part in enumerate(parts):
+        head = parts[:i]
+        level = {k[i] for k in split if len(k) > i and k[:i] == head}
+        if part in level:
+            continue
+        match = _close_match(part, level)
+        return ".".join([*head, match]) if match else None
+    return None
+
+
+def unknown_name_reason(section: str, name: str, known: Mapping[str, frozenset[str]]) -> str:
+    """Why ``name`` may not stand in ``section`` (``known`` from :func:`known_names`),
+    with the owning node or a close match when there is one."""
+    owners = [n for n in NODE_NAMES if n != section and name in known.get(n, ())]
+    if owners:
+        return f"{section}: '{name}' is a parameter of {' and '.join(owners)}, not of {section}"
+    hint = _suggestion(name, known.get(section, ()))
+    if hint:
+        return f"{section}: unknown parameter '{name}' (did you mean '{hint}'?)"
+    reader = "no node reads it" if section == "/**" else f"{section} does not read it"
+    return f"{section}: unknown parameter '{name}' ({reader})"
+
+
+def params_file_errors(
+    path: Path | str, known: Mapping[str, frozenset[str]] | None = None
+) -> list[str]:
+    """Every name in a params file that no node reads where it stands, one reason each.
+
+    Refused, each with ``file:line`` and a close match (``difflib``): a section that is
+    no node (``isp_plnt``), a name its section's node does not read (``profle.type``
+    under ``isp_swing_table``), a name of another node (``plant.perturbation.*`` under
+    ``isp_swing_table``).
+
+    Parameters
+    ----------
+    path : path
+        The params file.
+    known : mapping, optional
+        As from :func:`known_names` (computed from the default files when omitted).
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read or parsed.
+    """
+    path = Path(path)
+    sections = load_yaml_sections(path)
+    ref = known_names() if known is None else known
+    lines = _key_lines(path.read_text(encoding="utf-8"))
+    errors: list[str] = []
+
+    def where(section: str, name: str) -> str:
+        line = lines.get((section, name))
+        return f"{path}:{line}" if line is not None else str(path)
+
+    for section, params in sections.items():
+        if section not in ref:
+            hint = _close_match(section, ref)
+            why = f"did you mean '{hint}'?" if hint else f"sections: /**, {', '.join(NODE_NAMES)}"
+            errors.append(f"{where(section, '')}: unknown section '{section}' ({why})")
+            continue
+        for name in params:
+            if name not in ref[section]:
+                errors.append(f"{where(section, name)}: {unknown_name_reason(section, name, ref)}")
+    return errors
+
+
+def check_params_file(path: Path | str, known: Mapping[str, frozenset[str]] | None = None) -> None:
+    """Refuse a params file that sets a name no node reads there (:func:`params_file_errors`).
+
+    Raises
+    ------
+    ConfigError
+        One line: every reason, separated by ``"; "``.
+    """
+    errors = params_file_errors(path, known)
+    if errors:
+        raise ConfigError("; ".join(errors))
+
+
+def split_by_node(
+    values: Mapping[str, Any], known: Mapping[str, frozenset[str]] | None = None
+) -> dict[str, dict[str, Any]]:
+    """Per node, the entries of ``values`` that node reads (as ``--set`` without a node).
+
+    Raises
+    ------
+    ConfigError
+        If some name is read by no node.
+    """
+    ref = known_names() if known is None else known
+    unknown = [n for n in values if n not in ref["/**"]]
+    if unknown:
+        raise ConfigError("; ".join(unknown_name_reason("/**", name, ref) for name in unknown))
+    return {node: {k: v for k, v in values.items() if k in ref[node]} for node in NODE_NAMES}
 
 
 def subtree(params: Mapping[str, Any], prefix: str) -> dict[str, Any]:
@@ -312,7 +502,7 @@ def validate_params(
     Raises
     ------
     ConfigError
-        Listing every missing, unknown or invalid parameter, one per line.
+        Listing every missing, unknown or invalid parameter on one line.
     """
     spec_list = list(specs)
     by_name = {s.name: s for s in spec_list}
@@ -339,5 +529,13 @@ def validate_params(
         if name not in by_name and not name.startswith(allowed):
             errors.append(f"{name}: unknown parameter (typo?)")
     if errors:
-        raise ConfigError("invalid parameters:\n  " + "\n  ".join(errors))
+        raise ConfigError(invalid_parameters_text(errors))
     return out
+
+
+def invalid_parameters_text(errors: Sequence[str]) -> str:
+    """One line for a list of parameter reasons: ``"invalid parameter: a"`` or
+    ``"3 invalid parameters: a; b; c"``."""
+    if len(errors) == 1:
+        return f"invalid parameter: {errors[0]}"
+    return f"{len(errors)} invalid parameters: " + "; ".join(errors)

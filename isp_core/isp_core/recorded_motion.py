@@ -448,10 +448,14 @@ def scenario_from_bag(path: str | Path, overlays: Sequence[str | Path] = ()) -> 
     Every node gets the bag's merged parameter set (each consumer reads only its own
     names); ``overlays`` (params files) apply on top, per node, as in ``isp-sim``.
     """
-    from .config import NODE_NAMES, load_node_params
+    from .config import NODE_NAMES, check_params_file, known_names, load_node_params
     from .simulation import Scenario
 
     merged = bag_run_params(path)
+    if overlays:
+        known = known_names()
+        for f in overlays:
+            check_params_file(f, known)
     nodes: dict[str, dict[str, Any]] = {name: dict(merged) for name in NODE_NAMES}
     for f in overlays:
         for name in NODE_NAMES:

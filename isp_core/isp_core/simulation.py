@@ -76,6 +76,7 @@ __all__ = [
     "encoder_due",
     "simulate",
     "step_time_s",
+    "validate_scenario",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -131,9 +132,21 @@ class Scenario:
         overlays: Iterable[Path | str] = (),
         files: Sequence[Path | str] | None = None,
     ) -> Scenario:
-        """Merge the default parameter files and ``overlays`` (scenario files) per node."""
-        paths = [Path(p) for p in (config.default_files() if files is None else files)]
-        paths += [Path(p) for p in overlays]
+        """Merge the default parameter files and ``overlays`` (scenario files) per node.
+
+        Raises
+        ------
+        ConfigError
+            If an overlay sets a name no node reads where it stands (a typo:
+            :func:`isp_core.config.check_params_file`), or a file is unusable.
+        """
+        base = [Path(p) for p in (config.default_files() if files is None else files)]
+        extra = [Path(p) for p in overlays]
+        if extra:
+            known = config.known_names(base)
+            for path in extra:
+                config.check_params_file(path, known)
+        paths = base + extra
         return cls(
             plant=config.load_node_params("isp_plant", paths),
             controller=config.load_node_params("isp_controller", paths),
@@ -300,6 +313,21 @@ def simulate(
     SimResult
     """
     return _simulate(scenario, n_batch, perturbation, members, compiled=True)
+
+
+def validate_scenario(scenario: Scenario) -> None:
+    """Check every consumer's parameters as a run would, without running a step.
+
+    Builds and resets plant, sensors, base motion, reference, controller, supervisor
+    and faults for one member, so that a bad value is reported before anything that
+    depends on it (a tool's own checks, a long batch).
+
+    Raises
+    ------
+    ConfigError
+        With every reason of the first consumer that refuses its parameters.
+    """
+    _build(scenario, 1, None, None, False)
 
 
 #: Steps per gyro noise block of the compiled loop (one (N, 128, 6) buffer, refilled).

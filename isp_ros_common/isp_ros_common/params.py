@@ -23,14 +23,26 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from isp_core.config import ConfigError, ParamSpec, check_value, load_node_params
+from isp_core.config import (
+    NODE_NAMES,
+    ConfigError,
+    ParamSpec,
+    check_value,
+    invalid_parameters_text,
+    known_names,
+    load_node_params,
+    params_file_errors,
+    unknown_name_reason,
+)
 
 __all__ = [
     "ROS_SPECS",
+    "check_ros_args",
     "collect_specs",
     "declare_node_params",
     "node_flat_params",
     "reject_invalid",
+    "ros_arg_overrides",
     "strip_ros",
 ]
 
@@ -266,8 +278,69 @@ def declare_node_params(
     actual = node_flat_params(node, flat.keys())
     errors = [r for s in specs if (r := check_value(s, actual[s.name]))]
     if errors:
-        raise ConfigError("invalid parameters:\n  " + "\n  ".join(errors))
+        raise ConfigError(invalid_parameters_text(errors))
     return actual
+
+
+def ros_arg_overrides(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """The ``--params-file`` paths and ``-p``/``--param`` items of a command line.
+
+    Only the ROS arguments count: those after ``--ros-args`` up to ``--`` (rcl's rules;
+    several ``--ros-args`` blocks are allowed).
+
+    Returns
+    -------
+    (files, params)
+        Paths as given, and ``[node:]name:=value`` items as given.
+    """
+    files: list[str] = []
+    params: list[str] = []
+    in_ros = False
+    it = iter(argv)
+    for arg in it:
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--" and in_ros:
+            in_ros = False
+        elif in_ros and arg == "--params-file":
+            files += [next(it, "")]
+        elif in_ros and arg in ("-p", "--param"):
+            params += [next(it, "")]
+    return files, params
+
+
+def check_ros_args(argv: Sequence[str], known: Mapping[str, frozenset[str]] | None = None) -> None:
+    """Refuse a command line whose params files or ``-p`` set a name no node reads there.
+
+    The same rules as the offline tools (:func:`isp_core.config.params_file_errors`):
+    a misspelled section or name, or a name of another node, is an error naming the
+    file, the line and a close match. A ``-p`` name must be read by the node it names
+    (``-p node:name:=value``) or, without a node, by some node.
+
+    Raises
+    ------
+    ConfigError
+        One line with every reason (``"; "`` between them).
+    """
+    files, params = ros_arg_overrides(argv)
+    if not files and not params:
+        return
+    ref = known_names() if known is None else known
+    errors: list[str] = []
+    for path in files:
+        errors += params_file_errors(path, ref)
+    for item in params:
+        name, sep, _value = item.partition(":=")
+        node, colon, bare = name.rpartition(":")
+        section = node if colon and node in NODE_NAMES else "/**"
+        if colon and section == "/**":
+            continue  # another node's (or an unknown node's) parameter: not ours to judge
+        if not sep:
+            errors.append(f"-p {item}: expected [node:]name:=value")
+        elif bare not in ref[section]:
+            errors.append(f"-p {item}: {unknown_name_reason(section, bare, ref)}")
+    if errors:
+        raise ConfigError("; ".join(errors))
 
 
 def _coerce_overrides(overrides: dict[str, Parameter], by_name: Mapping[str, ParamSpec]) -> None:

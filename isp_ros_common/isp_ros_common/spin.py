@@ -27,6 +27,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from isp_core.config import ConfigError
+from isp_ros_common.params import check_ros_args
 
 __all__ = [
     "EXIT_CONFIG",
@@ -98,6 +99,9 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     code = 0
     profiler: Any = None
     try:
+        # a typo in a params file or -p would otherwise be ignored by rclpy (the node
+        # declares only the names it knows): refused before the node exists
+        check_ros_args(argv)
         node = make_node()
         # What start-up built (modules, numba dispatchers, messages) lives to the end:
         # out of the collector's way, so that its passes during the run stay short.

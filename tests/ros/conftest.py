@@ -70,10 +70,11 @@ def config_files(env: dict[str, str]) -> list[Path]:
 
 
 def write_params(path: Path, values: dict[str, Any]) -> Path:
-    """A params file setting ``values`` in every node's own section."""
+    """A params file setting ``values`` in the own section of every node that reads them."""
     from isp_bringup.graph import write_overrides
+    from isp_core.config import split_by_node
 
-    return write_overrides(path, {name: values for name in NODE_EXES})
+    return write_overrides(path, split_by_node(values))
 
 
 class NodeProc:

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..bag import BagError, BagReader
-from ..config import ConfigError, load_node_params
+from ..config import ConfigError, check_params_file, known_names, load_node_params
 from ..layout import multiarray_samples
 from ..metrics import Metrics, format_table
 from ..simulation import AXES, SimResult
@@ -160,6 +160,10 @@ def bag_params(reader: BagReader, overlays: Sequence[Path]) -> dict[str, Any]:
     Overlays (scenario / params files) apply on top in both cases.
     """
     merged: dict[str, Any] = {}
+    if overlays:
+        known = known_names()
+        for path in overlays:
+            check_params_file(path, known)
     record = reader.metadata_record("isp_params")
     if record is not None:
         try:

@@ -48,7 +48,7 @@ from ..metrics import (
 )
 from ..montecarlo import FACTOR_NAMES, MonteCarloParams, draw_perturbation
 from ..plant import Perturbation
-from ..simulation import AXES, Scenario, SimResult, simulate
+from ..simulation import AXES, Scenario, SimResult, simulate, validate_scenario
 from . import rundir
 
 __all__ = [
@@ -417,6 +417,8 @@ def _run(args: argparse.Namespace) -> int:
     if top:
         scenario = scenario.with_overrides("/**", top)
     name, duration, seed = scenario.name, scenario.duration_s, scenario.seed
+    # every parameter is checked before anything derived from them (the metrics window)
+    validate_scenario(scenario)
     transient = _transient(args, scenario)
     if transient >= duration:
         raise ValueError(

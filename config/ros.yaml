@@ -28,9 +28,10 @@
       # exceed lockstep_window_steps.
       block_steps: 10
       qos:
-        # gyro, encoder, torque command: subscription depth [messages] (their publishers
-        # keep record_depth, so a lagging recorder loses nothing)
-        sensor_depth: 10
+        # gyro, encoder, torque command: subscription depth [messages], as deep as the
+        # writers' history (record_depth): a lock-step controller fed faster than it
+        # steps (a bag replayed at rate 1) queues the samples instead of losing them
+        sensor_depth: 2000
         # base motion and reference; must exceed lockstep_window_steps + 2
         stream_depth: 100
         # ground truth and controller signals, and the writer history of every per-step

@@ -266,7 +266,6 @@ def test_2_recorded_sensors_replayed_into_another_controller(
             "type": other,
             "scenario.duration_s": DURATION_S,
             "ros.wait_for_recorder": False,
-            "ros.qos.sensor_depth": 2000,
         },
     )
     ctrl = launch("isp_controller", SCENARIO, over, args=("-p", "use_sim_time:=true"))
@@ -303,7 +302,7 @@ def test_2_recorded_sensors_replayed_into_another_controller(
             "/isp/reference",
             "--clock",
             "--rate",
-            "0.5",
+            "1.0",  # with the controller's default reader depth (ros.qos.sensor_depth)
             "--wait-for-subscribers",
             str(WAIT_S),
             "--wait-for-publisher",

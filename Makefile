@@ -38,6 +38,7 @@ venv: $(STAMP)
 
 $(WS_STAMP): $(STAMP) $(PKG_SRCS)
 	cd $(WS) && source ../$(VENV)/bin/activate && colcon build --symlink-install --event-handlers console_direct- >/dev/null
+	$(PY) -m isp_core.cli.warm
 	touch $(WS_STAMP)
 
 build: $(WS_STAMP)

@@ -50,6 +50,7 @@ from ..montecarlo import FACTOR_NAMES, MonteCarloParams, draw_perturbation
 from ..plant import Perturbation
 from ..simulation import AXES, Scenario, SimResult, simulate, validate_scenario
 from . import rundir
+from .warm import compile_notice, warm_up
 
 __all__ = [
     "DEFAULT_CONTROLLERS",
@@ -417,8 +418,11 @@ def _run(args: argparse.Namespace) -> int:
     if top:
         scenario = scenario.with_overrides("/**", top)
     name, duration, seed = scenario.name, scenario.duration_s, scenario.seed
-    # every parameter is checked before anything derived from them (the metrics window)
-    validate_scenario(scenario)
+    with compile_notice(_PROG):
+        # every parameter is checked before anything derived from them (the metrics window)
+        validate_scenario(scenario)
+        # kernels compiled (or loaded) once here, not in each worker
+        warm_up(scenario)
     transient = _transient(args, scenario)
     if transient >= duration:
         raise ValueError(

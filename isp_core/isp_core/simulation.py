@@ -30,7 +30,7 @@ from __future__ import annotations
 import itertools
 import os
 import threading
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -282,11 +282,17 @@ class SimResult:
         )
 
 
+#: ``progress(member_steps)``: called as the loop advances, with how many member-steps
+#: (members x control steps) it just completed; from the loop's threads.
+ProgressFn = Callable[[int], None]
+
+
 def simulate(
     scenario: Scenario,
     n_batch: int = 1,
     perturbation: Perturbation | None = None,
     members: Sequence[int] | None = None,
+    progress: ProgressFn | None = None,
 ) -> SimResult:
     """Run the closed loop for ``scenario.duration_s``.
 
@@ -307,12 +313,15 @@ def simulate(
     members : sequence of int, optional
         Member indices (default ``0 .. N-1``); a single run of member ``i`` of a
         batch uses ``members=[i]`` and reproduces it exactly.
+    progress : callable, optional
+        Called with the member-steps just completed, every few hundred steps (the total
+        is ``N * round(duration_s / dt)``); it must be cheap and thread-safe.
 
     Returns
     -------
     SimResult
     """
-    return _simulate(scenario, n_batch, perturbation, members, compiled=True)
+    return _simulate(scenario, n_batch, perturbation, members, compiled=True, progress=progress)
 
 
 def validate_scenario(scenario: Scenario) -> None:
@@ -382,18 +391,19 @@ def _simulate(
     perturbation: Perturbation | None,
     members: Sequence[int] | None,
     compiled: bool,
+    progress: ProgressFn | None = None,
 ) -> SimResult:
     """:func:`simulate`; ``compiled=False`` forces the step-by-step loop (for tests)."""
     if members is not None and len(members) != n_batch:
         raise ValueError(f"members: expected {n_batch} indices, got {len(members)}")
     setup = _build(scenario, n_batch, perturbation, members, compiled)
     if compiled and setup.faults is None and setup.supervisor is None:
-        res = _run_compiled(scenario, setup)
+        res = _run_compiled(scenario, setup, progress)
         if res is not None:
             return res
         # an input the step loop refuses: run it from scratch, it raises the error
         setup = _build(scenario, n_batch, perturbation, members, False)
-    return _run_steps(scenario, setup)
+    return _run_steps(scenario, setup, progress)
 
 
 def _build(
@@ -474,7 +484,11 @@ def _build(
     )
 
 
-def _run_steps(scenario: Scenario, s: _Setup) -> SimResult:
+#: The step-by-step loop reports progress every this many steps.
+_PROGRESS_EVERY_STEPS = 500
+
+
+def _run_steps(scenario: Scenario, s: _Setup, progress: ProgressFn | None = None) -> SimResult:
     """The step-by-step loop (the calls the ROS lock-step graph makes, in its order)."""
     n_batch, n_steps, decimation = s.n_batch, s.n_steps, s.decimation
     plant, gyro, encoder, base, ctrl = s.plant, s.gyro, s.encoder, s.base, s.ctrl
@@ -490,6 +504,8 @@ def _run_steps(scenario: Scenario, s: _Setup) -> SimResult:
     signals = {name: np.empty(shape2) for name in SIGNAL_NAMES}
 
     for k in range(n_steps):
+        if progress is not None and k and k % _PROGRESS_EVERY_STEPS == 0:
+            progress(n_batch * _PROGRESS_EVERY_STEPS)
         t_k = float(s.t_rec[k])
         gyro_k = gyro.sample(truth.omega_p_rad_s)
         if encoder_due(k, decimation):
@@ -579,7 +595,9 @@ def compiled_loop_threads(n_batch: int) -> int:
     return max(1, min(cores or 1, n_batch // MIN_MEMBERS_PER_THREAD))
 
 
-def _run_compiled(scenario: Scenario, s: _Setup) -> SimResult | None:
+def _run_compiled(
+    scenario: Scenario, s: _Setup, progress: ProgressFn | None = None
+) -> SimResult | None:
     """The run in :func:`isp_core._loop_kernel.closed_loop_kernel` calls; None if it stopped
     at an input the step loop refuses."""
     n, n_steps, dec = s.n_batch, s.n_steps, s.decimation
@@ -655,6 +673,8 @@ def _run_compiled(scenario: Scenario, s: _Setup) -> SimResult | None:
             )  # fmt: skip
             if status:
                 return status
+            if progress is not None:
+                progress((hi - lo) * (k1 - k0))
         return 0
 
     n_threads = compiled_loop_threads(n)

@@ -19,10 +19,12 @@ examples: ``docs/TOOLS.md``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import multiprocessing
 import os
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -339,12 +341,65 @@ def axis_metrics(
 # ----------------------------------------------------------------------------- running
 
 
+#: Seconds between two progress lines of a long run (the first after as long).
+PROGRESS_EVERY_S = 5.0
+
+#: Member-steps done, shared with the forked workers (set by _run_all before they start).
+_DONE: Any = None
+
+
+def _count(member_steps: int) -> None:
+    if _DONE is not None:
+        with _DONE.get_lock():
+            _DONE.value += member_steps
+
+
 def _simulate_one(
     scenario: Scenario, n_batch: int, perturbation: Perturbation | None
 ) -> tuple[SimResult, float]:
     t0 = time.perf_counter()
-    res = simulate(scenario, n_batch=n_batch, perturbation=perturbation)
+    res = simulate(scenario, n_batch=n_batch, perturbation=perturbation, progress=_count)
     return res, time.perf_counter() - t0
+
+
+class _Progress:
+    """Prints ``isp-sim: 45 % (...), 12 s, about 15 s left`` to stderr every few seconds."""
+
+    def __init__(self, total: int, what: str, every_s: float = PROGRESS_EVERY_S) -> None:
+        self.total = max(total, 1)
+        self.what = what
+        self.every_s = every_s
+        self.t0 = time.perf_counter()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+
+    def __enter__(self) -> _Progress:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.stop.set()
+        self.thread.join()
+
+    def _loop(self) -> None:
+        first: tuple[float, int] | None = None  # (time, steps done) when steps were first seen
+        while not self.stop.wait(self.every_s):
+            done = 0 if _DONE is None else int(_DONE.value)
+            frac = min(done / self.total, 1.0)
+            now = time.perf_counter()
+            wall = now - self.t0
+            if done == 0:
+                text = f"preparing {self.what} (base motion, plants, controllers)"
+            elif frac < 1.0:
+                text = f"{100.0 * frac:.0f} % of {self.what}"
+                if first is None:
+                    first = (now, done)
+                elif done > first[1]:
+                    rate = (done - first[1]) / (now - first[0])
+                    text += f", about {(self.total - done) / rate:.0f} s left"
+            else:
+                text = f"{self.what} done, collecting the results"
+            print(f"{_PROG}: {text} ({wall:.0f} s)", file=sys.stderr, flush=True)
 
 
 def _run_all(
@@ -353,18 +408,29 @@ def _run_all(
     n_batch: int,
     perturbation: Perturbation | None,
     jobs: int,
+    show_progress: bool = False,
 ) -> dict[str, tuple[SimResult, float]]:
+    """Every controller on the scenario; a progress line every few seconds when asked."""
+    global _DONE
     cases = [scenario.with_controller(c) for c in controllers]  # same length by construction
-    if jobs <= 1 or len(cases) == 1:
-        return {
-            c: _simulate_one(s, n_batch, perturbation)
-            for c, s in zip(controllers, cases, strict=True)
-        }
-    # fork: the workers inherit the loaded modules (and any compiled plant kernels)
     ctx = multiprocessing.get_context("fork")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = [pool.submit(_simulate_one, s, n_batch, perturbation) for s in cases]
-        return {c: f.result() for c, f in zip(controllers, futures, strict=True)}
+    _DONE = ctx.Value("q", 0)  # shared memory: the forked workers inherit it
+    n_steps = round(scenario.duration_s * float(scenario.plant["timing.control_rate_hz"]))
+    what = f"{len(cases)} x {n_batch} x {n_steps} member-steps"
+    progress = _Progress(len(cases) * n_batch * n_steps, what) if show_progress else None
+    try:
+        with progress if progress is not None else contextlib.nullcontext():
+            if jobs <= 1 or len(cases) == 1:
+                return {
+                    c: _simulate_one(s, n_batch, perturbation)
+                    for c, s in zip(controllers, cases, strict=True)
+                }
+            # fork: the workers inherit the loaded modules (and any compiled plant kernels)
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+                futures = [pool.submit(_simulate_one, s, n_batch, perturbation) for s in cases]
+                return {c: f.result() for c, f in zip(controllers, futures, strict=True)}
+    finally:
+        _DONE = None
 
 
 def _label(ctrl: str) -> str:
@@ -454,7 +520,7 @@ def _run(args: argparse.Namespace) -> int:
         f"({jobs} process{'es' if jobs > 1 else ''}) -> {out_dir}"
     )
     t_start = time.perf_counter()
-    runs = _run_all(scenario, controllers, n_batch, perturbation, jobs)
+    runs = _run_all(scenario, controllers, n_batch, perturbation, jobs, not args.quiet)
     results = {c: r for c, (r, _) in runs.items()}
 
     record: dict[str, Any] = {
@@ -555,7 +621,7 @@ def _run(args: argparse.Namespace) -> int:
             if mc is None:
                 n_png += len(plots.plot_axis(results, a, out_dir))
             else:
-                n_png += len(plots.plot_monte_carlo(results, a, out_dir))
+                n_png += len(plots.plot_monte_carlo(results, a, out_dir, steady_from_s=transient))
             if curves[a]:
                 plots.plot_isolation(curves[a], a, out_dir, name)
                 n_png += 1

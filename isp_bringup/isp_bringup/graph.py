@@ -834,7 +834,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="NAME:=VALUE",
-        help="extra parameter for every node (repeatable)",
+        help="extra parameter for the nodes that read it (repeatable; one no node reads is "
+        "refused)",
     )
     args = ap.parse_args(argv)
     if args.scenario is not None and not args.scenario.is_file():

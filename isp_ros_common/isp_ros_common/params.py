@@ -270,11 +270,11 @@ def declare_node_params(
             node.declare_parameter(name, _ros_value(spec, flat[name]), _descriptor(spec))
     if unspecced:
         node.get_logger().debug("parameters without a ParamSpec: " + ", ".join(unspecced))
-    unknown = sorted(n for n in overrides if n not in flat and n != "use_sim_time")
-    if unknown:
-        node.get_logger().warning(
-            "ignoring parameters this node does not know (typo?): " + ", ".join(unknown)
-        )
+    # A name no node reads was refused before the node existed (check_ros_args, run_node);
+    # what is left here belongs to another node (a /** section or a bare -p): not ours.
+    others = sorted(n for n in overrides if n not in flat and n != "use_sim_time")
+    if others:
+        node.get_logger().debug("other nodes' parameters, not declared here: " + ", ".join(others))
     actual = node_flat_params(node, flat.keys())
     errors = [r for s in specs if (r := check_value(s, actual[s.name]))]
     if errors:

@@ -332,6 +332,7 @@ def check_ros_args(argv: Sequence[str], known: Mapping[str, frozenset[str]] | No
     for item in params:
         name, sep, _value = item.partition(":=")
         node, colon, bare = name.rpartition(":")
+        node = node.lstrip("/")
         section = node if colon and node in NODE_NAMES else "/**"
         if colon and section == "/**":
             continue  # another node's (or an unknown node's) parameter: not ours to judge

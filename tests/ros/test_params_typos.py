@@ -63,3 +63,19 @@ def test_launcher_refuses_a_scenario_with_a_typo(
     assert len(err) == 1, err
     assert "'plant.perturbation.inertia_factor' is a parameter of isp_plant" in err[0]
     assert not (tmp_path / "run" / "isp_plant.log").exists()  # no node was started
+
+
+def test_ros_args_are_read_as_rcl_reads_them(ros_env: dict[str, str]) -> None:
+    from isp_ros_common.params import check_ros_args, ros_arg_overrides
+
+    from isp_core.config import ConfigError
+
+    argv = ["exe", "--params-file", "x", "--ros-args", "--params-file", "a", "-p", "n:=1"]
+    argv += ["--log-level", "info", "--", "-p", "y:=2", "--ros-args", "--param", "m:=3"]
+    assert ros_arg_overrides(argv) == (["a"], ["n:=1", "m:=3"])
+    check_ros_args(["exe", "--ros-args", "-p", "use_sim_time:=true", "-p", "type:=pid"])
+    check_ros_args(["exe", "--ros-args", "-p", "/isp_controller:type:=pid"])
+    with pytest.raises(ConfigError, match="'type' is a parameter of isp_controller"):
+        check_ros_args(["exe", "--ros-args", "-p", "isp_plant:type:=pid"])
+    with pytest.raises(ConfigError, match="expected"):
+        check_ros_args(["exe", "--ros-args", "-p", "type=pid"])

@@ -19,9 +19,18 @@ seconds it prints:
 * command latency percentiles: the plant's (sample published -> command received)
   and the observer's (gyro received -> command received);
 * resident memory (``VmRSS`` of ``/proc/<pid>/status``) of each node 5 s into the
-  run and at the end, the growth and its rate, against ``--rss-growth-mb``.
+  run and at the end, the growth and its rate, against ``--rss-growth-mb``;
+* **the gimbal held**: the elevation RMS LOS rate (the plant's ground truth) over each
+  ``--window`` s of the run after the first second, the worst window against the
+  offline run of the same scenario (``isp-sim``'s ``simulate``, the baseline, 21 s)
+  times ``1 + --rate-tolerance``; and the plant's overrun slips.
 
-Exit code 1 when a reliable topic lost a message or a node grew beyond the bound.
+The observer runs at the support priority (ten below the nodes' SCHED_FIFO), as the
+launcher's recorder does: at normal scheduling beside SCHED_FIFO nodes it starved and
+lost most messages; if the kernel refuses SCHED_FIFO it says so.
+
+Exit code 1 when a reliable topic lost a message, a node grew beyond the bound, fewer
+than ``--on-time`` of the commands were on time, or a window lost the gimbal.
 """
 
 from __future__ import annotations
@@ -80,6 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", type=Path, default=REPO / "config/scenarios/case1.yaml")
     ap.add_argument("--rss-growth-mb", type=float, default=16.0, help="allowed RSS growth [MB]")
     ap.add_argument("--out", type=Path, help="directory for node logs (default: a temp dir)")
+    ap.add_argument("--window", type=float, default=10.0, help="held-gimbal window [s]")
+    ap.add_argument("--rate-tolerance", type=float, default=0.15, help="vs offline [-]")
+    ap.add_argument("--on-time", type=float, default=0.99, help="commands on time [-]")
     args = ap.parse_args(argv)
     if args.duration <= 0:
         ap.error("--duration must be > 0")
@@ -93,14 +105,22 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from isp_core.kinematics import JOINT_NAMES
+    from isp_core.simulation import Scenario, simulate
+    from isp_ros_common.rt import set_fifo_priority, support_priority
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
     from std_msgs.msg import Empty, Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
-    from isp_core.config import default_files
+    from isp_core.config import default_files, load_node_params
     from isp_ros_common import wire
+
+    base_sc = Scenario.load([args.scenario]).with_overrides("/**", {"scenario.duration_s": 21.0})
+    offline_rate = simulate(base_sc).metrics(axis=0, transient_s=1.0)[0].los_rate_rms_mrad_s
+    prio = support_priority(int(load_node_params("isp_plant")["ros.realtime_priority"]))
+    _, sched = set_fifo_priority(prio)
+    print(f"observer scheduling: {sched}", flush=True)
 
     out = args.out or Path(tempfile.mkdtemp(prefix="isp-soak-"))
     out.mkdir(parents=True, exist_ok=True)
@@ -134,13 +154,20 @@ def main(argv: list[str] | None = None) -> int:
 
         return cb
 
+    n_cap = int((args.duration + 130.0) * 1000)
+    los_rate = np.full(n_cap, np.nan)  # elevation LOS rate per sample (ground truth)
+
     def array_cb(topic: str) -> Any:
         store = seen.setdefault(topic, {})
+        is_truth = topic == "isp/truth"
 
         def cb(raw: bytes) -> None:
             now = time.monotonic()
-            for t_s, _rows in wire.read_multiarray(raw):  # a block of samples
-                store[round(t_s * 1e9 / dt_ns)] = now
+            for t_s, rows in wire.read_multiarray(raw):  # a block of samples
+                k = round(t_s * 1e9 / dt_ns)
+                store[k] = now
+                if is_truth and 0 <= k < n_cap:
+                    los_rate[k] = float(rows["los_rate_rad_s"][0])
 
         return cb
 
@@ -292,10 +319,46 @@ def main(argv: list[str] | None = None) -> int:
             + ("(stores all stamps)" if name == "observer" else "OVER" if flag else "ok")
             + f" (bound {args.rss_growth_mb:g} MB)"
         )
-    verdict = "FAIL" if (lost_any or grew) else "ok"
-    why = [w for w, bad in (("messages lost", lost_any), ("memory grew", grew)) if bad]
-    print(f"\nsoak {verdict}" + (": " + ", ".join(why) if why else ""))
-    return 1 if (lost_any or grew) else 0
+    # the gimbal held: RMS LOS rate per window after the first second
+    w_n = int(args.window * 1000)
+    rates = []
+    for k0 in range(1000, k_end + 1 - w_n + 1, w_n):
+        seg = los_rate[k0 : k0 + w_n]
+        if np.isnan(seg).any():
+            rates.append(float("nan"))  # truth samples missing in this window
+        else:
+            rates.append(1e3 * float(np.sqrt(np.mean(seg * seg))))
+    bound = offline_rate * (1.0 + args.rate_tolerance)
+    arr = np.array(rates)
+    held = bool(arr.size) and bool(np.all(np.isfinite(arr))) and float(np.max(arr)) <= bound
+    print(
+        f"\nthe gimbal held: elevation RMS LOS rate per {args.window:g} s window: "
+        + (
+            f"median {np.nanmedian(arr):.3f}, worst {np.nanmax(arr):.3f} mrad/s over "
+            f"{arr.size} windows ({int(np.isnan(arr).sum())} with truth samples missing)"
+            if arr.size
+            else "no window"
+        )
+        + f"; offline {offline_rate:.3f} mrad/s, bound {bound:.3f}: {'held' if held else 'LOST'}"
+    )
+    print(
+        f"  plant overrun slips {p.get('overrun_slips', '?')} "
+        f"({p.get('overrun_slipped_ms', '?')} ms)"
+    )
+    try:
+        on_time = float(p.get("on_time_share", "nan"))
+    except ValueError:
+        on_time = float("nan")
+    late = not on_time >= args.on_time
+    bad = {
+        "messages lost": lost_any,
+        "memory grew": grew,
+        f"commands on time {on_time:.4f} < {args.on_time:g}": late,
+        "the gimbal was lost": not held,
+    }
+    why = [w for w, b in bad.items() if b]
+    print(f"\nsoak {'FAIL' if why else 'ok'}" + (": " + ", ".join(why) if why else ""))
+    return 1 if why else 0
 
 
 if __name__ == "__main__":

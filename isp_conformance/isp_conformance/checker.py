@@ -344,11 +344,17 @@ class Checker:
             # exactly pulse_samples commands per pulse, however the callbacks batch up
             self._next_phase(now)
             ph = self.phase
-        if ph is None or ph.kind == "stop" or self.done or self.cmd_pub is None:
+        if self.done or self.cmd_pub is None or (ph is not None and ph.kind == "stop"):
             return
         cmd = self._JointState()
         cmd.header.stamp = stamp
         cmd.name = list(JOINT_NAMES)
+        if ph is None:
+            # before the sequence: zero torque from the first sample on (start rule 3;
+            # the simulated plant starts its period clock with the answer to sample 0)
+            cmd.effort = [0.0, 0.0]
+            self.cmd_pub.publish(cmd)
+            return
         if ph.kind == "size":
             cmd.effort = [ph.torque_nm[0], ph.torque_nm[1], 0.0]
         else:

@@ -66,6 +66,13 @@ __all__ = ["CLEAR_FAULT_SERVICE", "STALE_PERIODS", "ControllerNode", "main"]
 #: is stale (its period is over, the command for it acts on nothing): the estimator
 #: takes it, the adaptation does not (docs/CONTROLLERS.md "Adaptation under real sampling").
 STALE_PERIODS = 2.0
+#: Real time: a gap this long in the node's own loop means the process was starved (a
+#: scheduling delay, a freeze); the gyro timeout is not judged on the first check after
+#: it, so that samples queued meanwhile are taken first instead of stood in for [s].
+SELF_STARVED_S = 0.01
+#: Real time: while catching up on stale samples, publish a command at least this often
+#: (half of the plant's default watchdog, ros.watchdog_ms = 10 ms) [s].
+STALE_PUBLISH_S = 0.005
 
 #: std_srvs/Trigger service that unlatches a safety fault (relative name, like the topics).
 CLEAR_FAULT_SERVICE = "isp/controller/clear_fault"
@@ -148,6 +155,8 @@ class ControllerNode(IspNode):
         self.pending_encoder: np.ndarray | None = None  # real time
         self._last_real_k = -1  # newest gyro sample received (virtual steps excluded)
         self._last_gyro_wall = 0.0
+        self._last_service_wall = math.inf  # the gyro-timeout check's own last run
+        self._last_publish_wall = -math.inf  # real time: last command published
         self._last_enc = np.zeros((1, 2))  # newest finite encoder sample used
         self._last_los: np.ndarray | None = None
         self._reinit_bare = False  # no supervisor: re-initialise at the next step
@@ -336,14 +345,20 @@ class ControllerNode(IspNode):
             gyro, enc, ref = inputs
             if self.n_stepped == 0:
                 self._first_step(k, enc, ref)
+            publish = True
             if not self.lockstep:
-                late = self._arrival.lateness(
-                    self.t_s(k), time.monotonic(), STALE_PERIODS * self.dt_s
-                )
+                now = time.monotonic()
+                late = self._arrival.lateness(self.t_s(k), now, STALE_PERIODS * self.dt_s)
                 stale = late > STALE_PERIODS * self.dt_s
                 self.stale_steps += int(stale)
                 self.inner.hold_adaptation(stale)
-            self._control(k, gyro, enc, ref)
+                # a stale sample's command acts on nothing and the newer ones follow at
+                # once: catching up costs no publications (~0.1 ms each), but a command
+                # still goes out at least every STALE_PUBLISH_S (the plant's watchdog)
+                publish = not stale or now - self._last_publish_wall >= STALE_PUBLISH_S
+                if publish:
+                    self._last_publish_wall = now
+            self._control(k, gyro, enc, ref, publish=publish)
             rx = self.gyro_wall.pop(k, None)
             if rx is not None:
                 self.compute.add(time.monotonic() - rx)
@@ -457,6 +472,12 @@ class ControllerNode(IspNode):
         check steps the samples due since. Returns the seconds until the next check.
         """
         assert self.gyro_timeout_s is not None
+        starved = now_s - self._last_service_wall > SELF_STARVED_S
+        self._last_service_wall = now_s
+        if starved:
+            # this process itself did not run for a while: the samples of that time may
+            # be queued, not missing; let the executor deliver them before judging
+            return 0.0
         elapsed = now_s - self._last_gyro_wall
         if elapsed <= self.gyro_timeout_s:
             return max(self.gyro_timeout_s - elapsed, 0.0) + 1e-4

@@ -16,7 +16,7 @@ WS_STAMP := $(WS)/install/.built
 # user finds them after `source .venv/bin/activate`, besides ros2_ws/install/<pkg>/lib/<pkg>.
 PY_PKGS := isp_core isp_ros_common isp_plant_node isp_controller_node isp_swing_table_node \
 	isp_bringup isp_recorder isp_conformance
-PKG_SRCS := $(shell find isp_core isp_*_node isp_bringup -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' 2>/dev/null)
+PKG_SRCS := $(shell find isp_core isp_*_node isp_bringup isp_ros_common isp_recorder isp_conformance -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' -o -name 'setup.py' 2>/dev/null)
 
 .PHONY: all venv build demo test lint typecheck unit ros-tests bench clean
 

@@ -157,6 +157,7 @@ class ControllerNode(IspNode):
         self._last_gyro_wall = 0.0
         self._last_service_wall = math.inf  # the gyro-timeout check's own last run
         self._last_publish_wall = -math.inf  # real time: last command published
+        self._standin_from: int | None = None  # first gyro-timeout stand-in step
         self._last_enc = np.zeros((1, 2))  # newest finite encoder sample used
         self._last_los: np.ndarray | None = None
         self._reinit_bare = False  # no supervisor: re-initialise at the next step
@@ -220,7 +221,14 @@ class ControllerNode(IspNode):
         self._in_gyro_timeout = False  # samples are back: no more stand-in steps
         self._last_gyro_wall = now
         if k < self.next_k:
-            return  # a gyro-timeout stand-in step already took this sample's place
+            if self._standin_from is None or k < self._standin_from:
+                return  # a duplicate of a sample already stepped
+            # The source paused and resumes behind the stand-in steps (the simulated
+            # plant pauses its emulated time when it overran; a driver's samples that
+            # were only held up): take them. The supervisor sees time go back and
+            # re-initialises the controller from its last LOS estimate, ramping in.
+            self.next_k = k
+        self._standin_from = None
         self.gyro[k] = omega
         self.gyro_wall[k] = now
         self._try_steps()
@@ -301,13 +309,14 @@ class ControllerNode(IspNode):
                 if enc is None:
                     return None
             return gyro, enc, ref
-        # real time: the newest reference not after t_k
+        # real time: the newest reference not after t_k (else the last one used: after
+        # stand-in steps the source may resume behind references already dropped)
         ref = self.refs.get(k)
         if ref is None:
             older = [j for j in self.refs if j <= k]
-            if not older:
+            if not older and self._last_ref is None:
                 return None
-            ref = self.refs[max(older)]
+            ref = self.refs[max(older)] if older else self._last_ref
         if self.n_stepped == 0 and self.pending_encoder is None:
             return None  # the estimator needs a first encoder sample
         enc, self.pending_encoder = self.pending_encoder, None
@@ -487,6 +496,7 @@ class ControllerNode(IspNode):
             return self.dt_s
         if not self._in_gyro_timeout:
             self._in_gyro_timeout = True
+            self._standin_from = self.next_k
             self.gyro_timeouts += 1
             self.get_logger().warning(
                 f"no gyro sample for {elapsed * 1e3:.1f} ms (safety.gyro_timeout_s = "

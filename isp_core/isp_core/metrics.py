@@ -57,6 +57,7 @@ class Metrics:
     los_rate_amplitude_mrad_s: float | None
     base_rate_amplitude_mrad_s: float | None
     isolation_db: float | None
+    isolation_broadband_db: float | None = None
 
     def to_dict(self) -> dict[str, float | None]:
         """Field name -> value."""
@@ -81,6 +82,7 @@ _EXTRA_ROWS: tuple[tuple[str, str], ...] = (
     ("torque_rms_nm", "Torque, RMS (N m)"),
     ("torque_sq_integral_nm2_s", "Integral of torque^2 (N^2 m^2 s)"),
     ("isolation_db", "Isolation at the disturbance frequency (dB)"),
+    ("isolation_broadband_db", "Isolation, broadband RMS LOS rate / RMS base rate (dB)"),
 )
 
 
@@ -234,6 +236,14 @@ def _metric_arrays(
     out["los_rate_amplitude_mrad_s"] = None
     out["base_rate_amplitude_mrad_s"] = None
     out["isolation_db"] = None
+    out["isolation_broadband_db"] = None
+    if base_rate_rad_s is not None:
+        # every frequency at once: what reaches the LOS of all the base motion does
+        base_all = _as_2d(base_rate_rad_s, "base_rate_rad_s", n, T)
+        rms_base = np.sqrt(np.mean(base_all[:, win] ** 2, axis=1))
+        if np.all(rms_base > 0.0):
+            rms_los = np.sqrt(np.mean(rate[:, win] ** 2, axis=1))
+            out["isolation_broadband_db"] = 20.0 * np.log10(np.maximum(rms_los, 1e-300) / rms_base)
     if disturbance_hz is not None:
         t_end = float(t[-1]) + float(hold[-1])
         a_los = sine_amplitude(t, rate, disturbance_hz, t_a, t_end)

@@ -13,7 +13,6 @@ One lock-step run is recorded (module fixture) and used by all three.
 
 from __future__ import annotations
 
-import os
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,7 +21,6 @@ from typing import Any
 import numpy as np
 import pytest
 from conftest import (
-    INSTALL,
     REPO,
     _require_build,
     find_executable,
@@ -45,21 +43,14 @@ def _graph(
     log_dir: Path, bag_dir: Path, duration_s: float, extra: dict[str, str] | None = None
 ) -> Any:
     """run_graph in lock-step, in a domain of its own, recording a bag."""
-    from isp_bringup.graph import run_graph, workspace_env
+    from conftest import graph_environment
 
-    env = workspace_env(INSTALL, dict(os.environ))
-    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "AMENT_PREFIX_PATH", "PYTHONPATH")
-    saved = {k: os.environ.get(k) for k in keys}
-    os.environ.update(
-        AMENT_PREFIX_PATH=env["AMENT_PREFIX_PATH"],
-        PYTHONPATH=env.get("PYTHONPATH", ""),
-        ROS_DOMAIN_ID=str(1 + (os.getpid() * 7 + 60 + len(str(log_dir)) % 13) % 101),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-    )
+    from isp_bringup.graph import run_graph
+
     # Base motion and reference writers keep ros.qos.stream_depth (100) samples: under
     # load the recorder can fall that far behind and lose some (a gap); keep them all.
     params = {"ros.qos.stream_depth": str(10 * N_STEPS), **(extra or {})}
-    try:
+    with graph_environment():
         run = run_graph(
             SCENARIO,
             mode="lockstep",
@@ -69,12 +60,6 @@ def _graph(
             timeout_s=120.0,
             bag_dir=bag_dir,
         )
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     assert run.ok, run.message
     return run
 

@@ -526,18 +526,15 @@ def _fault_scenario(path: Path) -> Path:
     return path
 
 
-def test_lockstep_fault_scenario_equals_offline(ros_env: dict[str, str], tmp_path: Path) -> None:
-    import os
-
+def test_lockstep_fault_scenario_equals_offline(tmp_path: Path) -> None:
+    from conftest import graph_environment
     from isp_core.safety import SafetyState
     from isp_core.simulation import Scenario, simulate
 
     from isp_bringup.graph import run_graph
 
     scenario = _fault_scenario(tmp_path / "faults_command_link_dropout.yaml")
-    saved = {k: os.environ.get(k) for k in ("PYTHONPATH",)}
-    os.environ["PYTHONPATH"] = ros_env.get("PYTHONPATH", "")
-    try:
+    with graph_environment():
         run = run_graph(
             scenario,
             mode="lockstep",
@@ -546,12 +543,6 @@ def test_lockstep_fault_scenario_equals_offline(ros_env: dict[str, str], tmp_pat
             record_all=True,
             timeout_s=120.0,
         )
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     assert run.ok, run.message
     arr = run.recording.arrays()
     scen = Scenario.load([scenario]).with_overrides(

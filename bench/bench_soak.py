@@ -143,42 +143,55 @@ def main(argv: list[str] | None = None) -> int:
         durability=DurabilityPolicy.VOLATILE,
     )
     dt_ns = 1_000_000
-    seen: dict[str, dict[int, float]] = {}
+    n_cap = int((args.duration + 130.0) * 1000)
+    # receive time per sample index, NaN = not seen: preallocated, so the observer never
+    # pauses to grow a dict (at FIFO priority a 0.5 M-entry rehash held a core)
+    seen: dict[str, np.ndarray] = {}
+
+    got_any: set[str] = set()  # topics with at least one sample
+
+    def _store(topic: str) -> np.ndarray:
+        return seen.setdefault(topic, np.full(n_cap, np.nan))
+
     diag: dict[str, dict[str, str]] = {}
 
     def header_cb(topic: str) -> Any:
-        store = seen.setdefault(topic, {})
+        store = _store(topic)
 
         def cb(raw: bytes) -> None:
-            store[stamp_ns(raw) // dt_ns] = time.monotonic()
+            k = stamp_ns(raw) // dt_ns
+            if 0 <= k < n_cap:
+                store[k] = time.monotonic()
+                got_any.add(topic)
 
         return cb
 
-    n_cap = int((args.duration + 130.0) * 1000)
     los_rate = np.full(n_cap, np.nan)  # elevation LOS rate per sample (ground truth)
 
     def array_cb(topic: str) -> Any:
-        store = seen.setdefault(topic, {})
+        store = _store(topic)
         is_truth = topic == "isp/truth"
 
         def cb(raw: bytes) -> None:
             now = time.monotonic()
             for t_s, rows in wire.read_multiarray(raw):  # a block of samples
                 k = round(t_s * 1e9 / dt_ns)
-                store[k] = now
-                if is_truth and 0 <= k < n_cap:
-                    los_rate[k] = float(rows["los_rate_rad_s"][0])
+                if 0 <= k < n_cap:
+                    store[k] = now
+                    if is_truth:
+                        los_rate[k] = float(rows["los_rate_rad_s"][0])
 
         return cb
 
     def reference_cb(topic: str) -> Any:
-        store = seen.setdefault(topic, {})
+        store = _store(topic)
 
         def cb(raw: bytes) -> None:
             now = time.monotonic()
             d = wire.read_joint_trajectory(raw)
             for t_ns, *_ in wire.reference_samples(d, JOINT_NAMES) or ():
-                store[t_ns // dt_ns] = now
+                if 0 <= t_ns // dt_ns < n_cap:
+                    store[t_ns // dt_ns] = now
 
         return cb
 
@@ -228,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
             now = time.monotonic()
             if ready is None and all(s.get_publisher_count() > 0 for s in subs):
                 ready = node.create_publisher(Empty, "isp/recorder/ready", 1)
-            if t_start != t_start and seen["isp/gyro"]:  # NaN: not started yet
+            if t_start != t_start and "isp/gyro" in got_any:  # NaN: not started yet
                 t_start = now
             if t_start == t_start and t_rss0 != t_rss0 and now - t_start >= 5.0:
                 t_rss0 = now
@@ -258,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
 
-    k_end = max(seen["isp/gyro"]) - MARGIN
+    k_end = int(np.flatnonzero(~np.isnan(seen["isp/gyro"])).max()) - MARGIN
     expected = {
         "isp/gyro": range(0, k_end + 1),
         "isp/joint_states": range(0, k_end + 1, 8),
@@ -274,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     p = diag.get("isp_plant", {})
     for name, ks in expected.items():
         got = seen[name]
-        rx = sum(1 for k in ks if k in got)
+        rx = int(np.count_nonzero(~np.isnan(got[np.asarray(ks)])))
         if name in CONTROLLER_TOPICS:
             # the controller publishes only for the gyro samples it received and stepped
             # on: "sent" per sample is unknown, so gaps are not counted as losses here
@@ -284,8 +297,9 @@ def main(argv: list[str] | None = None) -> int:
         lost_any |= lost > 0
         print(f"{name:26s} {len(ks):9d} {rx:9d} {lost:7d}")
     print(f"(the plant itself received {p.get('commands_received', '?')} commands)")
-    gyro, cmd = seen["isp/gyro"], seen["isp/torque_command"]
-    lat = np.array([cmd[k] - gyro[k] for k in range(k_end + 1) if k in cmd and k in gyro])
+    gyro, cmd = seen["isp/gyro"][: k_end + 1], seen["isp/torque_command"][: k_end + 1]
+    both = ~np.isnan(gyro) & ~np.isnan(cmd)
+    lat = cmd[both] - gyro[both]
     wall = max(t_rss1 - t_start, 1e-9)
     print(f"\nplant: {k_end + MARGIN + 1} samples in {wall:.1f} s wall "
           f"({(k_end + MARGIN + 1) / wall:.0f} Hz of 1000)")  # fmt: skip
@@ -310,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
         a, b = rss0.get(name, -1), rss1[name]
         growth_mb = (b - a) / 1024.0
         rate = growth_mb / max((t_rss1 - t_rss0) / 60.0, 1e-9)
-        # the observer keeps every stamp it saw (for the table above): it grows by design
+        # the observer's stamp arrays fill as the run goes (pages touched): by design
         flag = growth_mb > args.rss_growth_mb and name != "observer"
         grew |= flag
         print(

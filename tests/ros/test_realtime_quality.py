@@ -4,7 +4,9 @@ docs/STATUS.md "Real time holds the gimbal". For BSMC-NN (the default) and PID, 
 runs 20 s on the wall clock through the launcher (plant, controller, swing table as
 separate processes, SCHED_FIFO where allowed): the elevation RMS LOS rate after 1 s
 (ground truth from the plant) must be within 15 % of ``isp-sim``'s on the same
-scenario, with under 1 % of the run saturated, and the launcher's table must be there.
+scenario, with under 1 % of the run saturated, and the launcher's table must be there,
+whenever the machine kept real time in that run (no plant overrun slip, command latency
+p99 <= 5 ms); otherwise the test skips with the figures that show why.
 """
 
 from __future__ import annotations
@@ -17,6 +19,10 @@ pytestmark = pytest.mark.ros
 SCENARIO = REPO / "config" / "scenarios" / "case1.yaml"
 DURATION_S = 20.0
 TOLERANCE = 0.15
+#: What "the machine kept real time" means for the precondition (quiet runs here: 0 slips,
+#: p99 1.2-1.4 ms).
+MAX_SLIPS = 0
+MAX_P99_MS = 5.0
 
 
 @pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
@@ -36,6 +42,18 @@ def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFa
             timeout_s=240.0,
         )
     assert run.ok, run.message
+    # Precondition: the machine kept real time in this run (the plant's own figures). A
+    # host that stalls the whole VM (measured here: p99 18 ms, overrun slips, 56 % on
+    # time, with nothing else running) makes any closed-loop figure meaningless; the
+    # test then says so instead of judging the controller.
+    plant = run.recording.diagnostics.get("isp_plant", {})
+    slips = int(float(plant.get("overrun_slips", "0")))
+    p99_ms = float(plant.get("command_latency_run_p99_ms", "nan"))
+    if slips > MAX_SLIPS or not p99_ms <= MAX_P99_MS:
+        pytest.skip(
+            f"the machine did not keep real time in this run ({slips} plant overrun slips, "
+            f"command latency p99 {p99_ms:.3g} ms; needs <= {MAX_SLIPS} and <= {MAX_P99_MS} ms)"
+        )
     figures = run_metrics(run)
     rt = figures["elevation"]
     off = simulate(

@@ -20,7 +20,7 @@ running controller untouched.
 Safety (``safety.enabled``, docs/SAFETY.md "In the nodes"): the controller runs inside
 ``isp_core.safety.SafetySupervisor``, which gets every gyro sample as it arrives (a
 non-finite one too: that is a missing sample for it). In real time a steady-clock check
-steps it with ``gyro=None`` once no gyro sample arrived for ``safety.gyro_lost_latch_s``
+steps it with ``gyro=None`` once no gyro sample arrived for ``safety.gyro_timeout_s``
 (gyro lost); a sample stamped before one already used (a bag looping, a plant restarted)
 is a time jump the supervisor handles; a controller that starts while the plant already
 runs (first sample ``k > 0``) takes over bumplessly (``SafetySupervisor.takeover``).
@@ -112,17 +112,8 @@ class ControllerNode(IspNode):
             self.supervisor = SafetySupervisor.from_params(self.inner, self.core_flat)
         self.controller: Any = self.inner if self.supervisor is None else self.supervisor
         self.torque_limit_nm = float(motor.MotorParams.from_params(self.core_flat).torque_limit_nm)
-        # Real time: the wall-clock wait before stepping without the gyro. Shorter
-        # silences (a scheduling delay, a freeze of the machine) leave the samples queued,
-        # and the plant's or driver's watchdog holds the torque safe meanwhile; stepping
-        # in for them would take their place in the LOS estimate (a soak lost the gimbal).
         self.gyro_timeout_s = (
-            None
-            if self.supervisor is None
-            else max(
-                float(self.supervisor.params.gyro_timeout_s),
-                float(self.supervisor.params.gyro_lost_latch_s),
-            )
+            None if self.supervisor is None else float(self.supervisor.params.gyro_timeout_s)
         )
         self.kind = str(self.flat["type"])
         self.initial_los = np.asarray(
@@ -481,7 +472,7 @@ class ControllerNode(IspNode):
                 log.info(text)
 
     def _gyro_timeout_check(self, now_s: float) -> float:
-        """Real time: step with ``gyro=None`` when no sample came for gyro_lost_latch_s.
+        """Real time: step with ``gyro=None`` when no sample came for gyro_timeout_s.
 
         The stand-in steps are the samples due since the last one received, one by one
         (as offline with missing samples): the supervisor holds the torque for
@@ -508,7 +499,7 @@ class ControllerNode(IspNode):
             self._standin_from = self.next_k
             self.gyro_timeouts += 1
             self.get_logger().warning(
-                f"no gyro sample for {elapsed * 1e3:.1f} ms (safety.gyro_lost_latch_s = "
+                f"no gyro sample for {elapsed * 1e3:.1f} ms (safety.gyro_timeout_s = "
                 f"{self.gyro_timeout_s * 1e3:g} ms): stepping the supervisor without one"
             )
         for k in range(self.next_k, k_due + 1):

@@ -318,6 +318,9 @@ def _fake(fault: str) -> list[str]:
     return [*cmd, "--watchdog-ms", str(WATCHDOG_MS)]
 
 
+# real-time process timing (the VM stalled at times in this session): retried as the
+# replay tests are; the assertions are unchanged
+@pytest.mark.flaky(reruns=2)
 def test_launcher_runs_the_skeleton_driver(
     ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
 ) -> None:

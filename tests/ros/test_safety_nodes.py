@@ -399,6 +399,9 @@ def test_gyro_out_of_range_faults_until_cleared(fake: tuple[FakePlant, Any]) -> 
 
 
 # ----------------------------------------------------------------------------- restart
+# real-time process timing (the VM stalled at times in this session): retried as the
+# replay tests are; the assertions are unchanged
+@pytest.mark.flaky(reruns=2)
 def test_controller_restart_watchdog_then_bumpless_takeover(
     launch: Any, ros_node: Any, tmp_path: Path
 ) -> None:

@@ -34,6 +34,7 @@ import math
 import signal
 import sys
 import time
+from typing import Any
 
 FAULTS = ("gyro_rate", "covariance", "nan", "watchdog", "start", "best_effort", "wall_stamps")
 JOINT_NAMES = ["elevation_joint", "azimuth_joint"]
@@ -60,6 +61,15 @@ def main(argv: list[str] | None = None) -> int:
 
     rclpy.init(args=["fake_driver", *ros_args])
     node = Node("fake_driver")
+    try:  # about 4x cheaper dispatch: this 1 kHz loop shares 2 cores with the checker
+        from rclpy.experimental import EventsExecutor
+
+        executor: Any = EventsExecutor()
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+
+        executor = SingleThreadedExecutor()
+    executor.add_node(node)
     qos = QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=2000,  # docs/HARDWARE.md QoS: a lagging reader loses nothing
@@ -162,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         if time.monotonic() - t_begin > args.duration_s:
             node.get_logger().error("no controller matched: giving up")
             return 3
-        rclpy.spin_once(node, timeout_sec=0.01)
+        executor.spin_once(timeout_sec=0.01)
     state["last_cmd"] = time.monotonic()
     t0 = time.monotonic()
     next_diag = t0 + 1.0
@@ -172,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         now = time.monotonic()
         due = t0 + k * dt
         if now < due:
-            rclpy.spin_once(node, timeout_sec=min(due - now, 0.01))
+            executor.spin_once(timeout_sec=min(due - now, 0.01))
             continue
         if now - t0 > args.duration_s:
             break
@@ -180,8 +190,14 @@ def main(argv: list[str] | None = None) -> int:
             # fell behind (a loaded machine): skip the missed ticks, as a device whose
             # stamps come from its clock would, rather than bursting to catch up
             k = int((now - t0) / dt)
-            for _ in range(20):  # act on the commands that queued up meanwhile
-                rclpy.spin_once(node, timeout_sec=0.0)
+        # act on every command that queued up (a loaded machine delays this process):
+        # one callback per wait above would let a backlog persist and the applied
+        # torque lag the commands by the backlog for the rest of the run
+        for _ in range(500):
+            seen = state["received"]
+            executor.spin_once(timeout_sec=0.0)
+            if state["received"] == seen:
+                break
         # tick k: report the torque of [t_{k-1}, t_k), then choose the next one
         stamp_s, stamp_ns = divmod(k * dt_ns, 1_000_000_000)
         if "wall_stamps" in faults:
@@ -209,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
             next_diag += 1.0
             publish_diag()
         k += 1
-        rclpy.spin_once(node, timeout_sec=0.0)
+    executor.shutdown(timeout_sec=1.0)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

@@ -223,6 +223,10 @@ def test_simulated_plant_realtime_passes(
     assert code == 0 and report["passed"], _table(report)
 
 
+# retried like the other real-time process tests: on a loaded machine the checker's or the
+# fake's callbacks can fall behind the 1 kHz stream for a whole run (CI, 2026-12-16:
+# torque.follows and watchdog.zero off by one phase); the assertions are unchanged
+@pytest.mark.flaky(reruns=2)
 def test_fake_driver_without_faults_passes(
     ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
 ) -> None:

@@ -108,8 +108,8 @@ isp_controller:
       saturation_share: 0.8
       saturation_error_rad: 0.002
       # Gyro dropout: hold the last torque up to 50 ms (the disturbance torque of a 1 Hz
-      # base changes little in that time: a 50 ms dropout costs 0.3 mrad held, 10 mrad at
-      # zero torque, STATUS.md); longer, a stale torque would drive the gimbal: zero
+      # base changes little in that time: holding costs far less tracking error than
+      # zero torque, docs/SAFETY.md); longer, a stale torque would drive the gimbal: zero
       # torque, and a gyro back within 0.2 s re-initialises the controller and ramps it
       # in (a throttling freeze); a longer loss latches the fault.
       gyro_timeout_s: 0.05

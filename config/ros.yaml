@@ -18,14 +18,14 @@
       # Control steps the swing table publishes ahead of /clock (off the critical path).
       lockstep_window_steps: 50
       # /clock every N control steps (1 = every step). Data stamps are exact either way;
-      # N > 1 saves every use_sim_time node one message per step (10: lock-step graph
-      # 0.88x -> 1.13x real time here). Must be < the window.
+      # N > 1 saves every use_sim_time node one message per step (what it gained:
+      # docs/STATUS.md "How the graph got there"). Must be < the window.
       clock_every_steps: 10
       # Samples per message on isp/truth, isp/controller/signals and isp/reference
       # (analysis and feed-forward topics, off the control loop); the gyro, encoder,
-      # base motion and torque commands stay one sample per message. Each publish costs
-      # ~100 us of CPU here whatever its size. block_steps + clock_every_steps must not
-      # exceed lockstep_window_steps.
+      # base motion and torque commands stay one sample per message. An rclpy publish
+      # costs about the same whatever its size (docs/STATUS.md "Speed").
+      # block_steps + clock_every_steps must not exceed lockstep_window_steps.
       block_steps: 10
       qos:
         # gyro, encoder, torque command: subscription depth [messages], as deep as the
@@ -39,10 +39,9 @@
         record_depth: 2000
       # SCHED_FIFO priority of every thread of the graph's processes (plant, controller,
       # isp_record; swing table, the launcher's recorder and isp_conformance 10 below),
-      # both time modes; 0 = normal scheduling. On a
-      # loaded machine it is what keeps the 1 kHz loop on time (commands on time
-      # 70 % -> 99 % here) and the lock-step hand-offs short (1.3x -> 2.4-2.8x real
-      # time). Needs CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf);
+      # both time modes; 0 = normal scheduling. On a loaded machine it is what keeps
+      # the 1 kHz loop on time and the lock-step hand-offs short (figures:
+      # docs/STATUS.md). Needs CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf);
       # refused -> a warning, normal scheduling, and /diagnostics says so (key
       # "scheduling"). Results do not depend on it.
       realtime_priority: 50

@@ -96,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         "received": 0,
         "tripped": False,
         "trips": 0,
+        "skipped": 0,
     }
 
     def clip(v: float) -> float:
@@ -189,7 +190,14 @@ def main(argv: list[str] | None = None) -> int:
         if now - due > 0.02:
             # fell behind (a loaded machine): skip the missed ticks, as a device whose
             # stamps come from its clock would, rather than bursting to catch up
-            k = int((now - t0) / dt)
+            k_now = int((now - t0) / dt)
+            state["skipped"] += k_now - k
+            k = k_now
+            # the test reads this line: a fake that cannot keep its rate tests no checker
+            node.get_logger().warning(
+                f"fell behind: {state['skipped']} ticks skipped so far of {k}",
+                throttle_duration_sec=1.0,
+            )
         # act on every command that queued up (a loaded machine delays this process):
         # one callback per wait above would let a backlog persist and the applied
         # torque lag the commands by the backlog for the rest of the run

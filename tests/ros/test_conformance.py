@@ -235,7 +235,20 @@ def test_fake_driver_without_faults_passes(
     # 0.5: a sound fake reaches 55-100 % of 1 kHz here, depending on the load
     code, report = run_checker(ros_env, ["--rate-tolerance", "0.5"])
     assert report["feedback_topic"] == "/isp/drive/joint_states"
+    if code != 0:
+        skipped = _fake_ticks_skipped(tmp_path / "fake.log")
+        if skipped is not None and skipped[0] > 0.1 * skipped[1]:
+            pytest.skip(
+                f"the machine did not keep the fake at 1 kHz in this run: {skipped[0]} of "
+                f"{skipped[1]} ticks skipped (needs <= 10 %); checker:\n" + _table(report)
+            )
     assert code == 0 and report["passed"], _table(report)
+
+
+def _fake_ticks_skipped(log: Path) -> tuple[int, int] | None:
+    """(ticks skipped, ticks) from the fake driver's last "fell behind" line, if any."""
+    found = re.findall(r"fell behind: (\d+) ticks skipped so far of (\d+)", log.read_text())
+    return (int(found[-1][0]), int(found[-1][1])) if found else None
 
 
 def test_skeleton_from_hardware_md_passes(

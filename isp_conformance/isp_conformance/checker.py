@@ -250,7 +250,7 @@ class Checker:
             return SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
 
         # The start rule (docs/INTERFACES.md "Start-up"): the readers first; the command
-        # publisher, which tells the device to start, only once they matched (service()).
+        # publisher, which tells the device to start, only once they matched (tick()).
         self.subs = {
             "gyro": n.create_subscription(
                 Imu, TOPICS["gyro"][0], self._on_gyro, rq, event_callbacks=events("gyro")
@@ -592,7 +592,7 @@ class Checker:
             if k in ("gyro", "encoder")
         )
 
-    def service(self, now: float) -> None:
+    def tick(self, now: float) -> None:
         if self.done:
             return
         if self.cmd_pub is None:
@@ -1128,7 +1128,7 @@ def run_check(
         while not checker.done:
             executor.spin_once(timeout_sec=0.002)
             now = time.monotonic()
-            checker.service(now)
+            checker.tick(now)
             if checker.phase is None and now - t_begin > lim.start_timeout_s:
                 break
             if checker.phase is None and checker.unreadable(now):

@@ -155,7 +155,7 @@ class ControllerNode(IspNode):
         self.pending_encoder: np.ndarray | None = None  # real time
         self._last_real_k = -1  # newest gyro sample received (virtual steps excluded)
         self._last_gyro_wall = 0.0
-        self._last_service_wall = math.inf  # the gyro-timeout check's own last run
+        self._last_tick_wall = math.inf  # the gyro-timeout check's own last run
         self._last_publish_wall = -math.inf  # real time: last command published
         self._standin_from: int | None = None  # first gyro-timeout stand-in step
         self._last_enc = np.zeros((1, 2))  # newest finite encoder sample used
@@ -481,8 +481,8 @@ class ControllerNode(IspNode):
         check steps the samples due since. Returns the seconds until the next check.
         """
         assert self.gyro_timeout_s is not None
-        starved = now_s - self._last_service_wall > SELF_STARVED_S
-        self._last_service_wall = now_s
+        starved = now_s - self._last_tick_wall > SELF_STARVED_S
+        self._last_tick_wall = now_s
         if starved:
             # this process itself did not run for a while: the samples of that time may
             # be queued, not missing; let the executor deliver them before judging
@@ -550,7 +550,7 @@ class ControllerNode(IspNode):
     def _inputs_matched(self) -> bool:
         return all(sub.get_publisher_count() > 0 for sub in self._subs)
 
-    def service(self, now_s: float) -> float:
+    def tick(self, now_s: float) -> float:
         wait = 0.05
         if (
             not self.lockstep

@@ -507,7 +507,7 @@ class PlantNode(IspNode):
             return 0.0
         return 0.05
 
-    def service(self, now_s: float) -> float:
+    def tick(self, now_s: float) -> float:
         if self.phase == "waiting":
             if self._peers_ready():
                 if self.lockstep:

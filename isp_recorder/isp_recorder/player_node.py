@@ -146,7 +146,7 @@ def make_player_node(opts: argparse.Namespace) -> Any:
             self._t0_wall = now_s
             self._started = True
 
-        def service(self, now_s: float) -> float:
+        def tick(self, now_s: float) -> float:
             if not self._started:
                 absent = [t for t in opts.wait_for_publisher if self.count_publishers(t) == 0]
                 if absent:

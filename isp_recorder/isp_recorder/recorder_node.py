@@ -253,7 +253,7 @@ def make_recorder_node(opts: argparse.Namespace) -> Any:
             self.get_logger().info(f"subscribed {name} [{type_name}] ({len(infos)} publishers)")
 
         # ------------------------------------------------------------------ loop hook
-        def service(self, now_s: float) -> float:
+        def tick(self, now_s: float) -> float:
             if now_s >= self._next_scan:
                 self._next_scan = now_s + 0.1
                 self._scan()
@@ -311,7 +311,7 @@ def spin_node(make_node: Any, args: Sequence[str], events: bool = True) -> int:
     """Run a node until SIGINT/SIGTERM or its ``exit_code``; always calls ``close()``.
 
     A ``spin_once(timeout)`` loop (``EventsExecutor.spin()`` busy-loops and ignores
-    SIGTERM) calling the node's ``service(now)`` hook between events. Returns the
+    SIGTERM) calling the node's ``tick(now)`` hook between events. Returns the
     exit code: 0 after a signal or a normal end, 1 after an error, 2 for a bag error.
     """
     import signal
@@ -343,7 +343,7 @@ def spin_node(make_node: Any, args: Sequence[str], events: bool = True) -> int:
         timeout = 0.0
         while stop["sig"] is None and rclpy.ok():
             executor.spin_once(timeout_sec=min(max(timeout, 0.0), 0.05))
-            timeout = node.service(time.monotonic())
+            timeout = node.tick(time.monotonic())
             if node.exit_code is not None:
                 code = int(node.exit_code)
                 break

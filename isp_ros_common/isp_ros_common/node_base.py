@@ -2,7 +2,7 @@
 
 A node built on :class:`IspNode` declares its parameters from specs (values from
 the default files, overridden by ``--params-file``), knows the control period and
-the run length, reports on ``/diagnostics``, and has a ``service(now)`` hook that
+the run length, reports on ``/diagnostics``, and has a ``tick(now)`` hook that
 :func:`isp_ros_common.spin.run_node` calls between events.
 """
 
@@ -241,5 +241,11 @@ class IspNode(Node):
                 "stopped or vanished"
             )
 
-    def service(self, now_s: float) -> float:  # overridden
+    def tick(self, now_s: float) -> float:  # overridden
+        """Periodic work between events at monotonic time ``now_s`` [s].
+
+        Peer timeouts, start gating, real-time periods: whatever the node does besides
+        answering messages. Returns how long [s] the loop may wait for events before
+        calling it again (:func:`isp_ros_common.spin.run_node`).
+        """
         return 0.05

@@ -2,7 +2,7 @@
 
 The loop is ``executor.spin_once(timeout_sec=...)`` on an EventsExecutor (about 4x
 cheaper dispatch than the default executor). EventsExecutor.spin() is not used: it
-busy-loops and ignores SIGTERM. Between events the node's ``service(now)`` hook runs
+busy-loops and ignores SIGTERM. Between events the node's ``tick(now)`` hook runs
 (peer timeouts, start gating, real-time ticks) and returns how long the loop may
 sleep before calling it again.
 
@@ -34,7 +34,7 @@ __all__ = [
     "EXIT_ERROR",
     "EXIT_PEER_LOST",
     "PeerLostError",
-    "ServicedNode",
+    "TickedNode",
     "make_executor",
     "run_node",
 ]
@@ -53,10 +53,10 @@ class PeerLostError(RuntimeError):
     """A peer stopped answering mid-run for longer than ``ros.peer_timeout_s``."""
 
 
-class ServicedNode(Protocol):
+class TickedNode(Protocol):
     """What :func:`run_node` needs from a node besides being an rclpy Node."""
 
-    def service(self, now_s: float) -> float:
+    def tick(self, now_s: float) -> float:
         """Periodic work at monotonic time ``now_s``; returns seconds until next call."""
         ...
 
@@ -109,7 +109,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         gc.freeze()
         executor = make_executor()
         executor.add_node(node)
-        service = getattr(node, "service", None)
+        tick = getattr(node, "tick", None)
         timeout = 0.0
         profiler = _start_profiler()
         while stop["signal"] is None and rclpy.ok():
@@ -120,8 +120,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
                     executor.spin_once(timeout_sec=0.0)
             else:
                 executor.spin_once(timeout_sec=min(timeout, MAX_SLEEP_S))
-            if service is not None:
-                timeout = service(time.monotonic())
+            if tick is not None:
+                timeout = tick(time.monotonic())
             exit_code = getattr(node, "exit_code", None)
             if exit_code is not None:
                 code = int(exit_code)

@@ -112,7 +112,7 @@ class SwingTableNode(IspNode):
         if self.started:
             self._publish_upto(self.clock_k + self.window)
 
-    def service(self, now_s: float) -> float:
+    def tick(self, now_s: float) -> float:
         if not self.started:
             missing = [
                 name

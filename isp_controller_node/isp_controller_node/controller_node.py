@@ -13,9 +13,11 @@ steps, encoder ``k`` are all in (they arrive on separate topics in any order).
 Real time: step ``k`` runs when gyro ``k`` arrives, with the newest encoder sample
 not used yet (if any) and the newest reference not after ``t_k``.
 
-Gains can be changed live (``ros2 param set``); the candidate full set is checked
-with ``isp_core.controllers.validate_gains`` first, and a refused change leaves the
-running controller untouched.
+Gains can be changed live (``ros2 param set``), the rclpy way: the on-set parameters
+callback judges a change once (each value against its ParamSpec, the candidate full set
+with ``isp_core.controllers.validate_gains``) and refuses it with a reason, leaving the
+running controller untouched; the post-set callback applies an accepted one
+(``set_gains``).
 
 Safety (``safety.enabled``, docs/SAFETY.md "In the nodes"): the controller runs inside
 ``isp_core.safety.SafetySupervisor``, which gets every gyro sample as it arrives (a
@@ -44,7 +46,7 @@ from isp_ros_common.arrival import ArrivalClock
 from isp_ros_common.convert import SIGNALS_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import OK, WARN, LatencyStats, RateMeter, Status
 from isp_ros_common.node_base import IspNode
-from isp_ros_common.params import node_flat_params, reject_invalid, strip_ros
+from isp_ros_common.params import reject_invalid, strip_ros
 from isp_ros_common.qos import reliable_qos
 from isp_ros_common.spin import run_node
 from rcl_interfaces.msg import SetParametersResult
@@ -143,7 +145,9 @@ class ControllerNode(IspNode):
         ]
         self._cmd_w = wire.joint_state_writer(JOINT_NAMES, "effort")
         self._sig_w = wire.multiarray_writer(SIGNALS_LAYOUT, JOINT_NAMES, self.block)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # validated once in the on-set callback, applied in the post-set callback
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._clear_srv = self.create_service(Trigger, CLEAR_FAULT_SERVICE, self._on_clear_fault)
 
         self.gyro: dict[int, np.ndarray] = {}
@@ -611,7 +615,23 @@ class ControllerNode(IspNode):
         return response
 
     # ------------------------------------------------------------------ parameters
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+    def _with_changes(self, params: list[Parameter]) -> dict[str, Any]:
+        """The node's flat parameters with ``params`` applied (plain Python values)."""
+        candidate = dict(self.flat)
+        for p in params:
+            value = p.value
+            if isinstance(value, tuple) or hasattr(value, "tolist"):
+                value = list(value)
+            candidate[p.name] = value
+        return candidate
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """On-set callback: judge a change once, change nothing (rclpy then sets it).
+
+        rclpy has checked type, range and read-only already; here each value against
+        its ParamSpec, then the whole candidate set against the controller's stability
+        conditions (``isp_core.controllers.validate_gains``).
+        """
         refusal = reject_invalid(self.specs, params)
         if refusal is not None:
             return self._refused(refusal.reason)
@@ -620,24 +640,20 @@ class ControllerNode(IspNode):
             return self._refused(
                 f"{', '.join(fixed)}: safety.* is fixed at start (restart the node to change it)"
             )
-        candidate = node_flat_params(self, self.flat.keys())
-        for p in params:
-            value = p.value
-            if isinstance(value, tuple) or hasattr(value, "tolist"):
-                value = list(value)
-            candidate[p.name] = value
-        core = strip_ros(candidate)
         try:
-            controllers.validate_gains(self.kind, core)
-            self.controller.set_gains(core)
+            controllers.validate_gains(self.kind, strip_ros(self._with_changes(params)))
         except ConfigError as exc:
             return self._refused(str(exc))
-        self.flat = candidate
-        self.core_flat = core
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        """Post-set callback: the change was accepted and set; the controller adopts it."""
+        self.flat = self._with_changes(params)
+        self.core_flat = strip_ros(self.flat)
+        self.controller.set_gains(self.core_flat)
         self.gain_changes += 1
         names = ", ".join(p.name for p in params)
         self.get_logger().info(f"parameters changed: {names}")
-        return SetParametersResult(successful=True)
 
     def _refused(self, reason: str) -> SetParametersResult:
         self.gain_refusals += 1

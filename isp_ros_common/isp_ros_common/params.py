@@ -10,6 +10,7 @@ as on any ROS 2 node. The core objects are then built from the node's actual val
 
 from __future__ import annotations
 
+from array import array
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -20,6 +21,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -260,21 +262,14 @@ def declare_node_params(
             "parameters declared by the code but absent from config/*.yaml: " + ", ".join(missing)
         )
     unspecced = sorted(n for n in flat if n not in by_name)
-    overrides = getattr(node, "_parameter_overrides", {})
-    _coerce_overrides(overrides, by_name)
     for name in sorted(flat):
         spec = by_name.get(name)
         if spec is None:
             node.declare_parameter(name, flat[name], _inferred_descriptor(name, flat[name]))
         else:
-            node.declare_parameter(name, _ros_value(spec, flat[name]), _descriptor(spec))
+            _declare_typed(node, spec, flat[name])
     if unspecced:
         node.get_logger().debug("parameters without a ParamSpec: " + ", ".join(unspecced))
-    # A name no node reads was refused before the node existed (check_ros_args, run_node);
-    # what is left here belongs to another node (a /** section or a bare -p): not ours.
-    others = sorted(n for n in overrides if n not in flat and n != "use_sim_time")
-    if others:
-        node.get_logger().debug("other nodes' parameters, not declared here: " + ", ".join(others))
     actual = node_flat_params(node, flat.keys())
     errors = [r for s in specs if (r := check_value(s, actual[s.name]))]
     if errors:
@@ -344,24 +339,43 @@ def check_ros_args(argv: Sequence[str], known: Mapping[str, frozenset[str]] | No
         raise ConfigError("; ".join(errors))
 
 
-def _coerce_overrides(overrides: dict[str, Parameter], by_name: Mapping[str, ParamSpec]) -> None:
-    """Let ``1`` stand for ``1.0`` in params files, as the offline loader does.
+def _declare_typed(node: Node, spec: ParamSpec, default: Any) -> None:
+    """Declare ``spec`` with its descriptor; an integer override stands for a double.
 
-    rclpy refuses an INTEGER override for a DOUBLE parameter; YAML writes ``10`` for
-    ``10.0`` easily, and the offline tools accept it, so the node must too.
+    rclpy refuses an INTEGER override (``--params-file``, ``-p``) for a DOUBLE
+    parameter; YAML writes ``10`` for ``10.0`` easily, and the offline tools accept it,
+    so the node must too. Such an override is taken once dynamically typed (its value
+    as rcl resolved it), undeclared, and the parameter declared with its descriptor
+    and the value as a double. Any other type mismatch raises as rclpy raises it.
     """
-    for name, param in list(overrides.items()):
-        spec = by_name.get(name)
-        if spec is None:
-            continue
-        value = param.value
-        if spec.kind == "double" and isinstance(value, int) and not isinstance(value, bool):
-            overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(value))
-        elif spec.kind == "double_array" and isinstance(value, list | tuple):
-            if all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
-                overrides[name] = Parameter(
-                    name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in value]
-                )
+    try:
+        node.declare_parameter(spec.name, _ros_value(spec, default), _descriptor(spec))
+        return
+    except InvalidParameterTypeException:
+        if spec.kind not in ("double", "double_array"):
+            raise
+        loose = ParameterDescriptor(dynamic_typing=True)
+        given = node.declare_parameter(spec.name, _ros_value(spec, default), loose).value
+        node.undeclare_parameter(spec.name)
+        as_double = _integer_as_double(spec, given)
+        if as_double is None:
+            raise
+    node.declare_parameter(spec.name, as_double, _descriptor(spec), ignore_override=True)
+
+
+def _integer_as_double(spec: ParamSpec, value: Any) -> float | list[float] | None:
+    """``value`` (an integer, or integers and doubles) as the double (array) of ``spec``."""
+
+    def number(v: Any) -> bool:
+        return isinstance(v, int | float) and not isinstance(v, bool)
+
+    if spec.kind == "double" and number(value):
+        return float(value)
+    if spec.kind == "double_array" and isinstance(value, Sequence | array):
+        items = list(value)
+        if all(number(v) for v in items):
+            return [float(v) for v in items]
+    return None
 
 
 def node_flat_params(node: Node, names: Iterable[str]) -> dict[str, Any]:

@@ -102,6 +102,8 @@ def test_controller_refuses_unstable_gains_and_accepts_good_ones(
     )
     assert not res.results[0].successful  # type: ignore[attr-defined]
 
+    assert "parameters changed" not in ctrl.output()  # type: ignore[attr-defined]
+
     # a stable change is accepted and visible
     good = k_lambda * 1.5
     res = _call(
@@ -110,6 +112,8 @@ def test_controller_refuses_unstable_gains_and_accepts_good_ones(
     assert res.results[0].successful, res.results[0].reason  # type: ignore[attr-defined]
     after = _call(node, get_cli, GetParameters.Request(names=["backstepping.k_lambda"]))
     assert after.values[0].double_value == good  # type: ignore[attr-defined]
+    # ... and applied to the running controller (the post-set callback)
+    ctrl.wait_for(r"parameters changed: backstepping\.k_lambda", timeout_s=10.0)
 
     # declared with description and range from the ParamSpec
     desc = _call(
@@ -119,3 +123,44 @@ def test_controller_refuses_unstable_gains_and_accepts_good_ones(
     assert d_k.type == ParameterType.PARAMETER_DOUBLE and d_k.description
     assert d_type.read_only
     assert ctrl.proc.poll() is None
+
+
+def test_an_integer_override_stands_for_a_double(ros_env: dict[str, str]) -> None:
+    """``-p name:=10`` (rcl: INTEGER) for a double parameter is 10.0, as offline."""
+    import rclpy
+    from isp_ros_common.params import declare_node_params
+    from rclpy.exceptions import InvalidParameterTypeException
+    from rclpy.node import Node
+
+    from isp_core.config import ParamSpec
+
+    specs = [
+        ParamSpec("g.k", "double", "a gain", min_value=0.0),
+        ParamSpec("g.v", "double_array", "a vector", length=2),
+        ParamSpec("g.n", "integer", "a count", read_only=True),
+    ]
+    defaults = {"g.k": 1.5, "g.v": [0.5, 0.5], "g.n": 3}
+    args = ["exe", "--ros-args", "-p", "g.k:=10", "-p", "g.v:=[1, 2]", "-p", "g.n:=4"]
+    context = rclpy.Context()
+    rclpy.init(args=args, context=context)
+    try:
+        node = Node("int_override_probe", context=context)
+        flat = declare_node_params(node, specs, defaults=defaults)
+        assert flat == {"g.k": 10.0, "g.v": [1.0, 2.0], "g.n": 4}
+        assert isinstance(flat["g.k"], float)
+        for name, kind in (("g.k", ParameterType.PARAMETER_DOUBLE),
+                           ("g.v", ParameterType.PARAMETER_DOUBLE_ARRAY)):  # fmt: skip
+            desc = node.describe_parameter(name)
+            assert desc.type == kind and not desc.dynamic_typing and desc.description
+        assert node.describe_parameter("g.n").read_only
+        node.destroy_node()
+
+        # any other mismatch is refused, as rclpy refuses it
+        bad_args = ["--ros-args", "-p", "g.k:=fast"]
+        bad = Node("int_override_probe_bad", context=context, cli_args=bad_args)
+        with pytest.raises(InvalidParameterTypeException):
+            declare_node_params(bad, specs[:1], defaults={"g.k": 1.5})
+        assert not bad.has_parameter("g.k")
+        bad.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

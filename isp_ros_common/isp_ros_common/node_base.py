@@ -15,6 +15,7 @@ from typing import Any
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.time import Time as RclTime
+from rclpy.time_source import CLOCK_TOPIC, TimeSource
 
 from isp_core.config import ConfigError, ParamSpec
 from isp_ros_common import topics
@@ -147,19 +148,27 @@ class IspNode(Node):
     def drive_own_clock(self) -> bool:
         """Drop rclpy's /clock subscription; the node sets its ROS time itself.
 
-        With ``use_sim_time`` rclpy's TimeSource takes every /clock message in a
+        With ``use_sim_time`` the node's TimeSource takes every /clock message in a
         subscription of its own. A node that publishes /clock (the plant) or
-        subscribes to it anyway (the swing table) saves that take per step by calling
-        :meth:`set_sim_time_ns` with the time it already knows. Returns False (nothing
-        changed) without sim time or if rclpy's internals differ.
+        subscribes to it anyway (the swing table) saves that take by calling
+        :meth:`set_sim_time_ns` with the time it already knows. Public rclpy calls
+        only: the one subscription on /clock whose callback is a TimeSource's is
+        destroyed (``Node.destroy_subscription``; should ``use_sim_time`` be switched
+        off later, the TimeSource's own destroy of it is then a no-op, and switched on
+        again it subscribes anew). Returns False (nothing changed) without sim time or
+        when no such subscription is found.
         """
-        ts = getattr(self, "_time_source", None)
-        sub = getattr(ts, "_clock_sub", None)
-        if sub is None:
+        if self.get_parameter("use_sim_time").value is not True:
             return False
-        self.destroy_subscription(sub)
-        ts._clock_sub = None  # type: ignore[union-attr]
-        return True
+        theirs = [
+            sub
+            for sub in self.subscriptions
+            if sub.topic_name == CLOCK_TOPIC
+            and isinstance(getattr(sub.callback, "__self__", None), TimeSource)
+        ]
+        if len(theirs) != 1:
+            return False
+        return bool(self.destroy_subscription(theirs[0]))
 
     def set_sim_time_ns(self, t_ns: int) -> None:
         """Set the node's ROS (sim) time, as rclpy's /clock callback would."""

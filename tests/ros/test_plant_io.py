@@ -120,3 +120,27 @@ def test_realtime_watchdog_zeroes_torque_when_commands_stop(
     assert int(status["watchdog_trips"]) >= 1
     plant.signal(signal.SIGINT)
     assert plant.wait_exit(timeout_s=10.0) == 0
+
+
+@pytest.mark.parametrize("sim_time", [True, False])
+def test_a_node_driving_its_own_clock_has_no_clock_subscription(
+    ros_env: dict[str, str], sim_time: bool
+) -> None:
+    """IspNode.drive_own_clock (plant, swing table): rclpy's /clock take dropped, time set."""
+    import rclpy
+    from isp_ros_common.node_base import IspNode
+
+    args = ["exe", "--ros-args", "-p", f"use_sim_time:={str(sim_time).lower()}"]
+    rclpy.init(args=[*args, "-p", "ros.realtime_priority:=0"])
+    try:
+        node = IspNode("isp_swing_table", ())
+        assert node.drive_own_clock() is sim_time
+        assert not node.drive_own_clock()  # nothing left to drop
+        clock_subs = [s for s in node.subscriptions if s.topic_name == "/clock"]
+        assert clock_subs == []
+        if sim_time:
+            node.set_sim_time_ns(1_234_000_000)
+            assert node.get_clock().now().nanoseconds == 1_234_000_000
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

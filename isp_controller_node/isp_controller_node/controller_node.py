@@ -130,21 +130,20 @@ class ControllerNode(IspNode):
         self._sig_pub = self.create_publisher(
             Float64MultiArray, topics.CONTROLLER_SIGNALS, reliable_qos(self.record_depth)
         )
-        # per-step topics carry CDR bytes (isp_ros_common.wire; ISP_ROS_CODEC=messages: objects)
-        raw = wire.use_fast()
+        # per-step topics carry CDR bytes (isp_ros_common.wire): raw subscriptions
         self._subs = [
-            self.create_subscription(Imu, topics.GYRO, self._on_gyro, sq, raw=raw),
-            self.create_subscription(JointState, topics.ENCODER, self._on_encoder, sq, raw=raw),
+            self.create_subscription(Imu, topics.GYRO, self._on_gyro, sq, raw=True),
+            self.create_subscription(JointState, topics.ENCODER, self._on_encoder, sq, raw=True),
             self.create_subscription(
                 JointTrajectory,
                 topics.REFERENCE,
                 self._on_reference,
                 reliable_qos(self.stream_depth),
-                raw=raw,
+                raw=True,
             ),
         ]
-        self._cmd_w = wire.joint_state_writer(JOINT_NAMES, "effort")
-        self._sig_w = wire.multiarray_writer(SIGNALS_LAYOUT, JOINT_NAMES, self.block)
+        self._cmd_w = wire.JointStateWriter(JOINT_NAMES, "effort")
+        self._sig_w = wire.MultiArrayWriter(SIGNALS_LAYOUT, JOINT_NAMES, self.block)
         # validated once in the on-set callback, applied in the post-set callback
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -203,7 +202,7 @@ class ControllerNode(IspNode):
         self.bad_inputs += 1
         self.get_logger().warning(f"ignored {what}", throttle_duration_sec=1.0)
 
-    def _on_gyro(self, raw: bytes | Imu) -> None:
+    def _on_gyro(self, raw: bytes) -> None:
         try:
             msg = wire.read_imu(raw)
         except ValueError:
@@ -258,7 +257,7 @@ class ControllerNode(IspNode):
         if self.supervisor is None:
             self._reinit_bare = True
 
-    def _on_encoder(self, raw: bytes | JointState) -> None:
+    def _on_encoder(self, raw: bytes) -> None:
         try:
             msg = wire.read_joint_state(raw)
         except ValueError:
@@ -279,7 +278,7 @@ class ControllerNode(IspNode):
         else:
             self.pending_encoder = q
 
-    def _on_reference(self, raw: bytes | JointTrajectory) -> None:
+    def _on_reference(self, raw: bytes) -> None:
         try:
             msg = wire.read_joint_trajectory(raw)
         except ValueError:

@@ -184,8 +184,7 @@ class PlantNode(IspNode):
         self.core.warm_up()
         self.watchdog_s = float(self.flat["ros.watchdog_ms"]) * 1e-3
         sq = reliable_qos(self.sensor_depth)
-        # per-step topics carry CDR bytes (isp_ros_common.wire; ISP_ROS_CODEC=messages: objects)
-        raw = wire.use_fast()
+        # per-step topics carry CDR bytes (isp_ros_common.wire): raw subscriptions
         # Writer history as deep as a recorder may lag: a reliable KEEP_LAST writer drops
         # what a slow reader has not acknowledged once its history is full.
         pq = reliable_qos(self.record_depth)
@@ -198,17 +197,17 @@ class PlantNode(IspNode):
             Float64MultiArray, topics.TRUTH, reliable_qos(self.record_depth)
         )
         self._cmd_sub = self.create_subscription(
-            JointState, topics.TORQUE_COMMAND, self._on_command, sq, raw=raw
+            JointState, topics.TORQUE_COMMAND, self._on_command, sq, raw=True
         )
         self._base_sub = self.create_subscription(
-            Imu, topics.BASE_IMU, self._on_base, reliable_qos(self.stream_depth), raw=raw
+            Imu, topics.BASE_IMU, self._on_base, reliable_qos(self.stream_depth), raw=True
         )
         # the plant is the /clock source: its own sim-time clock is set directly
         self._own_clock = self.lockstep and self.drive_own_clock()
-        self._gyro_w = wire.gyro_writer(self.core.gyro.angular_velocity_variance())
-        self._enc_w = wire.joint_state_writer(JOINT_NAMES, "position", frame_id="")
-        self._clock_w = wire.clock_writer()
-        self._truth_w = wire.multiarray_writer(TRUTH_LAYOUT, JOINT_NAMES, self.block)
+        self._gyro_w = wire.GyroWriter(self.core.gyro.angular_velocity_variance())
+        self._enc_w = wire.JointStateWriter(JOINT_NAMES, "position", frame_id="")
+        self._clock_w = wire.ClockWriter()
+        self._truth_w = wire.MultiArrayWriter(TRUTH_LAYOUT, JOINT_NAMES, self.block)
 
         self.base: dict[int, BaseSample] = {}
         self.commands: dict[int, np.ndarray] = {}
@@ -251,7 +250,7 @@ class PlantNode(IspNode):
         )
 
     # ------------------------------------------------------------------ inputs
-    def _on_base(self, msg: bytes | Imu) -> None:
+    def _on_base(self, msg: bytes) -> None:
         try:
             data = wire.read_imu(msg)
         except ValueError as exc:
@@ -272,7 +271,7 @@ class PlantNode(IspNode):
         if self.lockstep:
             self._advance_lockstep()
 
-    def _on_command(self, raw: bytes | JointState) -> None:
+    def _on_command(self, raw: bytes) -> None:
         now = time.monotonic()
         try:
             msg = wire.read_joint_state(raw)

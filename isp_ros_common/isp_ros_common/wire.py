@@ -1,276 +1,631 @@
-"""Per-step topic I/O of the ISP nodes: fast CDR bytes, or rclpy messages for debugging.
+"""Per-step topic I/O of the ISP nodes: CDR bytes written and read by hand, one layer.
 
-By default the nodes publish bytes built by :mod:`isp_ros_common.cdr` and
-subscribe with ``raw=True`` (the wire format is the standard messages', so any
-other publisher / subscriber interoperates). Setting the environment variable
-:data:`CODEC_ENV` (``ISP_ROS_CODEC``) to ``messages`` switches every node back to
-ordinary message objects (convert's writers, deserialised callbacks), e.g. to
-compare the two paths; ``cdr`` (or unset) is the fast path.
+rclpy spends tens of microseconds converting and serialising a sensor_msgs/Imu (its
+covariance arrays) on ``publish`` and as much again deserialising it on ``take``; the
+graph moves ~4 messages per 1 ms control step. The writers here refill a template of
+the bytes rmw_fastrtps puts on the wire (plain CDR, XCDR1, little endian,
+encapsulation header ``00 01 00 00``) with precompiled :class:`struct.Struct` objects,
+and ``Publisher.publish(bytes)`` sends them as they are; the nodes subscribe with
+``raw=True`` and the readers decode the bytes into small NamedTuples. Types, QoS and
+contents are exactly those of the standard messages, so any other publisher or
+subscriber interoperates (``tests/ros/test_cdr.py`` holds every writer and reader to
+``rclpy.serialization``; ``bench/bench_wire.py`` measures the gain against rclpy's own
+path in the same run).
 
-Writers: ``*_writer(...)`` factories return an object whose ``fill(...)`` has the
-signature of the matching :mod:`isp_ros_common.convert` writer and returns what
-``Publisher.publish`` takes (bytes or a message). Readers: ``read_*(x)`` accept
-either the raw bytes or a message and return the same :mod:`cdr` NamedTuple.
+CDR rules used (OMG CDR 1.0, as Fast-CDR writes them): primitives are aligned to their
+size, counted from the first byte after the 4-byte encapsulation header; a string is
+``uint32 length`` (including the terminating NUL), the bytes and the NUL; a sequence is
+``uint32 count`` then its elements (a double sequence aligns to 8 only when it has
+elements). Padding bytes are written as zeros (rmw leaves them uninitialised, readers
+ignore them).
+
+Writers are built for one fixed layout (frame id, joint names, lengths) and refill only
+the varying fields per call; ``fill(...)`` returns the bytes of one message, and the
+block writers (:class:`ReferenceWriter`, :class:`MultiArrayWriter`) also ``add`` samples
+and return a message when ``block`` of them are in (``flush`` sends the rest). Readers
+take the raw bytes; a malformed payload raises :class:`CdrError` (a ValueError) naming
+what is wrong. Layouts and time conventions: :mod:`isp_ros_common.convert`.
 """
 
 from __future__ import annotations
 
-import os
+import struct
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+from isp_core.layout import SAMPLE_LABEL
 from numpy.typing import NDArray
 
-from isp_core.config import ConfigError
-from isp_ros_common import cdr
 from isp_ros_common import convert as _cv
 from isp_ros_common.topics import BASE_FRAME, GYRO_FRAME
 
 __all__ = [
-    "CODEC_ENV",
+    "ENCAPSULATION_LE",
+    "BaseImuWriter",
+    "CdrError",
+    "ClockWriter",
+    "GyroWriter",
+    "ImuData",
+    "JointStateData",
+    "JointStateWriter",
+    "JointTrajectoryData",
+    "MultiArrayWriter",
+    "ReferenceWriter",
+    "TrajectoryPointData",
     "base_imu_arrays",
-    "base_imu_writer",
-    "clock_writer",
-    "gyro_writer",
-    "joint_state_writer",
-    "multiarray_writer",
     "read_clock",
     "read_imu",
     "read_joint_state",
     "read_joint_trajectory",
     "read_multiarray",
     "reference_samples",
-    "reference_writer",
     "stamp_ns",
     "use_fast",
 ]
 
 FloatArray = NDArray[np.float64]
 
-#: Environment variable selecting the codec: "cdr" (default) or "messages".
-CODEC_ENV = "ISP_ROS_CODEC"
+#: Encapsulation header of little-endian plain CDR (what rmw_fastrtps writes).
+ENCAPSULATION_LE = b"\x00\x01\x00\x00"
+_HDR = len(ENCAPSULATION_LE)
+_NS = 1_000_000_000
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time and Duration (int32, uint32)
+_D3 = struct.Struct("<3d")
+_D4 = struct.Struct("<4d")
+_D37 = struct.Struct("<37d")  # the doubles of sensor_msgs/Imu, orientation .. covariance
+_DIM_TAIL = struct.Struct("<II")  # MultiArrayDimension size, stride
+_UNKNOWN_COV = (-1.0,) + (0.0,) * 8  # REP 145 / Imu docs: this field is not provided
+
+
+class CdrError(ValueError):
+    """A payload that is not the expected little-endian CDR message."""
 
 
 def use_fast() -> bool:
-    """True for the CDR byte path (the default); ConfigError for an unknown codec name."""
-    value = os.environ.get(CODEC_ENV, "cdr").strip().lower() or "cdr"
-    if value not in ("cdr", "messages"):
-        raise ConfigError(f"{CODEC_ENV}={value!r}: expected 'cdr' (default) or 'messages'")
-    return value == "cdr"
+    """True: the per-step topics are CDR bytes, subscribed with ``raw=True``.
+
+    The message-object alternative (``ISP_ROS_CODEC=messages``) is gone
+    (``bench/bench_wire.py``); kept for callers that pass it to ``raw=``.
+    """
+    return True
 
 
-def _fast(fast: bool | None) -> bool:
-    return use_fast() if fast is None else fast
+# ----------------------------------------------------------------------------- writing
+class _Template:
+    """A message's bytes built field by field; the writers refill it in place.
 
+    Every ``put_*`` returns the buffer offset of the field's first byte (of its first
+    element for sequences). ``padding`` lists the (offset, length) of the alignment
+    gaps (zero bytes).
+    """
 
-# ----------------------------------------------------------------------------- writers
-class CdrClockWriter:
     def __init__(self) -> None:
-        self._enc = cdr.ClockEncoder()
+        self.buf = bytearray(ENCAPSULATION_LE)
+        self.padding: list[tuple[int, int]] = []
+
+    def align(self, n: int) -> None:
+        pad = -(len(self.buf) - _HDR) % n
+        if pad:
+            self.padding.append((len(self.buf), pad))
+            self.buf += bytes(pad)
+
+    def put_u32(self, value: int) -> int:
+        self.align(4)
+        off = len(self.buf)
+        self.buf += _U32.pack(value)
+        return off
+
+    def put_stamp(self) -> int:
+        """A zero builtin_interfaces/Time or Duration."""
+        self.align(4)
+        off = len(self.buf)
+        self.buf += bytes(_STAMP.size)
+        return off
+
+    def put_f64s(self, values: Sequence[float]) -> int:
+        """A fixed-size double array (no count)."""
+        self.align(8)
+        off = len(self.buf)
+        self.buf += struct.pack(f"<{len(values)}d", *values)
+        return off
+
+    def put_string(self, text: str) -> int:
+        raw = text.encode("utf-8")
+        if b"\x00" in raw:
+            raise ValueError(f"a CDR string cannot hold NUL: {text!r}")
+        off = self.put_u32(len(raw) + 1)
+        self.buf += raw + b"\x00"
+        return off
+
+    def put_strings(self, texts: Sequence[str]) -> int:
+        off = self.put_u32(len(texts))
+        for text in texts:
+            self.put_string(text)
+        return off
+
+    def put_f64_seq(self, n: int) -> int:
+        """A sequence of ``n`` zero doubles; the offset of its first element (or the end)."""
+        self.put_u32(n)
+        if not n:
+            return len(self.buf)
+        return self.put_f64s((0.0,) * n)
+
+    def put_header(self, frame_id: str) -> int:
+        """std_msgs/Header; the offset of its stamp."""
+        off = self.put_stamp()
+        self.put_string(frame_id)
+        return off
+
+
+def _pack_stamp(buf: bytearray, off: int, t_ns: int) -> None:
+    _STAMP.pack_into(buf, off, *divmod(int(t_ns), _NS))
+
+
+class ClockWriter:
+    """rosgraph_msgs/Clock."""
+
+    def __init__(self) -> None:
+        t = _Template()
+        self._stamp = t.put_stamp()
+        self.buf, self.padding = t.buf, t.padding
 
     def fill(self, t_ns: int) -> bytes:
-        return self._enc.encode(t_ns)
+        _pack_stamp(self.buf, self._stamp, t_ns)
+        return bytes(self.buf)
 
 
-class CdrGyroWriter:
-    """Bytes of :class:`convert.GyroWriter`'s message."""
+class _ImuTemplate:
+    """sensor_msgs/Imu with a fixed frame id and covariances (row-major 3x3 each)."""
+
+    def __init__(
+        self,
+        frame_id: str,
+        orientation_covariance: Sequence[float],
+        angular_velocity_covariance: Sequence[float],
+        linear_acceleration_covariance: Sequence[float],
+    ) -> None:
+        t = _Template()
+        self._stamp = t.put_header(frame_id)
+        self._q = t.put_f64s((0.0, 0.0, 0.0, 1.0))
+        t.put_f64s(orientation_covariance)
+        self._w = t.put_f64s((0.0, 0.0, 0.0))
+        t.put_f64s(angular_velocity_covariance)
+        self._a = t.put_f64s((0.0, 0.0, 0.0))
+        t.put_f64s(linear_acceleration_covariance)
+        self.buf, self.padding = t.buf, t.padding
+
+
+class GyroWriter(_ImuTemplate):
+    """sensor_msgs/Imu carrying only the angular rate (gyro), per REP 145 / Imu docs.
+
+    Orientation and linear acceleration are not provided: element 0 of their
+    covariances is -1 (orientation stays the identity). The angular-velocity
+    covariance is the gyro noise model's per-sample variance on the diagonal.
+    """
 
     def __init__(self, variance_rad2_s2: Sequence[float], frame_id: str = GYRO_FRAME) -> None:
         cov = [0.0] * 9
         for i in range(3):
             cov[4 * i] = float(variance_rad2_s2[i])
-        unknown = [-1.0] + [0.0] * 8
-        self._enc = cdr.ImuEncoder(frame_id, unknown, cov, unknown)
+        super().__init__(frame_id, _UNKNOWN_COV, cov, _UNKNOWN_COV)
 
     def fill(self, t_ns: int, omega_rad_s: FloatArray) -> bytes:
+        """``omega_rad_s`` (1, 3) or (3,) in the gyro frame [rad/s]."""
         w = omega_rad_s.reshape(-1)
-        return self._enc.encode_angular_velocity(t_ns, w[0], w[1], w[2])
+        _pack_stamp(self.buf, self._stamp, t_ns)
+        _D3.pack_into(self.buf, self._w, w[0], w[1], w[2])
+        return bytes(self.buf)
 
 
-class CdrBaseImuWriter:
-    """Bytes of :class:`convert.BaseImuWriter`'s message."""
+class BaseImuWriter(_ImuTemplate):
+    """Base motion as sensor_msgs/Imu: exactly the fields of ``BaseSample``.
+
+    ``orientation`` = attitude of B in G (x, y, z, w); ``angular_velocity`` = inertial
+    rate of B in B; ``linear_acceleration`` = specific force in B (reads +9.81 z at
+    rest, as an accelerometer). Covariances zero: the swing table's motion is exact.
+    """
 
     def __init__(self, frame_id: str = BASE_FRAME) -> None:
-        self._enc = cdr.ImuEncoder(frame_id)
+        zero = (0.0,) * 9
+        super().__init__(frame_id, zero, zero, zero)
 
     def fill(self, t_ns: int, sample: Any) -> bytes:
-        return self._enc.encode(
-            t_ns,
-            sample.quat_gb_xyzw.reshape(-1),
-            sample.omega_b_rad_s.reshape(-1),
-            sample.specific_force_b_m_s2.reshape(-1),
-        )
+        """``sample`` is an ``isp_core.disturbances.BaseSample`` with N = 1."""
+        buf = self.buf
+        _pack_stamp(buf, self._stamp, t_ns)
+        _D4.pack_into(buf, self._q, *sample.quat_gb_xyzw.reshape(-1))
+        _D3.pack_into(buf, self._w, *sample.omega_b_rad_s.reshape(-1))
+        _D3.pack_into(buf, self._a, *sample.specific_force_b_m_s2.reshape(-1))
+        return bytes(buf)
 
 
-class CdrJointStateWriter:
-    """Bytes of :class:`convert.JointStateWriter`'s message."""
+class JointStateWriter:
+    """sensor_msgs/JointState with fixed names and one of position / velocity / effort.
+
+    The filled field has ``len(names)`` values, the other two are empty.
+    """
 
     def __init__(self, names: Sequence[str], field: str, frame_id: str = "") -> None:
-        self._enc = cdr.JointStateEncoder(names, field, frame_id)
+        if field not in ("position", "velocity", "effort"):
+            raise ValueError(f"unknown JointState field {field!r}")
+        n = len(names)
+        t = _Template()
+        self._stamp = t.put_header(frame_id)
+        t.put_strings(names)
+        self._off = 0
+        for f in ("position", "velocity", "effort"):
+            off = t.put_f64_seq(n if f == field else 0)
+            if f == field:
+                self._off = off
+        self._vals = struct.Struct(f"<{n}d")
+        self.buf, self.padding = t.buf, t.padding
 
     def fill(self, t_ns: int, values: FloatArray) -> bytes:
-        return self._enc.encode(t_ns, values.reshape(-1))
+        """``values``: ``len(names)`` floats, (1, n) or (n,)."""
+        _pack_stamp(self.buf, self._stamp, t_ns)
+        self._vals.pack_into(self.buf, self._off, *values.reshape(-1))
+        return bytes(self.buf)
 
 
-class CdrReferenceWriter(_cv.ReferenceWriter):
-    """Bytes of :class:`convert.ReferenceWriter`'s messages (same ``fill/add/flush``)."""
+#: One reference sample: (stamp [ns], angle, rate, accel), each (1, n_joints).
+_Sample = tuple[int, FloatArray, FloatArray, FloatArray]
 
-    def __init__(self, names: Sequence[str], block: int = 1) -> None:
-        super().__init__(names, block)
-        self._encs: dict[int, cdr.JointTrajectoryEncoder] = {}
 
-    def _message(self, items: Sequence[tuple[int, FloatArray, FloatArray, FloatArray]]) -> Any:
-        n = len(items)
-        enc = self._encs.get(n)
-        if enc is None:  # one template per block length (the last block may be short)
-            enc = self._encs[n] = cdr.JointTrajectoryEncoder(self.names, n_points=n)
+class _TrajectoryTemplate:
+    """trajectory_msgs/JointTrajectory of ``n_points`` points (positions, velocities,
+    accelerations; effort empty), each ``time_from_start`` after the header stamp."""
+
+    def __init__(self, joint_names: Sequence[str], n_points: int, frame_id: str) -> None:
+        n = len(joint_names)
+        t = _Template()
+        self._stamp = t.put_header(frame_id)
+        t.put_strings(joint_names)
+        t.put_u32(n_points)
+        self._points = []
+        for _ in range(n_points):
+            p, v, a = t.put_f64_seq(n), t.put_f64_seq(n), t.put_f64_seq(n)
+            t.put_f64_seq(0)  # effort
+            self._points.append((p, v, a, t.put_stamp()))
+        self._vals = struct.Struct(f"<{n}d")
+        self.buf, self.padding = t.buf, t.padding
+
+    def fill(self, items: Sequence[_Sample]) -> bytes:
+        buf = self.buf
         t0 = items[0][0]
-        return enc.encode_points(
-            t0,
-            [(t - t0, a.reshape(-1), r.reshape(-1), c.reshape(-1)) for t, a, r, c in items],
-        )
+        _pack_stamp(buf, self._stamp, t0)
+        pack = self._vals.pack_into
+        for (p, v, a, d), (t_ns, angle, rate, accel) in zip(self._points, items, strict=True):
+            pack(buf, p, *angle.reshape(-1))
+            pack(buf, v, *rate.reshape(-1))
+            pack(buf, a, *accel.reshape(-1))
+            _pack_stamp(buf, d, t_ns - t0)
+        return bytes(buf)
 
 
-class CdrMultiArrayWriter(_cv.MultiArrayWriter):
-    """Bytes of :class:`convert.MultiArrayWriter`'s messages (same layout and labels)."""
+class ReferenceWriter:
+    """trajectory_msgs/JointTrajectory: a block of reference samples as points.
+
+    ``fill`` writes one sample (one point); ``add`` collects ``block`` samples and
+    returns their message when full (else None); ``flush`` returns the rest. Point
+    ``i`` is at header stamp + its ``time_from_start``.
+    """
+
+    def __init__(self, names: Sequence[str], block: int = 1, frame_id: str = "") -> None:
+        if block < 1:
+            raise ValueError(f"block = {block} samples must be >= 1")
+        self.block = int(block)
+        self.names = list(names)
+        self.frame_id = frame_id
+        self.pending: list[_Sample] = []
+        self._templates: dict[int, _TrajectoryTemplate] = {}
+        #: (offset, length) of the alignment gaps of the last message written.
+        self.padding: list[tuple[int, int]] = []
+
+    def fill(self, t_ns: int, angle: FloatArray, rate: FloatArray, accel: FloatArray) -> bytes:
+        return self._message([(int(t_ns), angle, rate, accel)])
+
+    def add(
+        self, t_ns: int, angle: FloatArray, rate: FloatArray, accel: FloatArray
+    ) -> bytes | None:
+        self.pending.append((int(t_ns), angle, rate, accel))
+        return self.flush() if len(self.pending) == self.block else None
+
+    def flush(self) -> bytes | None:
+        items, self.pending = self.pending, []
+        return self._message(items) if items else None
+
+    def _message(self, items: Sequence[_Sample]) -> bytes:
+        n = len(items)
+        tpl = self._templates.get(n)
+        if tpl is None:  # one template per block length (the last block may be short)
+            tpl = self._templates[n] = _TrajectoryTemplate(self.names, n, self.frame_id)
+        self.padding = tpl.padding
+        return tpl.fill(items)
+
+
+class MultiArrayWriter:
+    """std_msgs/Float64MultiArray: a block of samples with the (sample, quantity, axis) layout.
+
+    ``layout.dim = [sample (n), quantity (Q), axis (A)]``, ``data[0:n]`` the sample
+    times [s] (``layout.data_offset = n``), then the row-major (sample, quantity, axis)
+    values (:mod:`isp_ros_common.convert`). ``fill(t_s, rows)`` writes one sample;
+    ``add`` collects ``block`` samples and returns their message when full (else
+    None); ``flush`` returns the rest.
+    """
 
     def __init__(self, quantities: Sequence[str], axes: Sequence[str], block: int = 1) -> None:
-        super().__init__(quantities, axes, block)
-        self._encs: dict[int, cdr.MultiArrayEncoder] = {}
+        if block < 1:
+            raise ValueError(f"block = {block} samples must be >= 1")
+        self.block = int(block)
+        self.quantities = tuple(quantities)
+        self.axes = tuple(axes)
+        self.n_axes = len(axes)
+        # samples collect here (copied: the caller's arrays are live state)
+        self._t = np.zeros(self.block)
+        self._rows = np.zeros((self.block, len(self.quantities), self.n_axes))
+        self._n = 0
+        # per block length n: (template bytes, float64 view of its data, its padding)
+        self._templates: dict[int, tuple[bytearray, FloatArray, list[tuple[int, int]]]] = {}
+        #: (offset, length) of the alignment gaps of the last message written.
+        self.padding: list[tuple[int, int]] = []
 
-    def _message(self, t_s: FloatArray, rows: FloatArray) -> Any:
+    def dims(self, n: int) -> list[tuple[str, int, int]]:
+        """(label, size, stride) of the three dimensions for ``n`` samples."""
+        nq, na = len(self.quantities), self.n_axes
+        return [
+            (SAMPLE_LABEL, n, n * nq * na),
+            ("quantity:" + "|".join(self.quantities), nq, nq * na),
+            ("axis:" + "|".join(self.axes), na, na),
+        ]
+
+    def fill(self, t_s: float, rows: Sequence[FloatArray]) -> bytes:
+        """``rows``: one (1, n_axes) or (n_axes,) array per quantity, in layout order."""
+        block = np.empty((1, len(self.quantities), self.n_axes))
+        for i, row in enumerate(rows):
+            block[0, i] = row.reshape(-1)
+        return self._message(np.array([t_s], dtype=np.float64), block)
+
+    def add(self, t_s: float, rows: Sequence[FloatArray]) -> bytes | None:
+        j = self._n
+        self._t[j] = t_s
+        out = self._rows[j]
+        for i, row in enumerate(rows):
+            out[i] = row.reshape(-1)
+        self._n = j + 1
+        return self.flush() if self._n == self.block else None
+
+    def flush(self) -> bytes | None:
+        n, self._n = self._n, 0
+        if n == 0:
+            return None
+        return self._message(self._t[:n], self._rows[:n])
+
+    def _message(self, t_s: FloatArray, rows: FloatArray) -> bytes:
         n = t_s.shape[0]
-        enc = self._encs.get(n)
-        if enc is None:
-            nq, na = len(self.quantities), self.n_axes
-            enc = self._encs[n] = cdr.MultiArrayEncoder(self.dims(n), n, n + n * nq * na)
-        data = enc.data
+        tpl = self._templates.get(n)
+        if tpl is None:
+            t = _Template()
+            dims = self.dims(n)
+            t.put_u32(len(dims))
+            for label, size, stride in dims:
+                t.put_string(label)
+                t.put_u32(size)
+                t.put_u32(stride)
+            t.put_u32(n)  # data_offset: the times come first
+            n_data = n + rows.size
+            off = t.put_f64_seq(n_data)
+            view = np.frombuffer(t.buf, dtype="<f8", count=n_data, offset=off)
+            tpl = self._templates[n] = (t.buf, view, t.padding)
+        buf, data, self.padding = tpl
         data[:n] = t_s
         data[n:] = rows.reshape(-1)
-        return enc.encode()
+        return bytes(buf)
 
 
-def clock_writer(*, fast: bool | None = None) -> Any:
-    return CdrClockWriter() if _fast(fast) else _cv.ClockWriter()
+# ----------------------------------------------------------------------------- reading
+class ImuData(NamedTuple):
+    """A decoded sensor_msgs/Imu (stamp in integer ns, vectors as float tuples)."""
+
+    stamp_ns: int
+    frame_id: str
+    orientation: tuple[float, float, float, float]  # x, y, z, w
+    orientation_covariance: tuple[float, ...]
+    angular_velocity: tuple[float, float, float]
+    angular_velocity_covariance: tuple[float, ...]
+    linear_acceleration: tuple[float, float, float]
+    linear_acceleration_covariance: tuple[float, ...]
 
 
-def gyro_writer(
-    variance_rad2_s2: Sequence[float], frame_id: str = GYRO_FRAME, *, fast: bool | None = None
-) -> Any:
-    if _fast(fast):
-        return CdrGyroWriter(variance_rad2_s2, frame_id)
-    return _cv.GyroWriter(variance_rad2_s2, frame_id)
+class JointStateData(NamedTuple):
+    """A decoded sensor_msgs/JointState (field names as in the message)."""
+
+    stamp_ns: int
+    frame_id: str
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
 
 
-def base_imu_writer(frame_id: str = BASE_FRAME, *, fast: bool | None = None) -> Any:
-    return CdrBaseImuWriter(frame_id) if _fast(fast) else _cv.BaseImuWriter(frame_id)
+class TrajectoryPointData(NamedTuple):
+    """A decoded trajectory_msgs/JointTrajectoryPoint (``time_from_start`` in ns)."""
+
+    positions: tuple[float, ...]
+    velocities: tuple[float, ...]
+    accelerations: tuple[float, ...]
+    effort: tuple[float, ...]
+    time_from_start_ns: int
 
 
-def joint_state_writer(
-    names: Sequence[str], field: str, frame_id: str = "", *, fast: bool | None = None
-) -> Any:
-    if _fast(fast):
-        return CdrJointStateWriter(names, field, frame_id)
-    return _cv.JointStateWriter(names, field, frame_id)
+class JointTrajectoryData(NamedTuple):
+    """A decoded trajectory_msgs/JointTrajectory."""
+
+    stamp_ns: int
+    frame_id: str
+    joint_names: tuple[str, ...]
+    points: tuple[TrajectoryPointData, ...]
 
 
-def reference_writer(names: Sequence[str], block: int = 1, *, fast: bool | None = None) -> Any:
-    """Reference writer: ``fill`` one sample, or ``add`` / ``flush`` blocks of ``block``."""
-    if _fast(fast):
-        return CdrReferenceWriter(names, block)
-    return _cv.ReferenceWriter(names, block)
+class _Reader:
+    """Cursor over one CDR payload (offsets counted from after the header)."""
+
+    __slots__ = ("buf", "pos", "what")
+
+    def __init__(self, buf: bytes, what: str) -> None:
+        if len(buf) < _HDR or buf[0] != 0 or buf[1] != 1:
+            raise CdrError(
+                f"{what}: not little-endian plain CDR (header {bytes(buf[:_HDR]).hex() or 'empty'})"
+            )
+        self.buf = buf
+        self.pos = _HDR
+        self.what = what
+
+    def need(self, n: int) -> None:
+        if self.pos + n > len(self.buf):
+            raise CdrError(
+                f"{self.what}: payload ends at byte {len(self.buf)}, "
+                f"needs {self.pos + n} (truncated or not this message type)"
+            )
+
+    def align(self, n: int) -> None:
+        self.pos += -(self.pos - _HDR) % n
+
+    def fits(self, count: int, min_size: int, what: str) -> None:
+        """Refuse a count whose elements (``min_size`` bytes at least) cannot fit."""
+        if count * min_size > len(self.buf) - self.pos:
+            raise CdrError(f"{self.what}: {what} of {count} does not fit the payload")
+
+    def u32(self) -> int:
+        self.align(4)
+        self.need(4)
+        (v,) = _U32.unpack_from(self.buf, self.pos)
+        self.pos += 4
+        return int(v)
+
+    def stamp_ns(self) -> int:
+        self.align(4)
+        self.need(8)
+        sec, nsec = _STAMP.unpack_from(self.buf, self.pos)
+        self.pos += 8
+        return int(sec) * _NS + int(nsec)
+
+    def string(self) -> str:
+        n = self.u32()
+        self.need(n)
+        raw = self.buf[self.pos : self.pos + n]
+        self.pos += n
+        if n and raw[-1] != 0:
+            raise CdrError(f"{self.what}: string not NUL-terminated")
+        try:
+            return bytes(raw[:-1]).decode("utf-8") if n else ""
+        except UnicodeDecodeError as exc:
+            raise CdrError(f"{self.what}: string is not UTF-8 ({exc})") from exc
+
+    def strings(self) -> tuple[str, ...]:
+        n = self.u32()
+        self.fits(n, 4, "string sequence")  # each string takes at least its length word
+        return tuple(self.string() for _ in range(n))
+
+    def f64s(self, n: int) -> tuple[float, ...]:
+        self.align(8)
+        self.need(8 * n)
+        out = struct.unpack_from(f"<{n}d", self.buf, self.pos)
+        self.pos += 8 * n
+        return out
+
+    def f64_seq(self) -> tuple[float, ...]:
+        n = self.u32()
+        return self.f64s(n) if n else ()
 
 
-def multiarray_writer(
-    quantities: Sequence[str], axes: Sequence[str], block: int = 1, *, fast: bool | None = None
-) -> Any:
-    """Float64MultiArray writer: ``fill`` one sample, or ``add`` / ``flush`` blocks."""
-    if _fast(fast):
-        return CdrMultiArrayWriter(quantities, axes, block)
-    return _cv.MultiArrayWriter(quantities, axes, block)
+def stamp_ns(raw: bytes) -> int:
+    """Stamp [ns] of a message starting with std_msgs/Header (cheap: reads 8 bytes)."""
+    if len(raw) < _HDR + 8 or raw[0] != 0 or raw[1] != 1:
+        raise CdrError("not a little-endian CDR message with a header")
+    sec, nsec = _STAMP.unpack_from(raw, _HDR)
+    return int(sec) * _NS + int(nsec)
 
 
-# ----------------------------------------------------------------------------- readers
-def stamp_ns(x: Any) -> int:
-    """Header stamp [ns] of a raw payload or a message with a header."""
-    if isinstance(x, bytes):
-        return cdr.header_stamp_ns(x)
-    return _cv.ns_of(x.header.stamp)
+def read_clock(raw: bytes) -> int:
+    """rosgraph_msgs/Clock -> time [ns]."""
+    return _Reader(raw, "rosgraph_msgs/Clock").stamp_ns()
 
 
-def read_clock(x: Any) -> int:
-    """rosgraph_msgs/Clock (bytes or message) -> time [ns]."""
-    if isinstance(x, bytes):
-        return cdr.decode_clock(x)
-    return _cv.ns_of(x.clock)
+def read_imu(raw: bytes) -> ImuData:
+    """sensor_msgs/Imu, every field."""
+    r = _Reader(raw, "sensor_msgs/Imu")
+    stamp = r.stamp_ns()
+    frame = r.string()
+    r.align(8)
+    r.need(_D37.size)
+    d = _D37.unpack_from(r.buf, r.pos)
+    return ImuData(stamp, frame, d[0:4], d[4:13], d[13:16], d[16:25], d[25:28], d[28:37])
 
 
-def read_imu(x: Any) -> cdr.ImuData:
-    if isinstance(x, bytes):
-        return cdr.decode_imu(x)
-    o, w, a = x.orientation, x.angular_velocity, x.linear_acceleration
-    return cdr.ImuData(
-        _cv.ns_of(x.header.stamp),
-        x.header.frame_id,
-        (o.x, o.y, o.z, o.w),
-        tuple(float(v) for v in x.orientation_covariance),
-        (w.x, w.y, w.z),
-        tuple(float(v) for v in x.angular_velocity_covariance),
-        (a.x, a.y, a.z),
-        tuple(float(v) for v in x.linear_acceleration_covariance),
-    )
+def read_joint_state(raw: bytes) -> JointStateData:
+    """sensor_msgs/JointState; works with :func:`convert.joint_vector` (same field names)."""
+    r = _Reader(raw, "sensor_msgs/JointState")
+    stamp = r.stamp_ns()
+    frame = r.string()
+    names = r.strings()
+    return JointStateData(stamp, frame, names, r.f64_seq(), r.f64_seq(), r.f64_seq())
 
 
-def read_joint_state(x: Any) -> cdr.JointStateData:
-    """Works with :func:`convert.joint_vector` (same field names as the message)."""
-    if isinstance(x, bytes):
-        return cdr.decode_joint_state(x)
-    return cdr.JointStateData(
-        _cv.ns_of(x.header.stamp),
-        x.header.frame_id,
-        tuple(x.name),
-        tuple(x.position),
-        tuple(x.velocity),
-        tuple(x.effort),
-    )
-
-
-def read_joint_trajectory(x: Any) -> cdr.JointTrajectoryData:
-    if isinstance(x, bytes):
-        return cdr.decode_joint_trajectory(x)
-    points = tuple(
-        cdr.TrajectoryPointData(
-            tuple(p.positions),
-            tuple(p.velocities),
-            tuple(p.accelerations),
-            tuple(p.effort),
-            _cv.ns_of(p.time_from_start),
-        )
-        for p in x.points
-    )
-    return cdr.JointTrajectoryData(
-        _cv.ns_of(x.header.stamp), x.header.frame_id, tuple(x.joint_names), points
-    )
+def read_joint_trajectory(raw: bytes) -> JointTrajectoryData:
+    """trajectory_msgs/JointTrajectory, every point."""
+    r = _Reader(raw, "trajectory_msgs/JointTrajectory")
+    stamp = r.stamp_ns()
+    frame = r.string()
+    names = r.strings()
+    n_points = r.u32()
+    r.fits(n_points, 16, "point sequence")  # 4 counts + duration at least
+    points = []
+    for _ in range(n_points):
+        p, v, a, e = r.f64_seq(), r.f64_seq(), r.f64_seq(), r.f64_seq()
+        points.append(TrajectoryPointData(p, v, a, e, r.stamp_ns()))
+    return JointTrajectoryData(stamp, frame, names, tuple(points))
 
 
 def read_multiarray(x: Any) -> list[tuple[float, dict[str, FloatArray]]]:
-    """Samples of a Float64MultiArray block (bytes or message): [(t_s, {quantity: row})].
+    """Samples of a Float64MultiArray block: [(t_s, {quantity: row})].
 
-    ValueError (:class:`cdr.CdrError` for bytes) if the layout does not fit.
+    ``x`` is the raw bytes, or (for tools and tests that subscribe with message
+    objects) a std_msgs/Float64MultiArray. ValueError (:class:`CdrError` for bytes)
+    if the layout does not fit.
     """
-    if isinstance(x, bytes):
-        d = cdr.decode_float64_multiarray(x)
-        try:
-            return _cv.multiarray_samples(d.dims, d.data_offset, d.data)
-        except ValueError as exc:
-            raise cdr.CdrError(str(exc)) from None
-    dims = [(str(m.label), int(m.size), int(m.stride)) for m in x.layout.dim]
-    data = np.asarray(x.data, dtype=np.float64)
-    return _cv.multiarray_samples(dims, int(x.layout.data_offset), data)
+    if not isinstance(x, bytes):
+        dims = [(str(m.label), int(m.size), int(m.stride)) for m in x.layout.dim]
+        data = np.asarray(x.data, dtype=np.float64)
+        return _cv.multiarray_samples(dims, int(x.layout.data_offset), data)
+    r = _Reader(x, "std_msgs/Float64MultiArray")
+    n_dims = r.u32()
+    r.fits(n_dims, 12, "dimension sequence")
+    dims = []
+    for _ in range(n_dims):
+        label = r.string()
+        r.align(4)
+        r.need(8)
+        size, stride = _DIM_TAIL.unpack_from(r.buf, r.pos)
+        r.pos += 8
+        dims.append((label, int(size), int(stride)))
+    offset = r.u32()
+    n = r.u32()
+    if n:
+        r.align(8)
+        r.need(8 * n)
+        values = np.frombuffer(r.buf, dtype="<f8", count=n, offset=r.pos).astype(np.float64)
+    else:
+        values = np.zeros(0)
+    try:
+        return _cv.multiarray_samples(dims, offset, values)
+    except ValueError as exc:
+        raise CdrError(str(exc)) from None
 
 
-def base_imu_arrays(d: cdr.ImuData) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+def base_imu_arrays(d: ImuData) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     """(quat (1,4), omega (1,3), specific force (1,3)) of a base Imu, None if not finite."""
     q = np.array([d.orientation])
     om = np.array([d.angular_velocity])
@@ -281,7 +636,7 @@ def base_imu_arrays(d: cdr.ImuData) -> tuple[FloatArray, FloatArray, FloatArray]
 
 
 def reference_samples(
-    d: cdr.JointTrajectoryData, names: Sequence[str]
+    d: JointTrajectoryData, names: Sequence[str]
 ) -> list[_cv.ReferenceSampleT] | None:
     """Reference samples [(stamp [ns], angle, rate, accel (1, n))] of a decoded message.
 

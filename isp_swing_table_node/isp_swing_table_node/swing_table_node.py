@@ -64,14 +64,14 @@ class SwingTableNode(IspNode):
         self._ref_pub = self.create_publisher(
             JointTrajectory, topics.REFERENCE, reliable_qos(self.record_depth)
         )
-        # per-step topics carry CDR bytes (isp_ros_common.wire; ISP_ROS_CODEC=messages: objects)
+        # per-step topics carry CDR bytes (isp_ros_common.wire): a raw subscription
         self._clock_sub = self.create_subscription(
-            Clock, topics.CLOCK, self._on_clock, clock_qos(), raw=wire.use_fast()
+            Clock, topics.CLOCK, self._on_clock, clock_qos(), raw=True
         )
         # this subscription also drives the node's sim-time clock (no second /clock take)
         self._own_clock = self.drive_own_clock()
-        self._base_writer = wire.base_imu_writer()
-        self._ref_writer = wire.reference_writer(JOINT_NAMES, self.block)
+        self._base_writer = wire.BaseImuWriter()
+        self._ref_writer = wire.ReferenceWriter(JOINT_NAMES, self.block)
         self.started = False
         self.clock_seen = False
         self.clock_k = 0
@@ -97,7 +97,7 @@ class SwingTableNode(IspNode):
             self.next_k += 1
             self.rate.tick()
 
-    def _on_clock(self, msg: bytes | Clock) -> None:
+    def _on_clock(self, msg: bytes) -> None:
         try:
             k = wire.read_clock(msg) // self.dt_ns
         except ValueError as exc:

@@ -1,11 +1,11 @@
-"""isp_ros_common.cdr against rclpy's own serialisation (no processes, fast).
+"""isp_ros_common.wire's CDR writers and readers against rclpy's serialisation (fast).
 
-Each encoder's bytes must equal ``rclpy.serialization.serialize_message`` of the
+Each writer's bytes must equal ``rclpy.serialization.serialize_message`` of the
 equivalent message on every byte except alignment padding (rmw leaves padding
 uninitialised and sizes its buffer from an upper estimate, so the reference may
 carry trailing slack), and must deserialise with rclpy to exactly that message.
-Each decoder must invert ``serialize_message``. Random values and random string
-lengths exercise every alignment case.
+Each reader must invert ``serialize_message``. Random values and random string
+lengths (frame ids, joint names, layout labels) exercise every alignment case.
 """
 
 from __future__ import annotations
@@ -25,12 +25,13 @@ sys.path.insert(0, str(REPO / "isp_ros_common"))
 rclpy_ser = pytest.importorskip("rclpy.serialization")
 
 from builtin_interfaces.msg import Duration  # noqa: E402
+from isp_ros_common.topics import BASE_FRAME, GYRO_FRAME  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from isp_ros_common import cdr  # noqa: E402
+from isp_ros_common import wire  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -90,91 +91,109 @@ def _same_floats(a: object, b: object) -> bool:
 
 
 # ----------------------------------------------------------------------------- Clock
-def test_clock_encoder_and_decoder() -> None:
+def test_clock_writer_and_reader() -> None:
     rng = _rng(1)
-    enc = cdr.ClockEncoder()
+    w = wire.ClockWriter()
     for _ in range(CASES):
         t_ns = _stamp_ns(rng)
         msg = Clock()
         _set_stamp(msg.clock, t_ns)
         ref = serialize(msg)
-        mine = enc.encode(t_ns)
-        _assert_wire_equal(mine, ref, enc.padding)
+        mine = w.fill(t_ns)
+        _assert_wire_equal(mine, ref, w.padding)
         assert deserialize(mine, Clock) == msg
-        assert cdr.decode_clock(ref) == t_ns
+        assert wire.read_clock(ref) == t_ns
 
 
 # ----------------------------------------------------------------------------- Imu
-def _imu_case(rng: np.random.Generator) -> tuple[Imu, dict[str, object]]:
-    frame = _text(rng)
-    covs = [_floats(rng, 9) for _ in range(3)]
-    q0 = _floats(rng, 4)
-    msg = Imu()
-    msg.header.frame_id = frame
-    msg.orientation_covariance = covs[0]
-    msg.angular_velocity_covariance = covs[1]
-    msg.linear_acceleration_covariance = covs[2]
-    o = msg.orientation
-    o.x, o.y, o.z, o.w = q0
-    return msg, {"frame_id": frame, "covs": covs, "q0": q0}
-
-
-def test_imu_encoder_matches_rclpy() -> None:
+def test_gyro_writer_matches_rclpy() -> None:
     rng = _rng(2)
-    for _ in range(CASES):
-        msg, c = _imu_case(rng)
-        covs = c["covs"]
-        enc = cdr.ImuEncoder(c["frame_id"], covs[0], covs[1], covs[2], c["q0"])  # type: ignore[index, arg-type]
+    for i in range(CASES):
+        frame = GYRO_FRAME if i == 0 else _text(rng)
+        var = [abs(v) for v in _floats(rng, 3)]
+        w = wire.GyroWriter(var) if i == 0 else wire.GyroWriter(var, frame)
+        msg = Imu()
+        msg.header.frame_id = frame
+        msg.orientation_covariance = [-1.0] + [0.0] * 8
+        msg.angular_velocity_covariance = [var[0], 0, 0, 0, var[1], 0, 0, 0, var[2]]
+        msg.linear_acceleration_covariance = [-1.0] + [0.0] * 8
         for _ in range(3):  # refilling the same buffer
             t_ns = _stamp_ns(rng)
-            q, w, a = _floats(rng, 4), _floats(rng, 3), _floats(rng, 3)
+            omega = _floats(rng, 3)
+            _set_stamp(msg.header.stamp, t_ns)
+            av = msg.angular_velocity
+            av.x, av.y, av.z = omega
+            shape = (1, 3) if rng.random() < 0.5 else (3,)
+            mine = w.fill(t_ns, np.array(omega).reshape(shape))
+            _assert_wire_equal(mine, serialize(msg), w.padding)
+            assert deserialize(mine, Imu) == msg
+
+
+def test_base_imu_writer_matches_rclpy() -> None:
+    from isp_core.disturbances import BaseSample
+
+    rng = _rng(12)
+    for i in range(CASES):
+        frame = BASE_FRAME if i == 0 else _text(rng)
+        w = wire.BaseImuWriter() if i == 0 else wire.BaseImuWriter(frame)
+        msg = Imu()
+        msg.header.frame_id = frame
+        for _ in range(3):
+            t_ns = _stamp_ns(rng)
+            q, om, f = _floats(rng, 4), _floats(rng, 3), _floats(rng, 3)
             _set_stamp(msg.header.stamp, t_ns)
             o, av, la = msg.orientation, msg.angular_velocity, msg.linear_acceleration
             o.x, o.y, o.z, o.w = q
-            av.x, av.y, av.z = w
-            la.x, la.y, la.z = a
-            mine = enc.encode(t_ns, q, w, a)
-            _assert_wire_equal(mine, serialize(msg), enc.padding)
-            assert deserialize(mine, Imu) == msg
-            # gyro path: only stamp and rate change
-            t_ns = _stamp_ns(rng)
-            w = _floats(rng, 3)
-            _set_stamp(msg.header.stamp, t_ns)
-            av.x, av.y, av.z = w
-            mine = enc.encode_angular_velocity(t_ns, *w)
-            _assert_wire_equal(mine, serialize(msg), enc.padding)
+            av.x, av.y, av.z = om
+            la.x, la.y, la.z = f
+            sample = BaseSample(0.0, np.array([q]), np.array([om]), np.array([f]))
+            mine = w.fill(t_ns, sample)
+            _assert_wire_equal(mine, serialize(msg), w.padding)
             assert deserialize(mine, Imu) == msg
 
 
-def test_imu_decoder_inverts_rclpy() -> None:
+def test_imu_reader_inverts_rclpy() -> None:
     rng = _rng(3)
     for _ in range(CASES):
-        msg, _ = _imu_case(rng)
+        msg = Imu()
+        msg.header.frame_id = _text(rng)
+        msg.orientation_covariance = _floats(rng, 9)
+        msg.angular_velocity_covariance = _floats(rng, 9)
+        msg.linear_acceleration_covariance = _floats(rng, 9)
         t_ns = _stamp_ns(rng)
         _set_stamp(msg.header.stamp, t_ns)
-        av, la = msg.angular_velocity, msg.linear_acceleration
+        o, av, la = msg.orientation, msg.angular_velocity, msg.linear_acceleration
+        o.x, o.y, o.z, o.w = _floats(rng, 4)
         av.x, av.y, av.z = _floats(rng, 3)
         la.x, la.y, la.z = _floats(rng, 3)
-        d = cdr.decode_imu(serialize(msg))
+        d = wire.read_imu(serialize(msg))
         assert d.stamp_ns == t_ns and d.frame_id == msg.header.frame_id
-        o = msg.orientation
         assert _same_floats(d.orientation, [o.x, o.y, o.z, o.w])
         assert _same_floats(d.angular_velocity, [av.x, av.y, av.z])
         assert _same_floats(d.linear_acceleration, [la.x, la.y, la.z])
         assert _same_floats(d.orientation_covariance, msg.orientation_covariance)
         assert _same_floats(d.angular_velocity_covariance, msg.angular_velocity_covariance)
         assert _same_floats(d.linear_acceleration_covariance, msg.linear_acceleration_covariance)
-        assert cdr.header_stamp_ns(serialize(msg)) == t_ns
+        assert wire.stamp_ns(serialize(msg)) == t_ns
+
+
+def test_base_imu_arrays_refuse_non_finite() -> None:
+    msg = Imu()
+    msg.linear_acceleration.z = 9.80665
+    q, w, f = wire.base_imu_arrays(wire.read_imu(serialize(msg)))  # type: ignore[misc]
+    assert q.shape == (1, 4) and w.shape == (1, 3) and f[0, 2] == 9.80665
+    msg.angular_velocity.y = math.nan
+    assert wire.base_imu_arrays(wire.read_imu(serialize(msg))) is None
 
 
 # ----------------------------------------------------------------------------- JointState
 @pytest.mark.parametrize("field", ["position", "velocity", "effort"])
-def test_joint_state_encoder_matches_rclpy(field: str) -> None:
+def test_joint_state_writer_matches_rclpy(field: str) -> None:
     rng = _rng(4 + len(field))
     for _ in range(CASES):
         names = [_text(rng, 19) for _ in range(int(rng.integers(0, 5)))]
         frame = _text(rng)
-        enc = cdr.JointStateEncoder(names, field, frame)
+        w = wire.JointStateWriter(names, field, frame)
         msg = JointState()
         msg.header.frame_id = frame
         msg.name = names
@@ -183,13 +202,13 @@ def test_joint_state_encoder_matches_rclpy(field: str) -> None:
             values = _floats(rng, len(names))
             _set_stamp(msg.header.stamp, t_ns)
             setattr(msg, field, values)
-            arg = np.asarray(values) if rng.random() < 0.5 else values
-            mine = enc.encode(t_ns, arg)
-            _assert_wire_equal(mine, serialize(msg), enc.padding)
+            shape = (1, len(names)) if rng.random() < 0.5 else (len(names),)
+            mine = w.fill(t_ns, np.array(values, dtype=np.float64).reshape(shape))
+            _assert_wire_equal(mine, serialize(msg), w.padding)
             assert deserialize(mine, JointState) == msg
 
 
-def test_joint_state_decoder_inverts_rclpy() -> None:
+def test_joint_state_reader_inverts_rclpy() -> None:
     rng = _rng(5)
     for _ in range(CASES):
         msg = JointState()
@@ -201,7 +220,7 @@ def test_joint_state_decoder_inverts_rclpy() -> None:
         msg.position = _floats(rng, int(rng.integers(0, 4)))
         msg.velocity = _floats(rng, int(rng.integers(0, 4)))
         msg.effort = _floats(rng, int(rng.integers(0, 4)))
-        d = cdr.decode_joint_state(serialize(msg))
+        d = wire.read_joint_state(serialize(msg))
         assert d.stamp_ns == t_ns and d.frame_id == msg.header.frame_id
         assert list(d.name) == list(msg.name)
         for f in ("position", "velocity", "effort"):
@@ -209,34 +228,48 @@ def test_joint_state_decoder_inverts_rclpy() -> None:
 
 
 # ----------------------------------------------------------------------------- JointTrajectory
-def test_joint_trajectory_encoder_matches_rclpy() -> None:
+def _duration(t_ns: int) -> Duration:
+    sec, nsec = divmod(t_ns, 1_000_000_000)
+    return Duration(sec=sec, nanosec=nsec)
+
+
+def test_reference_writer_matches_rclpy() -> None:
     rng = _rng(6)
     for _ in range(CASES):
         names = [_text(rng, 19) for _ in range(int(rng.integers(0, 4)))]
         frame = _text(rng)
-        enc = cdr.JointTrajectoryEncoder(names, frame)
+        block = int(rng.integers(1, 5))
+        w = wire.ReferenceWriter(names, block, frame)
         n = len(names)
         msg = JointTrajectory()
         msg.header.frame_id = frame
         msg.joint_names = names
         for _ in range(2):
-            t_ns = _stamp_ns(rng)
-            p, v, a = _floats(rng, n), _floats(rng, n), _floats(rng, n)
-            _set_stamp(msg.header.stamp, t_ns)
+            t0 = _stamp_ns(rng) // 2
+            # increasing stamps, offsets past a second too
+            times = [t0 + int(v) for v in np.cumsum(rng.integers(0, 3 * 10**9, block))]
+            pts = [(t, *(np.array(_floats(rng, n)) for _ in range(3))) for t in times]
+            _set_stamp(msg.header.stamp, times[0])
             msg.points = [
                 JointTrajectoryPoint(
-                    positions=p,
-                    velocities=v,
-                    accelerations=a,
-                    time_from_start=Duration(sec=0, nanosec=0),
+                    positions=p.tolist(),
+                    velocities=v.tolist(),
+                    accelerations=a.tolist(),
+                    time_from_start=_duration(t - times[0]),
                 )
+                for t, p, v, a in pts
             ]
-            mine = enc.encode(t_ns, p, v, a)
-            _assert_wire_equal(mine, serialize(msg), enc.padding)
+            if block == 1 and rng.random() < 0.5:
+                mine = w.fill(*pts[0])
+            else:
+                outs = [w.add(*pt) for pt in pts]
+                assert outs[:-1] == [None] * (block - 1) and outs[-1] is not None
+                mine = outs[-1]
+            _assert_wire_equal(mine, serialize(msg), w.padding)
             assert deserialize(mine, JointTrajectory) == msg
 
 
-def test_joint_trajectory_decoder_inverts_rclpy() -> None:
+def test_joint_trajectory_reader_inverts_rclpy() -> None:
     rng = _rng(7)
     for _ in range(CASES):
         msg = JointTrajectory()
@@ -259,7 +292,7 @@ def test_joint_trajectory_decoder_inverts_rclpy() -> None:
                 )
             )
         msg.points = points
-        d = cdr.decode_joint_trajectory(serialize(msg))
+        d = wire.read_joint_trajectory(serialize(msg))
         assert d.stamp_ns == t_ns and d.frame_id == msg.header.frame_id
         assert list(d.joint_names) == list(msg.joint_names)
         assert len(d.points) == len(points)
@@ -271,181 +304,81 @@ def test_joint_trajectory_decoder_inverts_rclpy() -> None:
 
 
 # ----------------------------------------------------------------------------- Float64MultiArray
-def _dims(rng: np.random.Generator) -> list[tuple[str, int, int]]:
-    return [
-        (_text(rng, 40), int(rng.integers(0, 2**32)), int(rng.integers(0, 2**32)))
-        for _ in range(int(rng.integers(0, 4)))
-    ]
-
-
-def _multiarray(dims: list[tuple[str, int, int]], offset: int, data: list[float]) -> object:
+def _multiarray(w: wire.MultiArrayWriter, t_s: list[float], rows: np.ndarray) -> Float64MultiArray:
+    """The message :class:`wire.MultiArrayWriter` must send for these samples."""
+    n = len(t_s)
     msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=lb, size=s, stride=st) for lb, s, st in dims]
-    msg.layout.data_offset = offset
-    msg.data = data
+    msg.layout.dim = [MultiArrayDimension(label=lb, size=s, stride=st) for lb, s, st in w.dims(n)]
+    msg.layout.data_offset = n
+    msg.data = [*t_s, *rows.reshape(-1).tolist()]
     return msg
 
 
-def test_multiarray_encoder_matches_rclpy() -> None:
+def _layout(rng: np.random.Generator) -> tuple[list[str], list[str]]:
+    # distinct names (the reader keys the rows by quantity), random label lengths
+    quantities = [f"{_text(rng, 12)}{i}" for i in range(int(rng.integers(1, 6)))]
+    axes = [f"{_text(rng, 12)}{i}" for i in range(int(rng.integers(1, 4)))]
+    return quantities, axes
+
+
+def test_multiarray_writer_matches_rclpy_and_reads_back() -> None:
     rng = _rng(8)
     for _ in range(CASES):
-        dims = _dims(rng)
-        offset = int(rng.integers(0, 2**32))
-        n = int(rng.integers(0, 30))
-        enc = cdr.MultiArrayEncoder(dims, offset, n)
+        quantities, axes = _layout(rng)
+        block = int(rng.integers(1, 5))
+        w = wire.MultiArrayWriter(quantities, axes, block)
         for _ in range(2):
-            data = _floats(rng, n)
-            msg = _multiarray(dims, offset, data)
-            if rng.random() < 0.5:
-                mine = enc.encode(np.asarray(data))
+            n = block if rng.random() < 0.7 else int(rng.integers(1, block + 1))
+            t_s = _floats(rng, n)
+            rows = np.array(_floats(rng, n * len(quantities) * len(axes))).reshape(
+                n, len(quantities), len(axes)
+            )
+            if n == 1 and rng.random() < 0.5:
+                mine = w.fill(t_s[0], list(rows[0]))
             else:
-                enc.data[:] = data  # fill the view, then encode
-                mine = enc.encode()
-            _assert_wire_equal(mine, serialize(msg), enc.padding)
+                outs = [w.add(t_s[j], [r.reshape(1, -1) for r in rows[j]]) for j in range(n)]
+                mine = outs[-1] if n == block else w.flush()
+            msg = _multiarray(w, t_s, rows)
+            _assert_wire_equal(mine, serialize(msg), w.padding)
             assert deserialize(mine, Float64MultiArray) == msg
-
-
-def test_multiarray_decoder_inverts_rclpy() -> None:
-    rng = _rng(9)
-    for _ in range(CASES):
-        dims = _dims(rng)
-        offset = int(rng.integers(0, 2**32))
-        data = _floats(rng, int(rng.integers(0, 30)))
-        d = cdr.decode_float64_multiarray(serialize(_multiarray(dims, offset, data)))
-        assert list(d.dims) == dims and d.data_offset == offset
-        assert _same_floats(d.data, data)
+            # the reader gives every sample back, from the bytes and from the message
+            for got in (wire.read_multiarray(mine), wire.read_multiarray(msg)):
+                assert _same_floats([t for t, _ in got], t_s)
+                for (_, have), want in zip(got, rows, strict=True):
+                    for i, q in enumerate(quantities):
+                        assert _same_floats(have[q], want[i])
 
 
 # ----------------------------------------------------------------------------- the node writers
-def test_isp_writers_match_the_message_writers() -> None:
-    """wire's fast writers send the bytes of convert's message writers (the contract)."""
-    from isp_ros_common import convert, wire
-
-    rng = _rng(10)
-    names = ("elevation_joint", "azimuth_joint")
-    pairs = [
-        (convert.GyroWriter([1e-6, 2e-6, 3e-6]), wire.gyro_writer([1e-6, 2e-6, 3e-6], fast=True)),
-        (
-            convert.JointStateWriter(names, "effort"),
-            wire.joint_state_writer(names, "effort", fast=True),
-        ),
-        (
-            convert.JointStateWriter(names, "position"),
-            wire.joint_state_writer(names, "position", fast=True),
-        ),
-        (convert.ClockWriter(), wire.clock_writer(fast=True)),
-        (convert.BaseImuWriter(), wire.base_imu_writer(fast=True)),
-        (convert.ReferenceWriter(names), wire.reference_writer(names, fast=True)),
-        (
-            convert.MultiArrayWriter(convert.TRUTH_LAYOUT, names),
-            wire.multiarray_writer(convert.TRUTH_LAYOUT, names, fast=True),
-        ),
-    ]
-    from isp_core.disturbances import BaseSample
-
-    for _ in range(40):
-        t_ns = _stamp_ns(rng) // 1_000_000 * 1_000_000
-        base = BaseSample(
-            t_ns * 1e-9,
-            rng.standard_normal((1, 4)),
-            rng.standard_normal((1, 3)),
-            rng.standard_normal((1, 3)),
-        )
-        rows = [rng.standard_normal((1, 2)) for _ in convert.TRUTH_LAYOUT]
-        args = {
-            "GyroWriter": (t_ns, rng.standard_normal((1, 3))),
-            "JointStateWriter": (t_ns, rng.standard_normal((1, 2))),
-            "ClockWriter": (t_ns,),
-            "BaseImuWriter": (t_ns, base),
-            "ReferenceWriter": (t_ns, *(rng.standard_normal(2) for _ in range(3))),
-            "MultiArrayWriter": (t_ns * 1e-9, rows),
-        }
-        for slow, fast in pairs:
-            a = args[type(slow).__name__]
-            msg = slow.fill(*a)
-            raw = fast.fill(*a)
-            assert isinstance(raw, bytes)
-            assert deserialize(raw, type(msg)) == msg, type(slow).__name__
-            # and wire's readers give the same values from either form
-            _check_readers(msg, raw)
-
-
-def _check_readers(msg: object, raw: bytes) -> None:
-    from isp_ros_common import wire
-
-    if isinstance(msg, Imu):
-        a, b = wire.read_imu(msg), wire.read_imu(raw)
-        assert a == b
-    elif isinstance(msg, JointState):
-        assert wire.read_joint_state(msg) == wire.read_joint_state(raw)
-    elif isinstance(msg, JointTrajectory):
-        assert wire.read_joint_trajectory(msg) == wire.read_joint_trajectory(raw)
-    elif isinstance(msg, Float64MultiArray):
-        a, b = wire.read_multiarray(msg), wire.read_multiarray(raw)
-        assert len(a) == len(b)
-        for (ta, ra), (tb, rb) in zip(a, b, strict=True):
-            assert ta == tb and ra.keys() == rb.keys()
-            assert all(_same_floats(ra[k], rb[k]) for k in ra)
-    elif isinstance(msg, Clock):
-        assert wire.read_clock(msg) == wire.read_clock(raw)
-
-
-def test_block_writers_match_and_read_back_in_order() -> None:
-    """Blocks (ros.block_steps): fast and message writers agree sample for sample, a
-    partly filled block goes out on flush, and the readers give every sample back."""
-    from isp_ros_common import convert, wire
+def test_block_writers_send_every_sample_in_order() -> None:
+    """Blocks (ros.block_steps): a partly filled block goes out on flush, and the
+    readers give every sample back."""
+    from isp_ros_common.convert import TRUTH_LAYOUT
 
     rng = _rng(11)
     names = ("elevation_joint", "azimuth_joint")
     block, n = 4, 10  # 4 + 4 + a flushed 2
     dt_ns = 1_000_000
-    for fast_w, slow_w in (
-        (wire.multiarray_writer(convert.TRUTH_LAYOUT, names, block, fast=True),
-         wire.multiarray_writer(convert.TRUTH_LAYOUT, names, block, fast=False)),
-    ):  # fmt: skip
-        sent = [
-            (k * 1e-3, [rng.standard_normal((1, 2)) for _ in convert.TRUTH_LAYOUT])
-            for k in range(n)
-        ]
-        out_fast, out_slow = [], []
-        for t_s, rows in sent:
-            out_fast.append(fast_w.add(t_s, rows))
-            out_slow.append(slow_w.add(t_s, rows))
-        out_fast.append(fast_w.flush())
-        out_slow.append(slow_w.flush())
-        assert [m is None for m in out_fast] == [m is None for m in out_slow]
-        raws = [m for m in out_fast if m is not None]
-        msgs = [m for m in out_slow if m is not None]
-        assert len(raws) == 3 and fast_w.flush() is None
-        got = []
-        for raw, msg in zip(raws, msgs, strict=True):
-            assert deserialize(raw, Float64MultiArray) == msg
-            _check_readers(msg, raw)
-            got += wire.read_multiarray(raw)
-        assert [t for t, _ in got] == [t for t, _ in sent]
-        for (_, rows), (_, want) in zip(got, sent, strict=True):
-            for i, q in enumerate(convert.TRUTH_LAYOUT):
-                assert _same_floats(rows[q], want[i].reshape(-1))
+    w = wire.MultiArrayWriter(TRUTH_LAYOUT, names, block)
+    sent = [(k * 1e-3, [rng.standard_normal((1, 2)) for _ in TRUTH_LAYOUT]) for k in range(n)]
+    outs = [w.add(t_s, rows) for t_s, rows in sent] + [w.flush()]
+    assert [m is not None for m in outs] == [k % block == block - 1 for k in range(n)] + [True]
+    assert w.flush() is None
+    got = []
+    for raw in (m for m in outs if m is not None):
+        got += wire.read_multiarray(raw)
+    assert [t for t, _ in got] == [t for t, _ in sent]
+    for (_, rows), (_, want) in zip(got, sent, strict=True):
+        for i, q in enumerate(TRUTH_LAYOUT):
+            assert _same_floats(rows[q], want[i].reshape(-1))
 
-    fast_r = wire.reference_writer(names, block, fast=True)
-    slow_r = wire.reference_writer(names, block, fast=False)
+    ref = wire.ReferenceWriter(names, block)
     t0 = 123 * dt_ns
     samples = [(t0 + k * dt_ns, *(rng.standard_normal(2) for _ in range(3))) for k in range(n)]
-    raws, msgs = [], []
-    for smp in samples:
-        raws.append(fast_r.add(*smp))
-        msgs.append(slow_r.add(*smp))
-    raws.append(fast_r.flush())
-    msgs.append(slow_r.flush())
+    raws = [ref.add(*smp) for smp in samples] + [ref.flush()]
     got_ref = []
-    for raw, msg in zip(raws, msgs, strict=True):
-        assert (raw is None) == (msg is None)
-        if raw is None:
-            continue
-        assert deserialize(raw, JointTrajectory) == msg
-        d = wire.read_joint_trajectory(raw)
-        assert d == wire.read_joint_trajectory(msg)
-        got_ref += wire.reference_samples(d, names) or []
+    for raw in (r for r in raws if r is not None):
+        got_ref += wire.reference_samples(wire.read_joint_trajectory(raw), names) or []
     assert [g[0] for g in got_ref] == [smp[0] for smp in samples]
     for g, smp in zip(got_ref, samples, strict=True):
         for have, want in zip(g[1:], smp[1:], strict=True):
@@ -453,39 +386,41 @@ def test_block_writers_match_and_read_back_in_order() -> None:
     # the wrong joint names or a non-finite point: the whole message is refused
     d = wire.read_joint_trajectory(next(r for r in raws if r is not None))
     assert wire.reference_samples(d, names[::-1]) is None
-    bad = wire.reference_writer(names, fast=True).fill(t0, np.array([np.nan, 0.0]), *samples[0][2:])
+    bad = wire.ReferenceWriter(names).fill(t0, np.array([np.nan, 0.0]), *samples[0][2:])
     assert wire.reference_samples(wire.read_joint_trajectory(bad), names) is None
 
 
 def test_multiarray_reader_refuses_a_layout_that_does_not_fit() -> None:
-    from isp_ros_common import convert, wire
+    from isp_ros_common.convert import TRUTH_LAYOUT
 
     names = ("elevation_joint", "azimuth_joint")
-    w = wire.multiarray_writer(convert.TRUTH_LAYOUT, names, fast=False)
-    msg = w.fill(0.0, [np.zeros((1, 2)) for _ in convert.TRUTH_LAYOUT])
+    w = wire.MultiArrayWriter(TRUTH_LAYOUT, names)
+    msg = deserialize(w.fill(0.0, [np.zeros((1, 2)) for _ in TRUTH_LAYOUT]), Float64MultiArray)
     msg.data = list(msg.data)[:-1]
     with pytest.raises(ValueError, match="does not fit"):
         wire.read_multiarray(msg)
-    with pytest.raises(cdr.CdrError, match="does not fit"):
+    with pytest.raises(wire.CdrError, match="does not fit"):
         wire.read_multiarray(serialize(msg))
 
 
 # ----------------------------------------------------------------------------- bad input
-def test_decoders_refuse_malformed_payloads() -> None:
+def test_readers_refuse_malformed_payloads() -> None:
     good = serialize(Imu())
-    with pytest.raises(cdr.CdrError, match="little-endian"):
-        cdr.decode_imu(b"\x00\x00\x00\x00" + good[4:])  # big-endian header
-    with pytest.raises(cdr.CdrError, match="truncated"):
-        cdr.decode_imu(good[:100])
-    with pytest.raises(cdr.CdrError):
-        cdr.decode_clock(b"")
+    with pytest.raises(wire.CdrError, match="little-endian"):
+        wire.read_imu(b"\x00\x00\x00\x00" + good[4:])  # big-endian header
+    with pytest.raises(wire.CdrError, match="truncated"):
+        wire.read_imu(good[:100])
+    with pytest.raises(wire.CdrError):
+        wire.read_clock(b"")
     js = JointState()
     js.name = ["a", "b"]
     raw = bytearray(serialize(js))
     struct.pack_into("<I", raw, 4 + 16, 10**6)  # absurd name count (after the frame id)
-    with pytest.raises(cdr.CdrError, match="does not fit"):
-        cdr.decode_joint_state(bytes(raw))
-    with pytest.raises(ValueError, match="9 values"):
-        cdr.ImuEncoder("f", orientation_covariance=(0.0,) * 8)
+    with pytest.raises(wire.CdrError, match="does not fit"):
+        wire.read_joint_state(bytes(raw))
     with pytest.raises(ValueError, match="unknown JointState field"):
-        cdr.JointStateEncoder(["a"], "torque")
+        wire.JointStateWriter(["a"], "torque")
+    with pytest.raises(ValueError, match="must be >= 1"):
+        wire.ReferenceWriter(["a"], 0)
+    with pytest.raises(ValueError, match="NUL"):
+        wire.JointStateWriter(["a\x00b"], "effort")

@@ -1,10 +1,9 @@
-"""Compiled (numba) control step of every controller and the rate-gyro arithmetic.
+"""Compiled (numba) control step of every controller.
 
-This is the fast path of :mod:`isp_core.controllers` and of
-:meth:`isp_core.sensors.RateGyro.sample`. The *reference* implementation is the
-vectorised numpy code in :mod:`isp_core.controllers` (``backend="numpy"``) and
-``RateGyro(..., backend="numpy")``; ``docs/CONTROLLERS.md`` derives it and the tests
-check the laws there. The kernels repeat the same arithmetic operation for operation
+This is the fast path of :mod:`isp_core.controllers`. The *reference* implementation is
+the vectorised numpy code in :mod:`isp_core.controllers` (``backend="numpy"``);
+``docs/CONTROLLERS.md`` derives it and the tests check the laws there.
+The kernels repeat the same arithmetic operation for operation
 (same association order, so the two agree to rounding), with an explicit loop over
 the batch members and scalar math inside: one code path for N = 1 and for Monte
 Carlo batches, no Python objects, no temporaries. ``tests/core/test_controller_kernels.py``
@@ -23,9 +22,9 @@ Data are a handful of float64 arrays with fixed layouts (index constants below):
 * ``out`` (``O_SIZE``, N, 2): ``T_c``, ``T_u`` and the signals in the order of
   ``SIGNAL_NAMES``.
 
-Each kernel has exactly one compiled signature (:func:`control_kernel`,
-:func:`gyro_kernel` compile it on first use, cached on disk). Their loop bodies are
-per-member functions (:func:`control_member`, :func:`after_member`, :func:`gyro_axis`)
+The kernel has exactly one compiled signature (:func:`control_kernel` compiles it on
+first use, cached on disk). Its loop bodies are per-member functions
+(:func:`control_member`, :func:`after_member`)
 that :mod:`isp_core._loop_kernel` (the compiled closed loop of ``simulate``) calls too.
 The time bookkeeping (``dt``, encoder intervals) stays in Python, where it is a few
 float operations (``ControllerBase.kernel_schedule`` for the compiled loop).
@@ -38,7 +37,6 @@ import math
 from typing import Any
 
 import numba
-import numpy as np
 from numba import types as nt
 
 __all__ = [
@@ -54,8 +52,6 @@ __all__ = [
     "aux_decay",
     "control_kernel",
     "control_member",
-    "gyro_axis",
-    "gyro_kernel",
 ]
 
 # ---- controller kinds (par[P_KIND])
@@ -671,56 +667,6 @@ _CONTROL_SIG = nt.int64(
 )
 
 
-@_jit
-def gyro_axis(w, i, j, buf, pos, scale, bias, drift, par):  # type: ignore[no-untyped-def]
-    """Axis ``j`` of member ``i``'s reading of the (finite) true rate ``w`` [rad/s].
-
-    Draws of step ``pos`` of ``buf``; advances ``drift[i, j]`` (see :func:`_gyro_py`).
-    """
-    y = scale[j] * w + bias[i, j] + drift[i, j] + par[0] * buf[i, pos, j]
-    drift[i, j] = drift[i, j] + par[1] * buf[i, pos, 3 + j]
-    rng = par[2]
-    res = par[3]
-    if rng > 0.0:
-        y = min(max(y, -rng), rng)
-    if res > 0.0:
-        y = np.rint(y / res) * res
-    return y
-
-
-def _gyro_py(omega, buf, pos, scale, bias, drift, par, out):  # type: ignore[no-untyped-def]
-    """``RateGyro.sample`` arithmetic for every member.
-
-    Parameters
-    ----------
-    omega : ndarray, shape (N, 3)
-        True rate [rad/s].
-    buf : ndarray, shape (N, B, 6)
-        Standard-normal block (``sensors._BlockNoise``); step ``pos`` is used.
-    pos : int
-    scale : ndarray, shape (3,)
-        ``1 + scale factor error``.
-    bias, drift : ndarray, shape (N, 3)
-        Fixed + turn-on bias; rate random walk (advanced in place).
-    par : ndarray, shape (4,)
-        ``[white sigma, random-walk step, range (0: off), resolution (0: off)]``.
-    out : ndarray, shape (N, 3)
-
-    Returns
-    -------
-    int
-        0, or 1 if ``omega`` is not finite (nothing changed).
-    """
-    if not _all_finite(omega):
-        return 1
-    for i in range(omega.shape[0]):
-        for j in range(3):
-            out[i, j] = gyro_axis(omega[i, j], i, j, buf, pos, scale, bias, drift, par)
-    return 0
-
-
-_GYRO_SIG = nt.int64(_RO2, _RO3, nt.int64, _RO1, _RO2, _F2, _RO1, _F2)
-
 _KERNELS: dict[str, Any] = {}
 
 
@@ -738,8 +684,3 @@ def _compiled(name: str, fn: Any, sig: Any) -> Any:
 def control_kernel() -> Any:
     """The compiled control step (see :func:`_control_py` for the arguments)."""
     return _compiled("control", _control_py, _CONTROL_SIG)
-
-
-def gyro_kernel() -> Any:
-    """The compiled gyro sample (see :func:`_gyro_py` for the arguments)."""
-    return _compiled("gyro", _gyro_py, _GYRO_SIG)

@@ -5,8 +5,8 @@ step, recording) costs tens of microseconds of Python per step, more than the
 kernels themselves at N = 1 and a third of the time at N = 1000. This kernel runs
 the same calls for a range of members over a range of steps in one compiled loop:
 it calls the very per-member functions the step kernels call
-(:func:`isp_core._controller_kernels.control_member`, :func:`gyro_axis
-<isp_core._controller_kernels.gyro_axis>`, :func:`isp_core._plant_kernel.step_member`,
+(:func:`isp_core._controller_kernels.control_member`, :func:`isp_core.sensors.gyro_axis`,
+:func:`isp_core._plant_kernel.step_member`,
 :func:`truth_member <isp_core._plant_kernel.truth_member>`), in the same order, on
 the same numbers, so its results are bit-identical to the Python loop of
 ``simulate`` (``tests/core/test_plant_kernel.py`` checks it).
@@ -27,6 +27,7 @@ import numpy as np
 
 from . import _controller_kernels as _ck
 from . import _plant_kernel as _pk
+from .sensors import gyro_axis
 
 __all__ = ["STATUS_BAD_ENCODER", "STATUS_BAD_GYRO", "STATUS_BAD_TORQUE", "closed_loop_kernel"]
 
@@ -118,7 +119,7 @@ def closed_loop_kernel(  # type: ignore[no-untyped-def]
             for j in range(3):  # (a loop index: one compiled gyro_axis, not one per literal)
                 w = truth[i, _pk.O_WP + j]
                 if not gideal:
-                    w = _ck.gyro_axis(w, i, j, gbuf, gp, gscale, gbias, gdrift, gpar)
+                    w = gyro_axis(w, i, j, gbuf, gp, gscale, gbias, gdrift, gpar)
                 rec_gyro[i, k, j] = w
             if not gideal:
                 gp += 1

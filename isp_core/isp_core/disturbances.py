@@ -20,7 +20,6 @@ equations, the interpretation of the paper's Eqs. 52-53 and the road model are i
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -33,6 +32,18 @@ from scipy.interpolate import CubicSpline
 
 from isp_core.config import ConfigError, ParamSpec, validate_params
 from isp_core.sensors import STREAM_ROAD, member_rng
+
+from .base_motion import (
+    GRAVITY_M_S2,
+    BaseMotionProfile,
+    BaseSample,
+    BaseSeries,
+    euler_rates_to_body,
+    euler_to_quat,
+    read_csv_columns,
+)
+from .recorded_motion import PARAM_SPECS as RECORDED_PARAM_SPECS
+from .recorded_motion import make_recorded_profile
 
 __all__ = [
     "GRAVITY_M_S2",
@@ -56,9 +67,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-#: Standard gravity [m/s^2] (a physical constant, not configuration).
-GRAVITY_M_S2 = 9.80665
 
 #: ISO 8608 road classes: displacement PSD Gd(n0) at n0 = 0.1 cycle/m [m^3]
 #: (geometric mean of each class band; waviness w = 2).
@@ -289,240 +297,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         "CSV file (t_s, roll/pitch/yaw in _rad or _deg, optional accel_z_m_s2); relative to cwd",
     ),
     # recorded profiles (isp_core.recorded_motion, docs/DISTURBANCES.md)
-    ParamSpec(
-        "profile.bag.path",
-        "string",
-        "rosbag2 MCAP directory (or .mcap file) whose base IMU is replayed; relative to cwd",
-        read_only=True,
-    ),
-    ParamSpec(
-        "profile.bag.topic",
-        "string",
-        "fully qualified sensor_msgs/Imu topic of the base motion in the bag",
-        read_only=True,
-    ),
-    ParamSpec(
-        "profile.bag.start_time_s",
-        "double",
-        "bag time after the topic's first stamp that is played at run time 0 [s]",
-        min_value=0.0,
-        read_only=True,
-    ),
-    ParamSpec(
-        "profile.bag.loop",
-        "bool",
-        "start over at the first sample after the last (else a bag shorter than the run "
-        "is an error)",
-        read_only=True,
-    ),
-    ParamSpec(
-        "profile.bag.max_gap_factor",
-        "double",
-        "stamp spacing above this times the median spacing is a gap, refused [-]",
-        min_value=1.0,
-        read_only=True,
-    ),
-    ParamSpec(
-        "profile.csv_rates.path",
-        "string",
-        "CSV file (t_s, omega_x/y/z in _rad_s or _deg_s, optional accel_z_m_s2); relative to cwd",
-        read_only=True,
-    ),
-    ParamSpec(
-        "profile.csv_rates.initial_rpy_rad",
-        "double_array",
-        "Z-Y-X Euler angles [roll, pitch, yaw] of the base at the first row [rad]",
-        length=3,
-        read_only=True,
-    ),
+    *RECORDED_PARAM_SPECS,
 )
-
-# ----------------------------------------------------------------------------- samples
-
-
-@dataclass(frozen=True)
-class BaseSample:
-    """Base motion at one time ``t_s``, as a vehicle IMU would report it.
-
-    Attributes
-    ----------
-    t_s : float
-        Time [s].
-    quat_gb_xyzw : ndarray, shape (N, 4)
-        Attitude of B in G (rotates B coordinates into G), ROS order.
-    omega_b_rad_s : ndarray, shape (N, 3)
-        Inertial angular rate of B, in B [rad/s].
-    specific_force_b_m_s2 : ndarray, shape (N, 3)
-        Acceleration minus gravity, in B [m/s^2] (``+9.80665 z`` at rest, level).
-    """
-
-    t_s: float
-    quat_gb_xyzw: FloatArray
-    omega_b_rad_s: FloatArray
-    specific_force_b_m_s2: FloatArray
-
-    @property
-    def batch_size(self) -> int:
-        """Number of batch members N."""
-        return int(self.quat_gb_xyzw.shape[0])
-
-    @staticmethod
-    def concat(samples: Sequence[BaseSample]) -> BaseSample:
-        """Join samples of the same time along the batch dimension."""
-        if not samples:
-            raise ValueError("concat needs at least one BaseSample")
-        t = samples[0].t_s
-        if any(s.t_s != t for s in samples):
-            raise ValueError("concat: samples must share the same t_s")
-        return BaseSample(
-            t,
-            np.concatenate([s.quat_gb_xyzw for s in samples]),
-            np.concatenate([s.omega_b_rad_s for s in samples]),
-            np.concatenate([s.specific_force_b_m_s2 for s in samples]),
-        )
-
-
-@dataclass(frozen=True)
-class BaseSeries:
-    """Base motion at K times: fields (K,), (K, N, 4), (K, N, 3), (K, N, 3)."""
-
-    t_s: FloatArray
-    quat_gb_xyzw: FloatArray
-    omega_b_rad_s: FloatArray
-    specific_force_b_m_s2: FloatArray
-
-    def __len__(self) -> int:
-        return int(self.t_s.shape[0])
-
-    @property
-    def batch_size(self) -> int:
-        """Number of batch members N."""
-        return int(self.quat_gb_xyzw.shape[1])
-
-    def __getitem__(self, k: int) -> BaseSample:
-        return BaseSample(
-            float(self.t_s[k]),
-            self.quat_gb_xyzw[k],
-            self.omega_b_rad_s[k],
-            self.specific_force_b_m_s2[k],
-        )
-
-    @staticmethod
-    def stack(samples: Sequence[BaseSample]) -> BaseSeries:
-        """Stack samples (same N) along a new leading time axis."""
-        if not samples:
-            raise ValueError("stack needs at least one BaseSample")
-        return BaseSeries(
-            np.array([s.t_s for s in samples], dtype=np.float64),
-            np.stack([s.quat_gb_xyzw for s in samples]),
-            np.stack([s.omega_b_rad_s for s in samples]),
-            np.stack([s.specific_force_b_m_s2 for s in samples]),
-        )
-
-
-# ----------------------------------------------------------------------------- Euler helpers
-
-
-def euler_to_quat(angles_rad: ArrayLike) -> FloatArray:
-    """Quaternion (x, y, z, w) of ``Rz(yaw) Ry(pitch) Rx(roll)``.
-
-    ``angles_rad`` has shape (..., 3), ``[roll, pitch, yaw]``; the result (..., 4).
-    """
-    a = np.asarray(angles_rad, dtype=np.float64)
-    cr, sr = np.cos(a[..., 0] / 2), np.sin(a[..., 0] / 2)
-    cp, sp = np.cos(a[..., 1] / 2), np.sin(a[..., 1] / 2)
-    cy, sy = np.cos(a[..., 2] / 2), np.sin(a[..., 2] / 2)
-    return np.stack(
-        [
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-            cr * cp * cy + sr * sp * sy,
-        ],
-        axis=-1,
-    )
-
-
-def euler_rates_to_body(angles_rad: ArrayLike, rates_rad_s: ArrayLike) -> FloatArray:
-    """Body rate ``omega_B = E(angles) @ rates`` for the Z-Y-X sequence, shapes (..., 3)."""
-    a = np.asarray(angles_rad, dtype=np.float64)
-    d = np.asarray(rates_rad_s, dtype=np.float64)
-    sr, cr = np.sin(a[..., 0]), np.cos(a[..., 0])
-    sp, cp = np.sin(a[..., 1]), np.cos(a[..., 1])
-    return np.stack(
-        [
-            d[..., 0] - d[..., 2] * sp,
-            d[..., 1] * cr + d[..., 2] * sr * cp,
-            -d[..., 1] * sr + d[..., 2] * cr * cp,
-        ],
-        axis=-1,
-    )
-
-
-def _specific_force(angles: FloatArray, accel_z: FloatArray) -> FloatArray:
-    """``R_G^B [0, 0, a_z + g]``: the third row of ``R_B^G`` times ``a_z + g``."""
-    sr, cr = np.sin(angles[..., 0]), np.cos(angles[..., 0])
-    sp, cp = np.sin(angles[..., 1]), np.cos(angles[..., 1])
-    fz = accel_z + GRAVITY_M_S2
-    return np.stack([-sp * fz, sr * cp * fz, cr * cp * fz], axis=-1)
-
-
-# ----------------------------------------------------------------------------- base class
-
-
-class BaseMotionProfile:
-    """Base class: subclasses implement :meth:`euler` (angles, rates, vertical accel).
-
-    Parameters
-    ----------
-    heave_amplitude_m_s2, heave_frequency_hz : float
-        Optional sinusoidal vertical acceleration ``A sin(2 pi f t)`` (G ``z``).
-    """
-
-    #: First and last time [s] the profile is defined at (None: unbounded).
-    start_time_s: float | None = None
-    end_time_s: float | None = None
-
-    def __init__(self, heave_amplitude_m_s2: float = 0.0, heave_frequency_hz: float = 0.0) -> None:
-        self.heave_amplitude_m_s2 = heave_amplitude_m_s2
-        self.heave_frequency_hz = heave_frequency_hz
-
-    def euler(self, t_s: FloatArray, n_batch: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Euler angles (K, N, 3) [rad], their rates (K, N, 3) [rad/s], ``a_z`` (K, N) [m/s^2]."""
-        raise NotImplementedError
-
-    def _heave(self, t: FloatArray) -> FloatArray:
-        w = 2.0 * math.pi * self.heave_frequency_hz
-        return self.heave_amplitude_m_s2 * np.sin(w * t)
-
-    def _series(self, t: FloatArray, n_batch: int) -> BaseSeries:
-        if n_batch < 1:
-            raise ValueError(f"n_batch must be >= 1, got {n_batch}")
-        if not np.all(np.isfinite(t)):
-            raise ValueError("base-motion time contains non-finite values")
-        lo = -math.inf if self.start_time_s is None else self.start_time_s
-        hi = math.inf if self.end_time_s is None else self.end_time_s
-        if np.any(t < lo - 1e-12) or np.any(t > hi + 1e-12):
-            raise ValueError(
-                f"{type(self).__name__}: time outside the profile's range [{lo}, {hi}] s"
-            )
-        ang, rates, az = self.euler(t, n_batch)
-        return BaseSeries(
-            t.copy(),
-            euler_to_quat(ang),
-            euler_rates_to_body(ang, rates),
-            _specific_force(ang, az),
-        )
-
-    def sample(self, t_s: float, n_batch: int) -> BaseSample:
-        """Base motion at ``t_s`` for ``n_batch`` members."""
-        return self._series(np.array([float(t_s)]), n_batch)[0]
-
-    def samples(self, n_steps: int, dt_s: float, n_batch: int = 1) -> BaseSeries:
-        """Samples at ``t_k = k * dt_s``, ``k = 0 .. n_steps - 1``."""
-        if n_steps < 1 or not dt_s > 0.0:
-            raise ValueError(f"need n_steps >= 1 and dt_s > 0, got {n_steps}, {dt_s}")
-        return self._series(np.arange(n_steps, dtype=np.float64) * dt_s, n_batch)
 
 
 def _single_axis(
@@ -969,7 +745,7 @@ class CsvProfile(BaseMotionProfile):
     def __init__(self, path: str | Path) -> None:
         super().__init__()
         self.path = Path(path)
-        cols = _read_csv(self.path)
+        cols = read_csv_columns(self.path)
         t = cols["t_s"]
         angles = []
         for name in ("roll", "pitch", "yaw"):
@@ -997,39 +773,6 @@ class CsvProfile(BaseMotionProfile):
             np.repeat(rat[:, None, :], n_batch, axis=1),
             np.repeat(az[:, None], n_batch, axis=1),
         )
-
-
-def _read_csv(path: Path) -> dict[str, FloatArray]:
-    try:
-        with path.open(newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read base-motion CSV: {exc.strerror}") from exc
-    rows = [r for r in rows if r and not r[0].lstrip().startswith("#")]
-    if not rows:
-        raise ValueError(f"{path}: empty base-motion CSV")
-    header = [h.strip() for h in rows[0]]
-    if "t_s" not in header:
-        raise ValueError(f"{path}: header must contain t_s, got {header}")
-    if len(set(header)) != len(header):
-        raise ValueError(f"{path}: duplicate column names in {header}")
-    data = rows[1:]
-    if len(data) < 4:
-        raise ValueError(f"{path}: need at least 4 data rows, got {len(data)}")
-    values = np.empty((len(data), len(header)))
-    for i, row in enumerate(data):
-        if len(row) != len(header):
-            raise ValueError(f"{path}: line {i + 2} has {len(row)} fields, expected {len(header)}")
-        try:
-            values[i] = [float(x) for x in row]
-        except ValueError as exc:
-            raise ValueError(f"{path}: line {i + 2}: not a number ({exc})") from exc
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"{path}: non-finite values")
-    cols = {h: values[:, j] for j, h in enumerate(header)}
-    if np.any(np.diff(cols["t_s"]) <= 0.0):
-        raise ValueError(f"{path}: t_s must be strictly increasing")
-    return cols
 
 
 # ----------------------------------------------------------------------------- factory
@@ -1140,8 +883,6 @@ def make_profile(flat: Mapping[str, Any], first_member: int = 0) -> BaseMotionPr
                 first_member,
             )
         if kind in ("bag", "csv_rates"):
-            from .recorded_motion import make_recorded_profile
-
             return make_recorded_profile(kind, p, flat.get("scenario.duration_s"))
         return CsvProfile(g("path"))
     except ValueError as exc:

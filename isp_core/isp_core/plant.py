@@ -44,6 +44,7 @@ from .dynamics import GimbalInertia
 from .friction import FrictionParams
 from .imbalance import ImbalanceParams
 from .motor import MotorParams
+from .timing import TIMING_PARAM_SPECS, TimingParams
 
 __all__ = [
     "BACKENDS",
@@ -72,33 +73,6 @@ BoolArray = NDArray[np.bool_]
 Backend = Literal["kernel", "numpy"]
 BACKENDS: tuple[Backend, ...] = ("kernel", "numpy")
 
-#: Timing (``config/gimbal.yaml``, section ``/**``), shared by plant and controller.
-TIMING_PARAM_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec(
-        "timing.control_rate_hz",
-        "double",
-        "control (and gyro) rate; dt = 1 / rate [Hz]",
-        1.0,
-        1e5,
-        read_only=True,
-    ),
-    ParamSpec(
-        "timing.encoder_rate_hz",
-        "double",
-        "encoder sample rate; must divide the control rate [Hz]",
-        1.0,
-        1e5,
-        read_only=True,
-    ),
-    ParamSpec(
-        "timing.substeps",
-        "integer",
-        "RK4 sub-steps of the plant per control period [-]",
-        1,
-        1000,
-        read_only=True,
-    ),
-)
 
 #: The plant's own parameters (``config/plant.yaml``, section ``isp_plant``).
 OWN_PARAM_SPECS: tuple[ParamSpec, ...] = (
@@ -238,46 +212,6 @@ def level_base(n_batch: int, t_s: float = 0.0, gravity_m_s2: float = 9.80665) ->
     f = np.zeros((n_batch, 3))
     f[:, 2] = gravity_m_s2
     return _LevelBase(float(t_s), quat, np.zeros((n_batch, 3)), f)
-
-
-@dataclass(frozen=True)
-class TimingParams:
-    """Control timing.
-
-    Attributes
-    ----------
-    control_rate_hz : float
-    encoder_rate_hz : float
-    substeps : int
-    """
-
-    control_rate_hz: float
-    encoder_rate_hz: float
-    substeps: int
-
-    @property
-    def dt_s(self) -> float:
-        """Control period [s]."""
-        return 1.0 / self.control_rate_hz
-
-    @property
-    def encoder_decimation(self) -> int:
-        """Control steps per encoder sample."""
-        return round(self.control_rate_hz / self.encoder_rate_hz)
-
-    @classmethod
-    def from_params(cls, flat: Mapping[str, Any]) -> TimingParams:
-        """Build from ``timing.*``; the encoder rate must divide the control rate."""
-        own = {k: v for k, v in flat.items() if k.startswith("timing.")}
-        p = validate_params(own, TIMING_PARAM_SPECS)
-        out = cls(p["timing.control_rate_hz"], p["timing.encoder_rate_hz"], p["timing.substeps"])
-        ratio = out.control_rate_hz / out.encoder_rate_hz
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ConfigError(
-                f"timing.encoder_rate_hz: {out.encoder_rate_hz} does not divide "
-                f"timing.control_rate_hz {out.control_rate_hz}"
-            )
-        return out
 
 
 @dataclass(frozen=True)

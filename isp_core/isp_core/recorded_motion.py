@@ -25,10 +25,10 @@ motion:
   ``[t_i, t]`` with the interpolated rate at ``t``, so row times give the row
   attitudes exactly. Specific force ``f_B = R_G^B [0, 0, a_z + g]``.
 
-:func:`scenario_from_bag` rebuilds a run's :class:`~isp_core.simulation.Scenario`
-from the ``isp_params`` record ``isp_record --params-file`` stores (``isp-sim
---from-bag``). Workflows and commands: ``docs/BAGS.md`` ("Replay workflows"),
-parameters: ``docs/DISTURBANCES.md``.
+:func:`bag_run_params` reads the merged parameters of a run from the ``isp_params``
+record ``isp_record --params-file`` stores (``isp_core.simulation.scenario_from_bag``
+rebuilds the run from them, ``isp-sim --from-bag``). Workflows and commands:
+``docs/BAGS.md`` ("Replay workflows"), parameters: ``docs/DISTURBANCES.md``.
 """
 
 from __future__ import annotations
@@ -37,25 +37,20 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .bag import BagError, BagReader
-from .disturbances import (
+from .base_motion import (
     GRAVITY_M_S2,
     BaseMotionProfile,
     BaseSeries,
-    _read_csv,
     euler_to_quat,
+    read_csv_columns,
 )
-from .disturbances import (
-    PARAM_SPECS as _PROFILE_SPECS,
-)
-
-if TYPE_CHECKING:
-    from .simulation import Scenario
+from .config import ParamSpec
 
 __all__ = [
     "BASE_IMU_TYPE",
@@ -66,7 +61,6 @@ __all__ = [
     "make_recorded_profile",
     "quat_multiply",
     "rotvec_to_quat",
-    "scenario_from_bag",
     "slerp",
 ]
 
@@ -75,9 +69,55 @@ FloatArray = NDArray[np.float64]
 #: Message type a recorded base-motion topic must have.
 BASE_IMU_TYPE = "sensor_msgs/msg/Imu"
 
-#: The parameters of the two recorded profiles (declared in ``isp_core.disturbances``).
-PARAM_SPECS = tuple(
-    s for s in _PROFILE_SPECS if s.name.startswith(("profile.bag.", "profile.csv_rates."))
+#: The parameters of the two recorded profiles (``profile.type`` and the others'
+#: parameters: :data:`isp_core.disturbances.PARAM_SPECS`, which includes these).
+PARAM_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "profile.bag.path",
+        "string",
+        "rosbag2 MCAP directory (or .mcap file) whose base IMU is replayed; relative to cwd",
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.bag.topic",
+        "string",
+        "fully qualified sensor_msgs/Imu topic of the base motion in the bag",
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.bag.start_time_s",
+        "double",
+        "bag time after the topic's first stamp that is played at run time 0 [s]",
+        min_value=0.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.bag.loop",
+        "bool",
+        "start over at the first sample after the last (else a bag shorter than the run "
+        "is an error)",
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.bag.max_gap_factor",
+        "double",
+        "stamp spacing above this times the median spacing is a gap, refused [-]",
+        min_value=1.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.csv_rates.path",
+        "string",
+        "CSV file (t_s, omega_x/y/z in _rad_s or _deg_s, optional accel_z_m_s2); relative to cwd",
+        read_only=True,
+    ),
+    ParamSpec(
+        "profile.csv_rates.initial_rpy_rad",
+        "double_array",
+        "Z-Y-X Euler angles [roll, pitch, yaw] of the base at the first row [rad]",
+        length=3,
+        read_only=True,
+    ),
 )
 
 # A recorded orientation farther than this from unit norm is not an attitude (an Imu
@@ -322,7 +362,7 @@ class CsvRatesProfile(BaseMotionProfile):
         self.path = Path(path)
         if not str(path):
             raise ValueError("profile.csv_rates.path is empty: name the rate file")
-        cols = _read_csv(self.path)
+        cols = read_csv_columns(self.path)
         t = cols["t_s"]
         rates = []
         for ax in "xyz":
@@ -440,29 +480,3 @@ def bag_run_params(path: str | Path) -> dict[str, Any]:
         return {k: json.loads(v) for k, v in record.items()}
     except ValueError:
         raise BagError(f"{path}: isp_params metadata is not JSON") from None
-
-
-def scenario_from_bag(path: str | Path, overlays: Sequence[str | Path] = ()) -> Scenario:
-    """The :class:`~isp_core.simulation.Scenario` of a recorded run, from its ``isp_params``.
-
-    Every node gets the bag's merged parameter set (each consumer reads only its own
-    names); ``overlays`` (params files) apply on top, per node, as in ``isp-sim``.
-    """
-    from .config import NODE_NAMES, check_params_file, known_names, load_node_params
-    from .simulation import Scenario
-
-    merged = bag_run_params(path)
-    if overlays:
-        known = known_names()
-        for f in overlays:
-            check_params_file(f, known)
-    nodes: dict[str, dict[str, Any]] = {name: dict(merged) for name in NODE_NAMES}
-    for f in overlays:
-        for name in NODE_NAMES:
-            nodes[name].update(load_node_params(name, [], [Path(f)]))
-    return Scenario(
-        plant=nodes["isp_plant"],
-        controller=nodes["isp_controller"],
-        swing_table=nodes["isp_swing_table"],
-        sources=(f"{path} (isp_params)", *(str(f) for f in overlays)),
-    )

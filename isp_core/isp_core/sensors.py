@@ -33,9 +33,10 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
+from numba import types as nt
 from numpy.typing import ArrayLike, NDArray
 
-from isp_core import _controller_kernels as _kern
+from isp_core._jit import F2, RO1, RO2, RO3, all_finite, compiled, jit
 from isp_core.config import ParamSpec, validate_params
 
 __all__ = [
@@ -49,6 +50,8 @@ __all__ = [
     "EncoderParams",
     "GyroParams",
     "RateGyro",
+    "gyro_axis",
+    "gyro_kernel",
     "member_rng",
 ]
 
@@ -316,7 +319,7 @@ class RateGyro:
         Steps of noise drawn at once per member (speed only; results do not depend on it).
     backend : {"kernel", "numpy"}, keyword-only
         ``"kernel"`` (default): the arithmetic of :meth:`sample` in a compiled loop
-        (:func:`isp_core._controller_kernels.gyro_kernel`); ``"numpy"``: the vectorised
+        (:func:`gyro_kernel`); ``"numpy"``: the vectorised
         reference. The random draws are numpy's in both (bit-identical streams).
     """
 
@@ -354,7 +357,7 @@ class RateGyro:
         self._rrw_step = params.bias_random_walk_rad_s2_sqrt_hz * np.sqrt(self.dt_s)
         self._noise = _BlockNoise(rngs, 6, block_steps)
         self._drift: FloatArray = np.zeros((n_batch, 3))
-        self._kernel = _kern.gyro_kernel() if backend == "kernel" else None
+        self._kernel = gyro_kernel() if backend == "kernel" else None
         self._kpar: FloatArray = np.array(
             [self._white_sigma, self._rrw_step, params.range_rad_s, params.resolution_rad_s],
             dtype=np.float64,
@@ -512,3 +515,60 @@ class Encoder:
             y = y + self.params.noise_sigma_rad * self._noise.take()
         lsb = self.params.lsb_rad
         return np.round(y / lsb) * lsb
+
+
+# ------------------------------------------------------------------ compiled gyro sample
+@jit
+def gyro_axis(w, i, j, buf, pos, scale, bias, drift, par):  # type: ignore[no-untyped-def]
+    """Axis ``j`` of member ``i``'s reading of the (finite) true rate ``w`` [rad/s].
+
+    Draws of step ``pos`` of ``buf``; advances ``drift[i, j]`` (see :func:`_gyro_py`).
+    """
+    y = scale[j] * w + bias[i, j] + drift[i, j] + par[0] * buf[i, pos, j]
+    drift[i, j] = drift[i, j] + par[1] * buf[i, pos, 3 + j]
+    rng = par[2]
+    res = par[3]
+    if rng > 0.0:
+        y = min(max(y, -rng), rng)
+    if res > 0.0:
+        y = np.rint(y / res) * res
+    return y
+
+
+def _gyro_py(omega, buf, pos, scale, bias, drift, par, out):  # type: ignore[no-untyped-def]
+    """``RateGyro.sample`` arithmetic for every member.
+
+    Parameters
+    ----------
+    omega : ndarray, shape (N, 3)
+        True rate [rad/s].
+    buf : ndarray, shape (N, B, 6)
+        Standard-normal block (``sensors._BlockNoise``); step ``pos`` is used.
+    pos : int
+    scale : ndarray, shape (3,)
+        ``1 + scale factor error``.
+    bias, drift : ndarray, shape (N, 3)
+        Fixed + turn-on bias; rate random walk (advanced in place).
+    par : ndarray, shape (4,)
+        ``[white sigma, random-walk step, range (0: off), resolution (0: off)]``.
+    out : ndarray, shape (N, 3)
+
+    Returns
+    -------
+    int
+        0, or 1 if ``omega`` is not finite (nothing changed).
+    """
+    if not all_finite(omega):
+        return 1
+    for i in range(omega.shape[0]):
+        for j in range(3):
+            out[i, j] = gyro_axis(omega[i, j], i, j, buf, pos, scale, bias, drift, par)
+    return 0
+
+
+_GYRO_SIG = nt.int64(RO2, RO3, nt.int64, RO1, RO2, F2, RO1, F2)
+
+
+def gyro_kernel() -> Any:
+    """The compiled gyro sample (see :func:`_gyro_py` for the arguments)."""
+    return compiled("gyro", _gyro_py, _GYRO_SIG)

@@ -42,7 +42,15 @@ from numpy.typing import NDArray
 from . import _controller_kernels as _ck
 from . import _loop_kernel as _lk
 from . import config
-from .config import ConfigError, ParamSpec, validate_params
+from .config import (
+    NODE_NAMES,
+    ConfigError,
+    ParamSpec,
+    check_params_file,
+    known_names,
+    load_node_params,
+    validate_params,
+)
 from .controllers import SIGNAL_NAMES, ControllerBase, make_controller
 from .disturbances import (
     BaseSample,
@@ -59,9 +67,11 @@ from .faults import FaultInjector, make_fault_injector
 from .kinematics import joint_angles_for_los
 from .metrics import Metrics, compute_metrics_batch
 from .motor import MotorParams
-from .plant import GimbalPlant, Perturbation, PlantParams, PlantTruth, TimingParams
+from .plant import GimbalPlant, Perturbation, PlantParams, PlantTruth
+from .recorded_motion import bag_run_params
 from .safety import SafetySupervisor
 from .sensors import Encoder, EncoderParams, GyroParams, RateGyro, _BlockNoise
+from .timing import TimingParams
 from .trajectory import ReferenceSample, make_reference
 
 __all__ = [
@@ -74,6 +84,7 @@ __all__ = [
     "SimResult",
     "compiled_loop_threads",
     "encoder_due",
+    "scenario_from_bag",
     "simulate",
     "step_time_s",
     "validate_scenario",
@@ -196,6 +207,29 @@ class Scenario:
     def _scenario(self) -> dict[str, Any]:
         own = {k: v for k, v in self.plant.items() if k in {s.name for s in SCENARIO_PARAM_SPECS}}
         return validate_params(own, SCENARIO_PARAM_SPECS)
+
+
+def scenario_from_bag(path: str | Path, overlays: Sequence[str | Path] = ()) -> Scenario:
+    """The :class:`~isp_core.simulation.Scenario` of a recorded run, from its ``isp_params``.
+
+    Every node gets the bag's merged parameter set (each consumer reads only its own
+    names); ``overlays`` (params files) apply on top, per node, as in ``isp-sim``.
+    """
+    merged = bag_run_params(path)
+    if overlays:
+        known = known_names()
+        for f in overlays:
+            check_params_file(f, known)
+    nodes: dict[str, dict[str, Any]] = {name: dict(merged) for name in NODE_NAMES}
+    for f in overlays:
+        for name in NODE_NAMES:
+            nodes[name].update(load_node_params(name, [], [Path(f)]))
+    return Scenario(
+        plant=nodes["isp_plant"],
+        controller=nodes["isp_controller"],
+        swing_table=nodes["isp_swing_table"],
+        sources=(f"{path} (isp_params)", *(str(f) for f in overlays)),
+    )
 
 
 @dataclass(frozen=True)

@@ -467,7 +467,7 @@ def _run(args: argparse.Namespace) -> int:
         if not Path(path).is_file():
             raise ConfigError(f"{path}: no such parameter file")
     if args.from_bag is not None:
-        from ..recorded_motion import scenario_from_bag
+        from ..simulation import scenario_from_bag
 
         scenario = scenario_from_bag(args.from_bag, [*args.scenarios, *args.spread_file])
         default_ctrl = str(scenario.controller.get("type", ",".join(DEFAULT_CONTROLLERS)))

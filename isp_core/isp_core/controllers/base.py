@@ -12,13 +12,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .. import _controller_kernels as _kern
-from ..plant import BACKENDS, Backend
 from .estimator import JointEstimator, nominal_dynamics
 
 if TYPE_CHECKING:
@@ -38,6 +37,10 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+#: ``"kernel"``: the compiled step (default); ``"numpy"``: the vectorised reference.
+Backend = Literal["kernel", "numpy"]
+BACKENDS: tuple[Backend, ...] = ("kernel", "numpy")
 
 #: Keys of :attr:`ControlOutput.signals`, every value ``(N, 2)`` (zeros where a
 #: controller has no such quantity):

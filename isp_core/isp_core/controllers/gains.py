@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from ..config import ConfigError, ParamSpec, validate_params
 from ..dynamics import GimbalInertia
 from ..motor import MotorParams
-from ..plant import TimingParams
+from ..timing import TimingParams
 from .estimator import NominalModel
 
 __all__ = [

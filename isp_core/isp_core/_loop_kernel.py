@@ -21,15 +21,28 @@ the Python loop, which raises its usual error.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from . import _controller_kernels as _ck
 from . import _plant_kernel as _pk
 from .sensors import gyro_axis
 
-__all__ = ["STATUS_BAD_ENCODER", "STATUS_BAD_GYRO", "STATUS_BAD_TORQUE", "closed_loop_kernel"]
+__all__ = [
+    "STATUS_BAD_ENCODER",
+    "STATUS_BAD_GYRO",
+    "STATUS_BAD_TORQUE",
+    "BaseArrays",
+    "ControlArrays",
+    "EncoderArrays",
+    "GyroArrays",
+    "PlantArrays",
+    "Records",
+    "closed_loop_kernel",
+]
 
 #: Status codes of :func:`closed_loop_kernel` (0: done).
 STATUS_BAD_GYRO = 1  # non-finite true rate at a gyro sample
@@ -38,66 +51,133 @@ STATUS_BAD_TORQUE = 3  # non-finite torque from the controller
 
 _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 
+FloatArray = NDArray[np.float64]
+
+
+class PlantArrays(NamedTuple):
+    """The plant's kernel arrays (``_plant_kernel`` layouts; ``GimbalPlant.kernel_arrays``).
+
+    ``par``, ``mem``, ``state``: parameters, members, state (updated). ``truth`` (N,
+    ``O_SIZE``) and ``flags`` (N, ``B_SIZE``, bool): the truth at ``t_k0`` on entry, at
+    ``t_k1`` on return.
+    """
+
+    par: FloatArray
+    mem: FloatArray
+    state: FloatArray
+    truth: FloatArray
+    flags: NDArray[np.bool_]
+
+
+class BaseArrays(NamedTuple):
+    """Base samples ``0 .. K-1`` (``K > k1``): finite, nonzero quaternions.
+
+    ``quat`` (K, Nb, 4), ``omega`` (K, Nb, 3) [rad/s], ``force`` (K, Nb, 3) [m/s^2];
+    ``Nb`` is N, or 1 for a base motion shared by every member.
+    """
+
+    quat: FloatArray
+    omega: FloatArray
+    force: FloatArray
+
+
+class ControlArrays(NamedTuple):
+    """The controller's kernel arrays, its step timing and the reference.
+
+    ``par``, ``state``: ``_controller_kernels`` layouts (state updated); ``out``
+    (O_SIZE, N, 2): scratch for one step's outputs; ``step_dt``, ``enc_dt`` (T,): time
+    since the previous step / encoder sample [s]; ``enc_mode`` (T,) int64: the ``ENC_*``
+    mode of each step (``ControllerBase.kernel_schedule``); ``ref_angle``, ``ref_rate``,
+    ``ref_accel`` (T, 2): the reference at each step (the same for every member), finite.
+    """
+
+    par: FloatArray
+    state: FloatArray
+    out: FloatArray
+    step_dt: FloatArray
+    enc_mode: NDArray[np.int64]
+    enc_dt: FloatArray
+    ref_angle: FloatArray
+    ref_rate: FloatArray
+    ref_accel: FloatArray
+
+
+class GyroArrays(NamedTuple):
+    """The gyro model (``RateGyro.kernel_arrays``) and its noise block of this range.
+
+    ``par`` ``[white sigma, random-walk step, range, resolution]``; ``scale`` (3,);
+    ``bias``, ``drift`` (N, 3) [rad/s] (drift advanced in place); ``buf`` (N, B, 6): noise
+    block, step ``k`` uses index ``pos0 + k - k0``; ``ideal``: reads the true rate.
+    """
+
+    par: FloatArray
+    scale: FloatArray
+    bias: FloatArray
+    drift: FloatArray
+    buf: FloatArray
+    pos0: int
+    ideal: bool
+
+
+class EncoderArrays(NamedTuple):
+    """The encoder model and its noise block of this range.
+
+    ``offset`` (2,) [rad]; ``lsb``, ``sigma``: LSB and white-noise sigma [rad]; ``buf``
+    (N, Be, 2): noise block, the ``j``-th sample of the range uses index ``pos0 + j``
+    (read only if ``sigma > 0`` and not ``ideal``); ``last`` (N, 2): last reading (the
+    reset sample at ``k = 0``), updated.
+    """
+
+    offset: FloatArray
+    lsb: float
+    sigma: float
+    buf: FloatArray
+    pos0: int
+    ideal: bool
+    last: FloatArray
+
+
+class Records(NamedTuple):
+    """What the loop records, written at step ``k``.
+
+    ``q``, ``qd``, ``los``, ``los_d`` (N, T, 2): truth at ``t_k``; ``tm``, ``tf``, ``ti``
+    (N, T, 2): period-mean motor, friction, imbalance torques over ``[t_k, t_{k+1})``
+    [N m]; ``gyro`` (N, T, 3) [rad/s]; ``ctl`` (O_SIZE, N, T, 2): the control outputs
+    (``T_c``, ``T_u``, the signals).
+    """
+
+    q: FloatArray
+    qd: FloatArray
+    los: FloatArray
+    los_d: FloatArray
+    tm: FloatArray
+    tf: FloatArray
+    ti: FloatArray
+    gyro: FloatArray
+    ctl: FloatArray
+
 
 @_jit
-def closed_loop_kernel(  # type: ignore[no-untyped-def]
-    ppar, pmem, pstate, truth, flags,
-    bquat, bomega, bforce,
-    cpar, cstate, cout,
-    step_dt, enc_mode, enc_dt,
-    ref_angle, ref_rate, ref_accel,
-    gpar, gscale, gbias, gdrift, gbuf, gpos0, gideal,
-    eoffset, elsb, esigma, ebuf, epos0, eideal, enc_last,
-    rec_q, rec_qd, rec_los, rec_los_d, rec_tm, rec_tf, rec_ti, rec_gyro, rec_ctl,
-    decimation, lo, hi, k0, k1,
-):  # fmt: skip
+def closed_loop_kernel(plant, base, ctl, gyro, enc, rec, decimation, lo, hi, k0, k1):  # type: ignore[no-untyped-def]
     """Steps ``k0 .. k1-1`` of members ``lo .. hi-1``; returns 0 or a ``STATUS_*`` code.
 
     Parameters
     ----------
-    ppar, pmem, pstate : ndarray
-        Plant parameters, members and state (``_plant_kernel`` layouts); state updated.
-    truth, flags : ndarray, shapes (N, O_SIZE), (N, B_SIZE) of bool
-        The plant truth at ``t_k0`` on entry, at ``t_k1`` on return.
-    bquat, bomega, bforce : ndarray, shapes (K, Nb, 4), (K, Nb, 3), (K, Nb, 3)
-        Base samples ``0 .. K-1`` (``K > k1``), finite, nonzero quaternions; ``Nb`` is
-        N, or 1 for a base motion shared by every member.
-    cpar, cstate : ndarray
-        Controller parameters and state (``_controller_kernels`` layouts); state updated.
-    cout : ndarray, shape (O_SIZE, N, 2)
-        Scratch for the control outputs of a step.
-    step_dt, enc_dt : ndarray, shape (T,)
-        Time since the previous control step / encoder sample at each step [s].
-    enc_mode : ndarray of int64, shape (T,)
-        ``ENC_*`` mode of each step (what ``ControllerBase.step`` derives).
-    ref_angle, ref_rate, ref_accel : ndarray, shape (T, 2)
-        Reference at each step (the same for every member), finite.
-    gpar, gscale, gbias, gdrift : ndarray
-        Gyro ``[white sigma, random-walk step, range, resolution]``, scale (3,), bias
-        and drift (N, 3) (drift advanced in place).
-    gbuf : ndarray, shape (N, B, 6)
-        Gyro noise block; step ``k`` uses index ``gpos0 + k - k0``.
-    gpos0 : int
-    gideal : bool
-        Ideal gyro (reads the true rate; no draws).
-    eoffset : ndarray, shape (2,)
-    elsb, esigma : float
-        Encoder LSB and white-noise sigma [rad].
-    ebuf : ndarray, shape (N, Be, 2)
-        Encoder noise block; the ``j``-th sample of the range uses index ``epos0 + j``
-        (read only if ``esigma > 0`` and not ideal).
-    epos0 : int
-    eideal : bool
-    enc_last : ndarray, shape (N, 2)
-        Last encoder reading (the reset sample at ``k = 0``); updated.
-    rec_q, rec_qd, rec_los, rec_los_d, rec_tm, rec_tf, rec_ti : ndarray, shape (N, T, 2)
-        Truth at ``t_k`` and period-mean torques over ``[t_k, t_{k+1})``, written at ``k``.
-    rec_gyro : ndarray, shape (N, T, 3)
-    rec_ctl : ndarray, shape (O_SIZE, N, T, 2)
-        Control outputs (``T_c``, ``T_u``, the signals).
+    plant : PlantArrays
+    base : BaseArrays
+    ctl : ControlArrays
+    gyro : GyroArrays
+    enc : EncoderArrays
+    rec : Records
     decimation, lo, hi, k0, k1 : int
         Control steps per encoder sample; member and step ranges.
     """
+    ppar, pmem, pstate, truth, flags = plant
+    bquat, bomega, bforce = base
+    cpar, cstate, cout, step_dt, enc_mode, enc_dt, ref_angle, ref_rate, ref_accel = ctl
+    gpar, gscale, gbias, gdrift, gbuf, gpos0, gideal = gyro
+    eoffset, elsb, esigma, ebuf, epos0, eideal, enc_last = enc
+    rec_q, rec_qd, rec_los, rec_los_d, rec_tm, rec_tf, rec_ti, rec_gyro, rec_ctl = rec
     shared = bquat.shape[1] == 1
     cst = _pk.step_constants(ppar)
     edraw = esigma > 0.0 and not eideal

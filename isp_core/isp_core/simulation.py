@@ -681,6 +681,14 @@ def _run_compiled(
     rec_base = np.empty((n, n_steps, 3))
     cout = np.empty((_ck.O_SIZE, n, 2))
     kernel = _lk.closed_loop_kernel
+    plant = _lk.PlantArrays(ppar, pmem, pstate, truth, flags)
+    base_arrays = _lk.BaseArrays(bquat, bomega, bforce)
+    ctl = _lk.ControlArrays(cpar, cstate, cout, step_dt, enc_mode, enc_dt, *ref)
+    records = _lk.Records(
+        rec["joint_angle_rad"], rec["joint_rate_rad_s"], rec["los_angle_rad"],
+        rec["los_rate_rad_s"], rec["torque_applied_nm"], rec["friction_torque_nm"],
+        rec["imbalance_torque_nm"], rec_gyro, rec_ctl,
+    )  # fmt: skip
     omega = np.moveaxis(bomega[:n_steps], 0, 1)  # (Nb, T, 3)
 
     stop = threading.Event()
@@ -695,16 +703,12 @@ def _run_compiled(
                 return -1
             g.fill(lo, hi)
             e.fill(lo, hi)
-            status: int = kernel(
-                ppar, pmem, pstate, truth, flags, bquat, bomega, bforce,
-                cpar, cstate, cout, step_dt, enc_mode, enc_dt, ref[0], ref[1], ref[2],
-                gpar, gscale, gbias, gdrift, g.buf, g.pos, gideal,
+            gyro = _lk.GyroArrays(gpar, gscale, gbias, gdrift, g.buf, g.pos, gideal)
+            enc = _lk.EncoderArrays(
                 s.encoder.offset_rad, eparams.lsb_rad, eparams.noise_sigma_rad, e.buf, e.pos,
                 eideal, enc_last,
-                rec["joint_angle_rad"], rec["joint_rate_rad_s"], rec["los_angle_rad"],
-                rec["los_rate_rad_s"], rec["torque_applied_nm"], rec["friction_torque_nm"],
-                rec["imbalance_torque_nm"], rec_gyro, rec_ctl, dec, lo, hi, k0, k1,
             )  # fmt: skip
+            status: int = kernel(plant, base_arrays, ctl, gyro, enc, records, dec, lo, hi, k0, k1)
             if status:
                 return status
             if progress is not None:

@@ -1,7 +1,8 @@
 """Speed of the controller step and the gyro sample: compiled kernel vs numpy (prints only).
 
 1. Microseconds per ``controller.step`` for every controller type at N = 1 and
-   N = 1000 (and per member), ``backend="kernel"`` vs ``backend="numpy"``, with the
+   N = 1000 (and per member), the compiled controller (``make_controller``) vs the
+   vectorised numpy oracle of the tests (``tests/core/controller_oracle.py``), with the
    inputs the offline loop gives (gyro every step, encoder every 8th step, a smooth
    reference; broadcast reference rows for N > 1 as ``simulate`` passes them).
 2. Microseconds per ``RateGyro.sample`` with every error term on (noise, turn-on bias,
@@ -66,6 +67,13 @@ def _time_controller(kind: str, backend: str, n: int, steps: int, repeat: int) -
 
     from isp_core.config import load_node_params
 
+    if backend == "numpy":
+        sys.path.insert(0, str(REPO / "tests" / "core"))
+        from controller_oracle import make_oracle
+
+        make = make_oracle
+    else:
+        make = make_controller
     p = load_node_params("isp_controller")
     p["type"] = kind
     gyro, enc, refs = _inputs(n, steps)
@@ -80,7 +88,7 @@ def _time_controller(kind: str, backend: str, n: int, steps: int, repeat: int) -
                for k in range(steps)]  # fmt: skip
     encs = [enc[k] if k % 8 == 0 else None for k in range(steps)]
     gy = [gyro[k] for k in range(steps)]
-    c = make_controller(p, n, backend=backend)  # type: ignore[arg-type]
+    c = make(p, n)
     best = np.inf
     for _ in range(repeat):
         c.reset(np.zeros((n, 2)), np.full((n, 2), 0.1))

@@ -5,7 +5,7 @@ step, recording) costs tens of microseconds of Python per step, more than the
 kernels themselves at N = 1 and a third of the time at N = 1000. This kernel runs
 the same calls for a range of members over a range of steps in one compiled loop:
 it calls the very per-member functions the step kernels call
-(:func:`isp_core._controller_kernels.control_member`, :func:`isp_core.sensors.gyro_axis`,
+(:func:`isp_core.controllers.kernel.control_member`, :func:`isp_core.sensors.gyro_axis`,
 :func:`isp_core._plant_kernel.step_member`,
 :func:`truth_member <isp_core._plant_kernel.truth_member>`), in the same order, on
 the same numbers, so its results are bit-identical to the Python loop of
@@ -27,8 +27,9 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _controller_kernels as _ck
 from . import _plant_kernel as _pk
+from .controllers import kernel as _ck
+from .controllers import law as _cl
 from .sensors import gyro_axis
 
 __all__ = [
@@ -84,7 +85,7 @@ class BaseArrays(NamedTuple):
 class ControlArrays(NamedTuple):
     """The controller's kernel arrays, its step timing and the reference.
 
-    ``par``, ``state``: ``_controller_kernels`` layouts (state updated); ``out``
+    ``par``, ``state``: ``isp_core.controllers.law`` layouts (state updated); ``out``
     (O_SIZE, N, 2): scratch for one step's outputs; ``step_dt``, ``enc_dt`` (T,): time
     since the previous step / encoder sample [s]; ``enc_mode`` (T,) int64: the ``ENC_*``
     mode of each step (``ControllerBase.kernel_schedule``); ``ref_angle``, ``ref_rate``,
@@ -244,7 +245,7 @@ def closed_loop_kernel(plant, base, ctl, gyro, enc, rec, decimation, lo, hi, k0,
                 rec_los_d[i, k, j] = truth[i, _pk.O_LOS_D + j]
             # 3. plant over [t_k, t_k+1)
             _pk.step_member(
-                ppar, pmem, pstate, i, cst, cout[_ck.O_TU, i, 0], cout[_ck.O_TU, i, 1],
+                ppar, pmem, pstate, i, cst, cout[_cl.O_TU, i, 0], cout[_cl.O_TU, i, 1],
                 bomega[k, b, 0], bomega[k, b, 1], bomega[k, b, 2],
                 bomega[k + 1, b, 0], bomega[k + 1, b, 1], bomega[k + 1, b, 2],
                 bforce[k, b, 0], bforce[k, b, 1], bforce[k, b, 2], truth, flags,

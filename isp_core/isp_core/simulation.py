@@ -39,7 +39,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _controller_kernels as _ck
 from . import _loop_kernel as _lk
 from . import config
 from .config import (
@@ -52,6 +51,7 @@ from .config import (
     validate_params,
 )
 from .controllers import SIGNAL_NAMES, ControllerBase, make_controller
+from .controllers import law as _cl
 from .disturbances import (
     BaseSample,
     BaseSeries,
@@ -677,9 +677,9 @@ def _run_compiled(
     shape2 = (n, n_steps, 2)
     rec = {name: np.empty(shape2) for name in _REC_NAMES if name not in _REC_CONTROL}
     rec_gyro = np.empty((n, n_steps, 3))
-    rec_ctl = np.empty((_ck.O_SIZE, n, n_steps, 2))
+    rec_ctl = np.empty((_cl.O_SIZE, n, n_steps, 2))
     rec_base = np.empty((n, n_steps, 3))
-    cout = np.empty((_ck.O_SIZE, n, 2))
+    cout = np.empty((_cl.O_SIZE, n, 2))
     kernel = _lk.closed_loop_kernel
     plant = _lk.PlantArrays(ppar, pmem, pstate, truth, flags)
     base_arrays = _lk.BaseArrays(bquat, bomega, bforce)
@@ -738,10 +738,10 @@ def _run_compiled(
         gyro_rad_s=rec_gyro,
         base_rate_rad_s=rec_base,
         torque_limit_nm=s.torque_limit,
-        signals={name: rec_ctl[_ck.O_Z1 + j] for j, name in enumerate(SIGNAL_NAMES)},
+        signals={name: rec_ctl[_cl.O_Z1 + j] for j, name in enumerate(SIGNAL_NAMES)},
         safety_state=None,
-        torque_cmd_nm=rec_ctl[_ck.O_TC],
-        torque_sent_nm=rec_ctl[_ck.O_TU],
+        torque_cmd_nm=rec_ctl[_cl.O_TC],
+        torque_sent_nm=rec_ctl[_cl.O_TU],
         **rec,
     )
 

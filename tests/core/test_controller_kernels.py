@@ -1,4 +1,4 @@
-"""Compiled controller step and gyro sample == numpy reference (``backend="numpy"``).
+"""Compiled controller step == numpy oracle (``controller_oracle.py``); gyro sample == numpy.
 
 Every scenario runs both backends side by side for a few hundred control steps of a
 closed loop (a two-axis double integrator with a disturbance, fed back through a noisy
@@ -19,10 +19,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+from controller_oracle import make_oracle
 from isp_core.controllers import SIGNAL_NAMES, ControlOutput, make_controller
+from isp_core.controllers import kernel as _kern
+from isp_core.controllers import law as _law
 from isp_core.sensors import GyroParams, RateGyro
 
-from isp_core import _controller_kernels as _kern
 from isp_core.config import load_node_params
 
 DT = 1e-3
@@ -69,8 +71,8 @@ def _compare(
     gaps: frozenset[int] = frozenset(),
     holds: frozenset[int] = frozenset(),
 ) -> Run:
-    ref_c = make_controller(p, n, backend="numpy")
-    ker_c = make_controller(p, n, backend="kernel")
+    ref_c = make_oracle(p, n)
+    ker_c = make_controller(p, n)
     lim = p["motor.torque_limit_nm"]
     rng = np.random.default_rng(11)
     spread = np.linspace(0.8, 1.2, n)[:, None]
@@ -275,9 +277,9 @@ def test_set_gains_mid_run_keeps_equivalence() -> None:
     _compare(_p("pid"), steps=200, set_gains_at=(100, pid_new))
 
 
-def test_sync_state_reproduces_the_reference_state() -> None:
+def test_state_reproduces_the_oracle_state() -> None:
     p = _p("bsmc_nn", **{"bsmc_nn.robust": "e", "bsmc_nn.sigma": 0.2})
-    ref_c = make_controller(p, 2, backend="numpy")
+    ref_c = make_oracle(p, 2)
     ker_c = make_controller(p, 2)
     rng = np.random.default_rng(8)
     for c in (ref_c, ker_c):
@@ -290,18 +292,22 @@ def test_sync_state_reproduces_the_reference_state() -> None:
                             accel_rad_s2=np.ones((2, 2)))  # fmt: skip
         ref_c.step(k * DT, g, e, r)
         ker_c.step(k * DT, g, e, r)
-    ker_c.sync_state()
-    for name in ("_w", "_eps", "_theta", "_zeta", "_s", "_b", "_dtau"):
-        _assert_close(getattr(ref_c, name), getattr(ker_c, name), name)
-    for name in ("los_rad", "los_rate_rad_s", "joint_rad", "joint_rate_rad_s", "_enc_last"):
-        _assert_close(getattr(ref_c._est, name), getattr(ker_c._est, name), name)
+    law_state = {"_w": "w_hat", "_eps": "eps_hat", "_theta": "theta", "_zeta": "zeta",
+                 "_s": "s", "_b": "b", "_dtau": "dtau"}  # fmt: skip
+    for name, kname in law_state.items():
+        want = getattr(ref_c, name).reshape(2, -1)
+        _assert_close(want, ker_c.state(kname), name)
+    est = {"los_rad": "los_rad", "los_rate_rad_s": "los_rate_rad_s", "joint_rad": "joint_rad",
+           "joint_rate_rad_s": "joint_rate_rad_s", "_enc_last": "encoder_last_rad"}  # fmt: skip
+    for name, kname in est.items():
+        _assert_close(getattr(ref_c._est, name), ker_c.state(kname), name)
 
 
 @pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
 def test_input_errors_identical(kind: str) -> None:
     """Same ValueError messages, raised in the same order, state untouched after refusals."""
     p = _p(kind)
-    ctrls = [make_controller(p, 2, backend=b) for b in ("numpy", "kernel")]
+    ctrls = [make_oracle(p, 2), make_controller(p, 2)]
     z = np.zeros((2, 2))
     ok = SimpleNamespace(angle_rad=z, rate_rad_s=z, accel_rad_s2=z)
     nan_g = np.zeros((2, 3))
@@ -344,11 +350,6 @@ def test_outputs_are_not_overwritten_by_later_steps() -> None:
     kept = o0.torque_cmd_nm.copy()
     c.step(DT, np.ones((1, 3)), None, r)
     assert np.array_equal(o0.torque_cmd_nm, kept)
-
-
-def test_bad_backend_refused() -> None:
-    with pytest.raises(ValueError, match="backend"):
-        make_controller(_p("bsmc_nn"), 1, backend="fortran")  # type: ignore[arg-type]
 
 
 # ---------------------------------------------------------------------------- gyro
@@ -417,7 +418,7 @@ def test_gyro_kernel_rejects_non_finite_without_consuming_noise() -> None:
 
 
 def test_kernel_basis_equals_reference_basis() -> None:
-    """The kernel's blocked evaluation of Eq. 30 == ``BsmcNnController.basis`` to ~1e-14.
+    """The kernel's blocked evaluation of Eq. 30 == the oracle's ``basis`` to ~1e-14.
 
     Inputs from the centres' range out to far outside it (Theta down to underflow).
     """
@@ -431,9 +432,8 @@ def test_kernel_basis_equals_reference_basis() -> None:
     gyro = 5.0 * rng.normal(size=(n, 3)) * scale
     z = np.zeros((n, 2))
     out = c.step(0.0, gyro, z, SimpleNamespace(angle_rad=z, rate_rad_s=z, accel_rad_s2=z))
-    c.sync_state()
-    want = c.basis(out.signals["z1"], out.signals["s"])  # the numpy reference's formula
-    got = c._theta  # type: ignore[attr-defined]
+    want = make_oracle(p, n).basis(out.signals["z1"], out.signals["s"])  # the oracle's formula
+    got = c.state("theta").reshape(n, 2, -1)
     assert want.min() < 1e-100 and want.max() > 0.99  # the range claimed above
     # The reference itself rounds the exponent E to ~|E| ulp: compare relative to that.
     exponent = np.log(np.maximum(want, 1e-300))
@@ -472,8 +472,8 @@ def test_kernel_schedule_is_the_timing_step_derives(propagation: str) -> None:
     t = 0.25 + np.arange(steps) * DT
     due = np.arange(steps) % 8 == 0
     dt, mode, enc_dt = b.kernel_schedule(t, due)
-    assert set(mode.tolist()) >= {_kern.ENC_FIRST, _kern.ENC_SAMPLE}
-    assert (_kern.ENC_EXTRAPOLATE if propagation == "extrapolate" else _kern.ENC_NONE) in mode
+    assert set(mode.tolist()) >= {_law.ENC_FIRST, _law.ENC_SAMPLE}
+    assert (_law.ENC_EXTRAPOLATE if propagation == "extrapolate" else _law.ENC_NONE) in mode
     par, state = b.kernel_arrays()
     kernel = _kern.control_kernel()
     rng = np.random.default_rng(3)
@@ -483,11 +483,11 @@ def test_kernel_schedule_is_the_timing_step_derives(propagation: str) -> None:
         gyro = 0.1 * rng.normal(size=(n, 3))
         enc = x0 + 1e-3 * k if due[k] else None
         want = a.step(float(t[k]), gyro, enc, ref)
-        out = np.empty((_kern.O_SIZE, n, 2))
+        out = np.empty((_law.O_SIZE, n, 2))
         enc_arr = z if enc is None else enc
         assert kernel(par, state, gyro, enc_arr, z, z, z, out, dt[k], mode[k], enc_dt[k]) == 0
-        np.testing.assert_array_equal(out[_kern.O_TC], want.torque_cmd_nm)
-        np.testing.assert_array_equal(out[_kern.O_LOS], want.signals["los_est_rad"])
+        np.testing.assert_array_equal(out[_law.O_TC], want.torque_cmd_nm)
+        np.testing.assert_array_equal(out[_law.O_LOS], want.signals["los_est_rad"])
     with pytest.raises(ValueError, match="must increase"):
         make_controller(p, 1).kernel_schedule(np.array([0.0, 0.0]), np.ones(2, dtype=bool))
 

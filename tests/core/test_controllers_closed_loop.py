@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from controller_oracle import eso_step
 from isp_core.controllers import CONTROLLER_TYPES, SIGNAL_NAMES, make_controller
-from isp_core.controllers.adrc import eso_step
 from isp_core.dynamics import GimbalInertia, mass_matrix
 
 from isp_core.config import load_node_params

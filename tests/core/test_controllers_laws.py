@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from controller_oracle import backstepping_errors, bsmc_law
 from isp_core.controllers import make_controller
-from isp_core.controllers.bsmc import backstepping_errors, bsmc_law
 from isp_core.dynamics import GimbalInertia, mass_matrix
 
 from isp_core.config import load_node_params

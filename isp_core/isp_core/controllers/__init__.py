@@ -1,7 +1,10 @@
 """Controllers of the two-axis ISP: BSMC-NN (the paper's), BSMC, SMC, cascaded PID, ADRC.
 
 Every controller follows the :class:`~isp_core.controllers.base.Controller`
-protocol and sees only the gyro, the encoders and the reference. Laws and their
+protocol and sees only the gyro, the encoders and the reference. A module per law
+(:mod:`.smc`, :mod:`.bsmc`, :mod:`.bsmc_nn` with :mod:`.rbf`, :mod:`.pid`, :mod:`.adrc`)
+owns its gains, their specs and packing, and its compiled step; :mod:`.kernel` runs the
+estimator and dispatches over the law; :mod:`.controller` holds the classes. Laws and their
 derivation: ``docs/CONTROLLERS.md``; gains: ``config/controller.yaml``.
 """
 
@@ -10,29 +13,22 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from .adrc import AdrcController
-from .base import (
-    BACKENDS,
-    SIGNAL_NAMES,
-    Backend,
-    Controller,
+from .base import SIGNAL_NAMES, Controller, ControlOutput, Reference
+from .controller import (
+    AdrcController,
+    BsmcController,
+    BsmcNnController,
+    CascadedPidController,
     ControllerBase,
-    ControlOutput,
-    Reference,
+    SmcController,
 )
-from .bsmc import BsmcController
-from .bsmc_nn import BsmcNnController
 from .gains import CONTROLLER_TYPES, PARAM_SPECS, ControllerParams, validate_gains
-from .pid import CascadedPidController
-from .smc import SmcController
 
 __all__ = [
-    "BACKENDS",
     "CONTROLLER_TYPES",
     "PARAM_SPECS",
     "SIGNAL_NAMES",
     "AdrcController",
-    "Backend",
     "BsmcController",
     "BsmcNnController",
     "CascadedPidController",
@@ -55,9 +51,7 @@ _CLASSES: dict[str, type[ControllerBase]] = {
 }
 
 
-def make_controller(
-    flat_params: Mapping[str, Any], n_batch: int, *, backend: Backend = "kernel"
-) -> ControllerBase:
+def make_controller(flat_params: Mapping[str, Any], n_batch: int) -> ControllerBase:
     """Build the controller selected by ``type`` from the merged ``isp_controller`` params.
 
     Parameters
@@ -66,9 +60,6 @@ def make_controller(
         ``isp_core.config.load_node_params("isp_controller")``.
     n_batch : int
         Batch size N.
-    backend : {"kernel", "numpy"}, keyword-only
-        Compiled step (default) or the numpy reference implementation
-        (see :class:`~isp_core.controllers.base.ControllerBase`).
 
     Raises
     ------
@@ -76,4 +67,4 @@ def make_controller(
         Invalid parameters or gains violating a stability condition.
     """
     params = ControllerParams.from_params(flat_params, check_stability=True)
-    return _CLASSES[params.type](params, n_batch, backend=backend)
+    return _CLASSES[params.type](params, n_batch)

@@ -5,121 +5,265 @@ lumped uncertainty ``F`` (Eq. 45):
 
 ``T_c = -(1/b) [f + c1 z1_dot + z1 + h (s - zeta) - alpha1_dot + W_hat^T Theta(z) + eps_hat]``
 
-with ``W_hat_dot = gamma1 s Theta(z)`` (Eq. 48) and ``eps_hat_dot = gamma2 s`` (Eq. 49).
+with ``W_hat_dot = gamma1 s Theta(z)`` (Eq. 48) and ``eps_hat_dot = gamma2 s`` (Eq. 49)
+(:mod:`.rbf`), one network per axis and batch member.
 
 Network input (the paper writes ``Theta(z)`` without saying what ``z`` is):
 ``z = [z1 / scale_z1, s / scale_s]`` (``bsmc_nn.input_scale``). ``(z1, s)`` is a full
 set of coordinates of the error state (``z2 = s - c1 z1``), it is what the
 Lyapunov function ``V2`` is written in, and ``s`` is the signal the update law is
 driven by; the scales map the expected error range onto the centres' range
-``[-1, 1]`` (``scale_z1`` ~ the 6 deg initial offset, ``scale_s`` ~ the largest
-``s`` during acquisition). See ``docs/CONTROLLERS.md``.
+``[-1, 1]``.
+
+Adaptation under real sampling (``docs/CONTROLLERS.md``): no update over an interval
+longer than ``max_adapt_step_s`` (a gap, a late start) or while
+:meth:`~isp_core.controllers.controller.ControllerBase.hold_adaptation` holds it; with
+``saturation_freeze`` none on an axis whose drive saturated at the last step where the
+update would push ``T_c`` further beyond the limit (``s delta_tau b > 0``); with
+``robust: projection`` the estimates stay in ``||W_hat|| <= max_weight_norm``,
+``|eps_hat| <= max_eps_hat``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _controller_kernels as _kern
-from .bsmc import BacksteppingErrors, BsmcController
-from .rbf import rbf_centres, update_weights
+from .._jit import jit
+from ..config import ParamSpec
+from . import bsmc, rbf
+from .bsmc import BacksteppingGains
+from .law import BIG, O_DIST, O_EPS, O_WN, array2_spec, choice_spec, double_spec, gain_refused
 
-__all__ = ["BsmcNnController"]
+__all__ = [
+    "PARAM_SPECS",
+    "BsmcNnGains",
+    "bsmc_nn_axis",
+    "init_state",
+    "pack",
+    "set_hold",
+    "state_fields",
+    "state_size",
+]
 
 FloatArray = NDArray[np.float64]
 
+#: Parameters ``bsmc_nn.*`` (Eqs. 30, 46, 48-49 and the sampling rules).
+PARAM_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "bsmc_nn.n_neurons",
+        "integer",
+        "number of RBF neurons (Sec. IV-A: 50)",
+        2,
+        10000,
+        read_only=True,
+    ),
+    array2_spec(
+        "bsmc_nn.centre_range",
+        "[lo, hi] over which the RBF centres are evenly spread (Sec. IV-A: [-1, 1]) [-]",
+        -BIG,
+    ),
+    double_spec("bsmc_nn.width", "eta, Gaussian width of Eq. 30 (Sec. IV-A: 8) [-]", 1e-9),
+    double_spec(
+        "bsmc_nn.initial_weight", "initial value of every W_hat entry (Sec. IV-A: 0.1)", -BIG
+    ),
+    double_spec("bsmc_nn.initial_eps_hat", "initial eps_hat of Eq. 49 [rad/s^2]", -BIG),
+    array2_spec(
+        "bsmc_nn.input_scale",
+        "network input z = [z1 / scale[0], s / scale[1]], scales [rad, rad/s]",
+        1e-12,
+    ),
+    double_spec("bsmc_nn.gamma1", "gamma1, weight adaptation rate of Eq. 48", -BIG),
+    double_spec("bsmc_nn.gamma2", "gamma2, eps_hat adaptation rate of Eq. 49", -BIG),
+    choice_spec(
+        "bsmc_nn.robust",
+        "robust modification of Eqs. 48-49 (beyond the paper): none, sigma, e, projection",
+        ("none", "sigma", "e", "projection"),
+    ),
+    double_spec("bsmc_nn.sigma", "leakage gain for robust = sigma [1/s] or e [s/rad]"),
+    double_spec("bsmc_nn.max_weight_norm", "||W_hat|| bound for robust = projection", 1e-12),
+    double_spec("bsmc_nn.max_eps_hat", "|eps_hat| bound for robust = projection [rad/s^2]", 1e-12),
+    double_spec(
+        "bsmc_nn.max_adapt_step_s",
+        "longest interval one adaptation step integrates over; a longer one (a gap in the"
+        " samples, a late start) skips the update [s]",
+        1e-6,
+    ),
+    ParamSpec(
+        "bsmc_nn.saturation_freeze",
+        "bool",
+        "hold the adaptation of an axis while its drive saturates and the update would"
+        " drive it further into saturation (s * delta_tau * b > 0)",
+    ),
+)
 
-class BsmcNnController(BsmcController):
-    """BSMC-NN of Eq. 46 on both axes (one network per axis and batch member).
+# ---- par: the backstepping part (bsmc.P_K1 ..), the sampling rules, the update law,
+# then the network with its factors (3 M)
+P_MAXDT = bsmc.P_BACKSTEPPING_END  # longest interval an adaptation step integrates [s]
+P_FREEZE = P_MAXDT + 1  # 1: hold the adaptation while saturated (s dtau b > 0)
+P_LEARN = P_MAXDT + 2  # rbf.L_* slots
+P_NET = P_LEARN + rbf.L_SIZE  # rbf.N_* slots, then the factors
 
-    State: ``W_hat`` (N, 2, M), ``eps_hat`` (N, 2), ``zeta`` (N, 2).
+# ---- state: the backstepping part, eps_hat (2), then W_hat (2 M, axis-major), Theta (2 M)
+X_EPS = bsmc.X_SIZE
+X_W = X_EPS + 2
+
+
+@dataclass(frozen=True)
+class BsmcNnGains:
+    """RBF network and its update laws (Eqs. 30, 48-49), with the sampling rules.
+
+    Attributes
+    ----------
+    n_neurons : int
+        ``M`` (read-only on a running controller).
+    centre_range : tuple of float
+        ``[lo, hi]`` of the centres [-].
+    width : float
+        ``eta`` of Eq. 30 [-].
+    initial_weight, initial_eps_hat : float
+        ``W_hat(0)`` entries, ``eps_hat(0)`` [rad/s^2].
+    input_scale : tuple of float
+        ``[scale_z1 (rad), scale_s (rad/s)]``.
+    gamma1, gamma2 : float
+        Adaptation rates of Eqs. 48-49.
+    robust : {"none", "sigma", "e", "projection"}
+    sigma : float
+        Leakage gain (``sigma`` [1/s], ``e`` [s/rad]).
+    max_weight_norm, max_eps_hat : float
+        Projection bounds (``||W_hat||``, ``|eps_hat|`` [rad/s^2]).
+    max_adapt_step_s : float
+        Longest interval an update integrates over [s].
+    saturation_freeze : bool
+        Hold the update on an axis pushing further into saturation.
     """
 
-    kind = "bsmc_nn"
+    n_neurons: int
+    centre_range: tuple[float, float]
+    width: float
+    initial_weight: float
+    initial_eps_hat: float
+    input_scale: tuple[float, float]
+    gamma1: float
+    gamma2: float
+    robust: str
+    sigma: float
+    max_weight_norm: float
+    max_eps_hat: float
+    max_adapt_step_s: float
+    saturation_freeze: bool
 
-    def _kernel_fields(self) -> tuple[tuple[str, int], ...]:
-        m = self.params.bsmc_nn.n_neurons
-        return (
-            *super()._kernel_fields(),
-            ("_eps", _kern.X_EPS),
-            ("_w", _kern.X_SIZE),
-            ("_theta", _kern.X_SIZE + 2 * m),
-        )
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> BsmcNnGains:
+        """From the validated ``bsmc_nn.*`` values, keys without the prefix."""
+        v = dict(values)
+        v["centre_range"] = tuple(v["centre_range"])
+        v["input_scale"] = tuple(v["input_scale"])
+        return cls(**v)
 
-    def _apply_gains(self) -> None:
-        g = self.params.bsmc_nn
-        lo, hi = g.centre_range
-        self._centres = rbf_centres(g.n_neurons, lo, hi, 2)
-        self._inv_scale = 1.0 / np.asarray(g.input_scale, dtype=np.float64)
-        self._inv_w2 = 1.0 / (g.width * g.width)
-        c = self._centres[:, 0]  # every input component of a centre is the same value
-        self._c2 = 2.0 * c * self._inv_w2
-        self._log_k2 = -2.0 * c * c * self._inv_w2
+    def check(self) -> None:
+        """``gamma1, gamma2 > 0`` (Eqs. 48-49) and ``hi > lo`` (``ConfigError`` otherwise)."""
+        if not self.gamma1 > 0.0:
+            raise gain_refused("gamma1 > 0 (bsmc_nn.gamma1)", f"gamma1 = {self.gamma1!r}")
+        if not self.gamma2 > 0.0:
+            raise gain_refused("gamma2 > 0 (bsmc_nn.gamma2)", f"gamma2 = {self.gamma2!r}")
+        lo, hi = self.centre_range
+        if not hi > lo:
+            raise gain_refused(
+                "centre_range hi > lo (bsmc_nn.centre_range)", f"{self.centre_range!r}"
+            )
 
-    def _reset_state(self) -> None:
-        super()._reset_state()
-        g = self.params.bsmc_nn
-        self._apply_gains()
-        n, m = self._n, g.n_neurons
-        self._w = np.full((n, 2, m), float(g.initial_weight))
-        self._eps = np.full((n, 2), float(g.initial_eps_hat))
-        self._theta = np.zeros((n, 2, m))
 
-    def basis(self, z1: FloatArray, s: FloatArray) -> FloatArray:
-        """``Theta(z)`` (Eq. 30) for ``z = [z1, s] * inv_scale``, shape (N, 2, M).
+def pack(g: BacksteppingGains, nn: BsmcNnGains) -> FloatArray:
+    """The kernel's ``par`` with the BSMC-NN slots filled (header zero)."""
+    m = nn.n_neurons
+    par = np.zeros(P_NET + rbf.N_SIZE + 3 * m)
+    bsmc.pack_backstepping(par, g)
+    par[P_MAXDT] = nn.max_adapt_step_s
+    par[P_FREEZE] = float(nn.saturation_freeze)
+    rbf.pack_learning(
+        par,
+        P_LEARN,
+        nn.gamma1,
+        nn.gamma2,
+        nn.robust,
+        nn.sigma,
+        nn.max_weight_norm,
+        nn.max_eps_hat,
+    )
+    rbf.pack_network(par, P_NET, m, nn.centre_range, nn.width, nn.input_scale)
+    return par
 
-        All centres lie on the diagonal, ``mu_i = c_i [1, 1]``, so
-        ``||z - mu_i||^2 = ||z||^2 - 2 c_i (z_a + z_b) + 2 c_i^2`` and
-        ``Theta_i = exp(2 c_i (z_a + z_b)/eta^2 - ||z||^2/eta^2 - 2 c_i^2/eta^2)``:
-        one exponential per neuron and no (N, 2, M, 2) temporaries. Identical to Eq. 30
-        up to rounding (checked in the tests against the direct form).
-        """
-        za = z1 * self._inv_scale[0]
-        zb = s * self._inv_scale[1]
-        out: FloatArray = np.multiply.outer(za + zb, self._c2)
-        out -= ((za * za + zb * zb) * self._inv_w2)[..., None]
-        out += self._log_k2
-        np.exp(out, out=out)
-        return out
 
-    def _learn(self, dt: float) -> None:
-        """Eqs. 48-49 over the last interval, with the sampling rules of CONTROLLERS.md.
+def set_hold(par: FloatArray, hold: bool, nn: BsmcNnGains) -> None:
+    """Hold the adaptation (a negative gap bound: no interval qualifies) or release it."""
+    par[P_MAXDT] = -1.0 if hold else nn.max_adapt_step_s
 
-        No update over an interval longer than ``max_adapt_step_s`` (a gap, a late
-        start: ``s`` of the last step says nothing about the time in between), and,
-        with ``saturation_freeze``, none on an axis whose drive saturated at the last
-        step where the update would push ``T_c`` further beyond the limit
-        (``s delta_tau b > 0``: the learned "disturbance" would be the torque deficit).
-        """
-        g = self.params.bsmc_nn
-        if self._hold or not (dt > 0.0 and dt <= g.max_adapt_step_s):
-            return
-        active = None
-        if g.saturation_freeze:
-            active = ~(self._s * self._dtau * self._b > 0.0)
-        update_weights(
-            self._w,
-            self._eps,
-            self._s,
-            self._theta,
-            g.gamma1,
-            g.gamma2,
-            dt,
-            g.robust,
-            g.sigma,
-            g.max_weight_norm,
-            g.max_eps_hat,
-            active,
-        )
 
-    def _robust(self, e: BacksteppingErrors) -> tuple[FloatArray, dict[str, FloatArray]]:
-        theta = self.basis(e.z1, e.s)
-        self._theta = theta
-        nn = np.vecdot(self._w, theta) + self._eps
-        sig = {
-            "nn_weight_norm": np.sqrt(np.vecdot(self._w, self._w)),
-            "eps_hat": self._eps.copy(),
-            "disturbance_est": nn,
-        }
-        return nn, sig
+def state_size(nn: BsmcNnGains) -> int:
+    """Columns of the state (estimator, backstepping, ``eps_hat``, ``W_hat``, ``Theta``)."""
+    return X_W + 4 * nn.n_neurons
+
+
+def state_fields(nn: BsmcNnGains) -> tuple[tuple[str, int, int], ...]:
+    """``(name, first column, columns)`` of the state, for inspection."""
+    m = nn.n_neurons
+    return (
+        *bsmc.STATE_FIELDS,
+        ("eps_hat", X_EPS, 2),
+        ("w_hat", X_W, 2 * m),
+        ("theta", X_W + 2 * m, 2 * m),
+    )
+
+
+def init_state(state: FloatArray, g: BacksteppingGains, nn: BsmcNnGains) -> None:
+    """The state after a reset: backstepping's, ``W_hat(0)``, ``eps_hat(0)``, ``Theta = 0``."""
+    m = nn.n_neurons
+    bsmc.init_state(state, g)
+    state[:, X_EPS : X_EPS + 2] = float(nn.initial_eps_hat)
+    state[:, X_W : X_W + 2 * m] = float(nn.initial_weight)
+    state[:, X_W + 2 * m : X_W + 4 * m] = 0.0
+
+
+@jit
+def bsmc_nn_axis(par, state, out, i, a, dt, e_aux, x1, x2, xd, xd_d, xd_dd, f, b):  # type: ignore[no-untyped-def]
+    """BSMC-NN (Eq. 46) on member ``i``, axis ``a``: ``T_c`` [N m]; ``e_aux = exp(-K_lambda dt)``.
+
+    First the adaptation over the last interval (with ``s``, ``Theta`` of the last step
+    and the sampling rules), then the network at this step's ``(z1, s)``.
+    """
+    zeta = bsmc.advance_aux(par, state, i, a, dt, e_aux)
+    z1, z1_dot, z2, s, alpha1_dot = bsmc.errors(par, x1, x2, xd, xd_d, xd_dd)
+    m = int(par[P_NET + rbf.N_M])
+    w0 = X_W + a * m
+    t0 = X_W + 2 * m + a * m
+    xe = X_EPS + a
+    s_prev = state[i, bsmc.X_S + a]
+    learning = dt > 0.0 and dt <= par[P_MAXDT]
+    if (
+        learning
+        and par[P_FREEZE] != 0.0
+        and s_prev * state[i, bsmc.X_DTAU + a] * state[i, bsmc.X_B + a] > 0.0
+    ):
+        learning = False  # the last step saturated where the update would push further
+    cw = 0.0
+    gs = 0.0
+    if learning:
+        if par[P_LEARN + rbf.L_ROBUST] == rbf.ROBUST_PROJECTION:
+            # the projection needs the norm after the step: a pass of its own
+            rbf.learn(par, P_LEARN, state, i, w0, t0, m, xe, s_prev, dt)
+            learning = False
+        else:
+            eps, cw, gs = rbf.learning_step(par, P_LEARN, s_prev, state[i, xe], dt)
+            state[i, xe] = eps
+    acc, wnorm = rbf.evaluate(par, P_NET, state, i, w0, t0, z1, s, learning, cw, gs)
+    eps = state[i, xe]
+    nn = acc + eps
+    out[O_WN, i, a] = wnorm
+    out[O_EPS, i, a] = eps
+    out[O_DIST, i, a] = nn
+    return bsmc.law(par, state, out, i, a, f, b, zeta, z1, z1_dot, z2, s, alpha1_dot, nn)

@@ -6,59 +6,112 @@ the exponential reaching law ``s_dot = -k s - eta sw(s)`` give (nominal model
 
 ``T_c = (1/b) [-f + x_d_ddot - c e_dot - k s - eta sw(s)]``
 
-with ``sw = sgn`` or the boundary-layer saturation ``sat(s / Phi)``.
+with ``sw = sgn`` or the boundary-layer saturation ``sat(s / Phi)``. This module owns
+the gains (``smc.*``), their packing into the kernel's ``par`` and the compiled step.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
-from .base import ControllerBase, switching
+from .._jit import jit
+from ..config import ParamSpec
+from .law import (
+    O_B,
+    O_S,
+    O_Z1,
+    O_Z2,
+    P_LAW,
+    SWITCHING,
+    X_LAW,
+    choice_spec,
+    double_spec,
+    gain_refused,
+    switch,
+)
 
-__all__ = ["SmcController", "smc_law"]
+__all__ = ["PARAM_SPECS", "SmcGains", "pack", "smc_axis"]
 
 FloatArray = NDArray[np.float64]
 
+#: Parameters ``smc.*`` (``config/controller.yaml``).
+PARAM_SPECS: tuple[ParamSpec, ...] = (
+    double_spec("smc.c", "sliding-surface slope, s = c e + e_dot [1/s]"),
+    double_spec("smc.k", "proportional reaching gain, s_dot = -k s - eta sw(s) [1/s]"),
+    double_spec("smc.eta", "switching gain [rad/s^2]"),
+    choice_spec("smc.switching", "switching function: sign or saturation s/Phi", SWITCHING),
+    double_spec("smc.boundary_layer", "Phi, boundary-layer width for 'saturation' [rad/s]", 1e-9),
+)
 
-def smc_law(
-    f: FloatArray,
-    b: FloatArray,
-    e: FloatArray,
-    e_dot: FloatArray,
-    xd_ddot: FloatArray,
-    c: float,
-    k: float,
-    eta: float,
-    kind: str,
-    boundary_layer: float,
-) -> tuple[FloatArray, FloatArray]:
-    """Classic SMC torque [N m] and its sliding variable ``s`` [rad/s]."""
+# ---- par (from P_LAW)
+P_C = P_LAW
+P_K = P_LAW + 1
+P_ETA = P_LAW + 2
+P_SAT = P_LAW + 3  # 1: sat(s / Phi), 0: sgn(s)
+P_BL = P_LAW + 4
+P_SIZE = P_LAW + 5
+
+#: State columns: none beyond the estimator's.
+X_SIZE = X_LAW
+
+
+@dataclass(frozen=True)
+class SmcGains:
+    """Classic SMC: ``s = c e + e_dot``, ``s_dot = -k s - eta sw(s)``.
+
+    Attributes
+    ----------
+    c : float
+        Sliding-surface slope [1/s].
+    k : float
+        Proportional reaching gain [1/s].
+    eta : float
+        Switching gain [rad/s^2].
+    switching : {"sign", "saturation"}
+    boundary_layer : float
+        ``Phi`` of ``sat(s / Phi)`` [rad/s].
+    """
+
+    c: float
+    k: float
+    eta: float
+    switching: str
+    boundary_layer: float
+
+    def check(self) -> None:
+        """Refuse gains that cannot work (``ConfigError`` naming the condition)."""
+        if not self.c > 0.0:
+            raise gain_refused("c > 0 (smc.c)", f"c = {self.c!r}")
+
+
+def pack(g: SmcGains) -> FloatArray:
+    """The kernel's ``par`` with the SMC slots filled (header zero), shape ``(P_SIZE,)``."""
+    par = np.zeros(P_SIZE)
+    par[P_C] = g.c
+    par[P_K] = g.k
+    par[P_ETA] = g.eta
+    par[P_SAT] = float(g.switching == "saturation")
+    par[P_BL] = g.boundary_layer
+    return par
+
+
+@jit
+def smc_axis(par, out, i, a, x1, x2, xd, xd_d, xd_dd, f, b):  # type: ignore[no-untyped-def]
+    """``T_c`` [N m] of member ``i``, axis ``a``; writes its signals into ``out``.
+
+    ``x1, x2``: LOS angle [rad] and rate [rad/s] estimates; ``xd, xd_d, xd_dd``: the
+    reference; ``f`` [rad/s^2], ``b`` [rad/s^2 per N m]: the nominal model.
+    """
+    c = par[P_C]
+    e = x1 - xd
+    e_dot = x2 - xd_d
     s = c * e + e_dot
-    sw = switching(s, kind, boundary_layer)
-    t_c: FloatArray = (-f + xd_ddot - c * e_dot - k * s - eta * sw) / b
-    return t_c, s
-
-
-class SmcController(ControllerBase):
-    """Classic SMC on both axes (own tuning, same torque limit)."""
-
-    kind = "smc"
-
-    def _reset_state(self) -> None:
-        """Stateless apart from the estimator."""
-
-    def _control(
-        self,
-        dt: float,
-        gyro: FloatArray,
-        xd: FloatArray,
-        xd_d: FloatArray,
-        xd_dd: FloatArray,
-    ) -> tuple[FloatArray, dict[str, FloatArray]]:
-        g = self.params.smc
-        f, b = self._nominal(gyro)
-        e = self._est.los_rad - xd
-        e_dot = self._est.los_rate_rad_s - xd_d
-        t_c, s = smc_law(f, b, e, e_dot, xd_dd, g.c, g.k, g.eta, g.switching, g.boundary_layer)
-        return t_c, {"z1": e, "z2": e_dot, "s": s, "b_nominal": b}
+    sw = switch(s, par[P_SAT], par[P_BL])
+    out[O_Z1, i, a] = e
+    out[O_Z2, i, a] = e_dot
+    out[O_S, i, a] = s
+    out[O_B, i, a] = b
+    return (-f + xd_dd - c * e_dot - par[P_K] * s - par[P_ETA] * sw) / b

@@ -212,14 +212,7 @@ class OracleController:
         return ControlOutput(torque_cmd_nm=t_c, torque_sat_nm=t_u, signals=signals)
 
     def set_gains(self, flat_params: Mapping[str, Any]) -> None:
-        """Validate a full parameter set and adopt its gains; unchanged on refusal.
-
-        Raises
-        ------
-        ConfigError
-            Violated stability/sanity condition, or a change to a read-only parameter
-            (``type``, ``bsmc_nn.n_neurons``).
-        """
+        """As ``ControllerBase.set_gains``: validated, read-only names kept, state kept."""
         new = ControllerParams.from_params(flat_params, check_stability=False)
         if new.type != self.kind:
             raise ConfigError(f"type: read-only, cannot change '{self.kind}' to '{new.type}'")
@@ -232,19 +225,8 @@ class OracleController:
         self._est.extrapolate = new.extrapolate_joints
         self._apply_gains()
 
-    @property
-    def adaptation_held(self) -> bool:
-        """Whether :meth:`hold_adaptation` holds the adaptive laws now."""
-        return self._hold
-
     def hold_adaptation(self, hold: bool) -> None:
-        """Hold the adaptive laws (BSMC-NN Eqs. 48-49) on the next steps, or release them.
-
-        For a step on a *stale* sample (a real-time controller catching up on samples
-        whose periods are over: the torque it computes for them was never applied), so
-        that the estimator still integrates every gyro sample while the network learns
-        nothing from them. Other controllers have nothing to hold.
-        """
+        """As ``ControllerBase.hold_adaptation`` (BSMC-NN's ``_learn`` reads it)."""
         self._hold = bool(hold)
 
     # -- subclass hooks -------------------------------------------------------------

@@ -39,11 +39,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _controller_kernels as _ck
 from . import _loop_kernel as _lk
 from . import config
-from .config import ConfigError, ParamSpec, validate_params
+from .config import (
+    NODE_NAMES,
+    ConfigError,
+    ParamSpec,
+    check_params_file,
+    known_names,
+    load_node_params,
+    validate_params,
+)
 from .controllers import SIGNAL_NAMES, ControllerBase, make_controller
+from .controllers import law as _cl
 from .disturbances import (
     BaseSample,
     BaseSeries,
@@ -59,9 +67,11 @@ from .faults import FaultInjector, make_fault_injector
 from .kinematics import joint_angles_for_los
 from .metrics import Metrics, compute_metrics_batch
 from .motor import MotorParams
-from .plant import GimbalPlant, Perturbation, PlantParams, PlantTruth, TimingParams
+from .plant import GimbalPlant, Perturbation, PlantParams, PlantTruth
+from .recorded_motion import bag_run_params
 from .safety import SafetySupervisor
 from .sensors import Encoder, EncoderParams, GyroParams, RateGyro, _BlockNoise
+from .timing import TimingParams
 from .trajectory import ReferenceSample, make_reference
 
 __all__ = [
@@ -74,6 +84,7 @@ __all__ = [
     "SimResult",
     "compiled_loop_threads",
     "encoder_due",
+    "scenario_from_bag",
     "simulate",
     "step_time_s",
     "validate_scenario",
@@ -196,6 +207,29 @@ class Scenario:
     def _scenario(self) -> dict[str, Any]:
         own = {k: v for k, v in self.plant.items() if k in {s.name for s in SCENARIO_PARAM_SPECS}}
         return validate_params(own, SCENARIO_PARAM_SPECS)
+
+
+def scenario_from_bag(path: str | Path, overlays: Sequence[str | Path] = ()) -> Scenario:
+    """The :class:`~isp_core.simulation.Scenario` of a recorded run, from its ``isp_params``.
+
+    Every node gets the bag's merged parameter set (each consumer reads only its own
+    names); ``overlays`` (params files) apply on top, per node, as in ``isp-sim``.
+    """
+    merged = bag_run_params(path)
+    if overlays:
+        known = known_names()
+        for f in overlays:
+            check_params_file(f, known)
+    nodes: dict[str, dict[str, Any]] = {name: dict(merged) for name in NODE_NAMES}
+    for f in overlays:
+        for name in NODE_NAMES:
+            nodes[name].update(load_node_params(name, [], [Path(f)]))
+    return Scenario(
+        plant=nodes["isp_plant"],
+        controller=nodes["isp_controller"],
+        swing_table=nodes["isp_swing_table"],
+        sources=(f"{path} (isp_params)", *(str(f) for f in overlays)),
+    )
 
 
 @dataclass(frozen=True)
@@ -643,10 +677,18 @@ def _run_compiled(
     shape2 = (n, n_steps, 2)
     rec = {name: np.empty(shape2) for name in _REC_NAMES if name not in _REC_CONTROL}
     rec_gyro = np.empty((n, n_steps, 3))
-    rec_ctl = np.empty((_ck.O_SIZE, n, n_steps, 2))
+    rec_ctl = np.empty((_cl.O_SIZE, n, n_steps, 2))
     rec_base = np.empty((n, n_steps, 3))
-    cout = np.empty((_ck.O_SIZE, n, 2))
+    cout = np.empty((_cl.O_SIZE, n, 2))
     kernel = _lk.closed_loop_kernel
+    plant = _lk.PlantArrays(ppar, pmem, pstate, truth, flags)
+    base_arrays = _lk.BaseArrays(bquat, bomega, bforce)
+    ctl = _lk.ControlArrays(cpar, cstate, cout, step_dt, enc_mode, enc_dt, *ref)
+    records = _lk.Records(
+        rec["joint_angle_rad"], rec["joint_rate_rad_s"], rec["los_angle_rad"],
+        rec["los_rate_rad_s"], rec["torque_applied_nm"], rec["friction_torque_nm"],
+        rec["imbalance_torque_nm"], rec_gyro, rec_ctl,
+    )  # fmt: skip
     omega = np.moveaxis(bomega[:n_steps], 0, 1)  # (Nb, T, 3)
 
     stop = threading.Event()
@@ -661,16 +703,12 @@ def _run_compiled(
                 return -1
             g.fill(lo, hi)
             e.fill(lo, hi)
-            status: int = kernel(
-                ppar, pmem, pstate, truth, flags, bquat, bomega, bforce,
-                cpar, cstate, cout, step_dt, enc_mode, enc_dt, ref[0], ref[1], ref[2],
-                gpar, gscale, gbias, gdrift, g.buf, g.pos, gideal,
+            gyro = _lk.GyroArrays(gpar, gscale, gbias, gdrift, g.buf, g.pos, gideal)
+            enc = _lk.EncoderArrays(
                 s.encoder.offset_rad, eparams.lsb_rad, eparams.noise_sigma_rad, e.buf, e.pos,
                 eideal, enc_last,
-                rec["joint_angle_rad"], rec["joint_rate_rad_s"], rec["los_angle_rad"],
-                rec["los_rate_rad_s"], rec["torque_applied_nm"], rec["friction_torque_nm"],
-                rec["imbalance_torque_nm"], rec_gyro, rec_ctl, dec, lo, hi, k0, k1,
             )  # fmt: skip
+            status: int = kernel(plant, base_arrays, ctl, gyro, enc, records, dec, lo, hi, k0, k1)
             if status:
                 return status
             if progress is not None:
@@ -700,10 +738,10 @@ def _run_compiled(
         gyro_rad_s=rec_gyro,
         base_rate_rad_s=rec_base,
         torque_limit_nm=s.torque_limit,
-        signals={name: rec_ctl[_ck.O_Z1 + j] for j, name in enumerate(SIGNAL_NAMES)},
+        signals={name: rec_ctl[_cl.O_Z1 + j] for j, name in enumerate(SIGNAL_NAMES)},
         safety_state=None,
-        torque_cmd_nm=rec_ctl[_ck.O_TC],
-        torque_sent_nm=rec_ctl[_ck.O_TU],
+        torque_cmd_nm=rec_ctl[_cl.O_TC],
+        torque_sent_nm=rec_ctl[_cl.O_TU],
         **rec,
     )
 

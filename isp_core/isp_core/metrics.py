@@ -13,21 +13,29 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+if TYPE_CHECKING:
+    from .simulation import SimResult
+
 __all__ = [
     "TABLE2_ROWS",
     "IsolationCurve",
+    "IsolationSpec",
     "Metrics",
+    "axis_metrics",
     "compute_metrics",
     "compute_metrics_batch",
+    "default_transient_s",
     "format_table",
     "isolation_curve",
+    "isolation_specs",
     "percentiles",
     "sine_amplitude",
+    "window_start_s",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -474,3 +482,189 @@ def format_table(
 
     lines = [fmt_row(head), "  ".join("-" * w for w in widths)] + [fmt_row(r) for r in body]
     return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------------- runs
+_BASE_AXIS = {"x": 0, "y": 1, "z": 2}
+
+
+def default_transient_s(params: Mapping[str, Any], duration_s: float) -> float:
+    """Start of the metrics window when none is given [s]: the one rule of every tool.
+
+    The end of the reference's transition, ``reference.rise_time_s`` (the paper's
+    "after 1 s"); a run no longer than twice that (a quick check) is judged on its
+    second half, ``0.5 * duration_s``.
+
+    Parameters
+    ----------
+    params : mapping
+        Flat parameters holding ``reference.rise_time_s`` (the swing table's).
+    duration_s : float
+        Length of the run [s].
+
+    Raises
+    ------
+    ValueError
+        ``reference.rise_time_s`` missing or not a number.
+    """
+    rise = params.get("reference.rise_time_s")
+    if not isinstance(rise, int | float) or isinstance(rise, bool):
+        raise ValueError("reference.rise_time_s: missing or not a number")
+    return min(float(rise), 0.5 * float(duration_s))
+
+
+def window_start_s(
+    params: Mapping[str, Any], duration_s: float, transient_s: float | None = None
+) -> float:
+    """The metrics window start of a run [s]: ``transient_s`` if given, else the rule.
+
+    Parameters
+    ----------
+    params : mapping
+        Flat parameters (``reference.rise_time_s``), see :func:`default_transient_s`.
+    duration_s : float
+        Length of the run [s].
+    transient_s : float, optional
+        An explicit start (``--transient``).
+
+    Raises
+    ------
+    ValueError
+        ``transient_s`` negative or not finite, no rise time, or a window that starts
+        at or after the end of the run.
+    """
+    if transient_s is None:
+        start = default_transient_s(params, duration_s)
+    elif math.isfinite(transient_s) and transient_s >= 0.0:
+        start = float(transient_s)
+    else:
+        raise ValueError(f"--transient must be >= 0, got {transient_s}")
+    if start >= duration_s:
+        raise ValueError(
+            f"the metrics window starts at {start:g} s, after the run ends ({duration_s:g} s)"
+        )
+    return start
+
+
+@dataclass(frozen=True)
+class IsolationSpec:
+    """How isolation is measured on one LOS axis.
+
+    Attributes
+    ----------
+    base_axis : int
+        Component of the base rate in B (0 x, 1 y, 2 z) that disturbs this axis.
+    frequency_hz : float or None
+        Single disturbance frequency (case1, swing_table).
+    segments : tuple or None
+        Stepped-sine segments ``(frequency_hz, t_start_s, t_end_s)`` (sweep).
+    """
+
+    base_axis: int
+    frequency_hz: float | None = None
+    segments: tuple[tuple[float, float, float], ...] | None = None
+
+
+def isolation_specs(swing_table: Mapping[str, Any]) -> tuple[dict[int, IsolationSpec], list[str]]:
+    """Isolation measurement per LOS axis from the base-motion profile, and notes.
+
+    The single-axis profiles disturb the elevation loop when on base ``x`` or ``y`` and
+    the azimuth loop when on ``z`` (``docs/DESIGN.md``: the elevation axis is ``x_A``);
+    the swing table's yaw motion (base ``z``) disturbs azimuth. Profiles without a
+    defined frequency (still, case2, road, csv, chirps) give no isolation.
+
+    Parameters
+    ----------
+    swing_table : mapping
+        The swing table's flat parameters (``profile.*``, ``scenario.seed``).
+    """
+    from .config import validate_params
+    from .disturbances import PARAM_SPECS as PROFILE_SPECS
+    from .disturbances import SweepProfile, make_profile
+
+    flat = {k: v for k, v in swing_table.items() if k.startswith("profile.")}
+    flat["scenario.seed"] = swing_table.get("scenario.seed")
+    p = validate_params(flat, PROFILE_SPECS)
+    kind = p["profile.type"]
+    axis_name = p["profile.axis"]
+    base_axis = _BASE_AXIS[axis_name]
+    los_axis = 1 if axis_name == "z" else 0
+    specs: dict[int, IsolationSpec] = {}
+    notes: list[str] = []
+    if kind == "case1":
+        if p["profile.case1.amplitude"] > 0.0:
+            specs[los_axis] = IsolationSpec(base_axis, p["profile.case1.frequency_hz"])
+    elif kind == "swing_table":
+        if p["profile.swing_table.pitch_amplitude_deg"] > 0.0 and axis_name != "z":
+            f = p["profile.swing_table.pitch_frequency_hz"]
+            if f > 0.0:
+                specs[0] = IsolationSpec(base_axis, f)
+        fy = p["profile.swing_table.yaw_frequency_hz"]
+        if p["profile.swing_table.yaw_amplitude_deg"] > 0.0 and fy > 0.0:
+            specs[1] = IsolationSpec(2, fy)
+    elif kind == "sweep":
+        if p["profile.sweep.kind"] == "stepped":
+            profile = make_profile(swing_table)
+            assert isinstance(profile, SweepProfile)
+            segs = tuple((s.frequency_hz, s.t_start_s, s.t_end_s) for s in profile.segments())
+            specs[los_axis] = IsolationSpec(base_axis, segments=segs)
+        else:
+            notes.append("chirp sweep: no isolation curve (use profile.sweep.kind stepped)")
+    return specs, notes
+
+
+def axis_metrics(
+    result: SimResult, axis: int, transient_s: float, spec: IsolationSpec | None
+) -> tuple[list[Metrics], IsolationCurve | None, list[str]]:
+    """Metrics per member of one axis of a run, the isolation curve (sweep) and notes.
+
+    The one path from a run (offline, or a bag read by ``isp_core.cli.report``) to its
+    figures. A single-frequency isolation needs one whole period in the window; a
+    stepped-sine segment counts if it ends inside the run. Otherwise the isolation is
+    left out (None) with a note saying why.
+
+    Parameters
+    ----------
+    result : isp_core.simulation.SimResult
+    axis : int
+        0 elevation, 1 azimuth.
+    transient_s : float
+        Start of the metrics window [s].
+    spec : IsolationSpec or None
+        From :func:`isolation_specs`; None: no isolation on this axis.
+    """
+    from .simulation import AXES
+
+    notes: list[str] = []
+    hz: float | None = None
+    base_axis = 0
+    curve: IsolationCurve | None = None
+    t_end = float(result.t_s[-1]) + float(result.t_s[1] - result.t_s[0])
+    if spec is not None:
+        base_axis = spec.base_axis
+        if spec.frequency_hz is not None:
+            if (t_end - transient_s) * spec.frequency_hz >= 1.0 - 1e-9:
+                hz = spec.frequency_hz
+            else:
+                notes.append(
+                    f"{AXES[axis]}: isolation at {spec.frequency_hz:g} Hz needs one period "
+                    f"after the {transient_s:g} s transient; left out"
+                )
+        if spec.segments is not None:
+            segs = [s for s in spec.segments if s[2] <= t_end + 1e-9]
+            if len(segs) < len(spec.segments):
+                notes.append(
+                    f"{AXES[axis]}: {len(spec.segments) - len(segs)} of {len(spec.segments)} "
+                    "sweep steps lie beyond the run end; left out of the isolation curve"
+                )
+            if segs:
+                curve = isolation_curve(
+                    result.t_s,
+                    result.los_rate_rad_s[:, :, axis],
+                    result.base_rate_rad_s[:, :, base_axis],
+                    segs,
+                )
+    runs = result.metrics(
+        axis=axis, transient_s=transient_s, disturbance_hz=hz, base_axis=base_axis
+    )
+    return runs, curve, notes

@@ -14,10 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from isp_core.bag import BagWriter, make_qos
-from isp_core.cli import report, sim
+from isp_core.cli import report
 from isp_core.simulation import Scenario, SimResult, simulate
 from rosbags.typesys import Stores, get_typestore
 
+from isp_core import metrics
 from isp_core.config import default_files, load_node_params
 
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -230,10 +231,10 @@ def test_bag_result_equals_offline(
     ):
         np.testing.assert_array_equal(getattr(res, field), getattr(offline, field), err_msg=field)
     assert res.torque_limit_nm == offline.torque_limit_nm
-    specs, _ = sim.isolation_specs(params)
+    specs, _ = metrics.isolation_specs(params)
     for axis in (0, 1):
-        ours = sim.axis_metrics(res, axis, 0.5, specs.get(axis))[0][0]
-        ref = sim.axis_metrics(offline, axis, 0.5, specs.get(axis))[0][0]
+        ours = metrics.axis_metrics(res, axis, 0.5, specs.get(axis))[0][0]
+        ref = metrics.axis_metrics(offline, axis, 0.5, specs.get(axis))[0][0]
         # the designed law T_c is not in this bag: saturation counts the sent command
         for key, value in ref.to_dict().items():
             if key.startswith("saturation"):

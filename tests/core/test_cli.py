@@ -9,9 +9,9 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 import pytest
-from isp_core.cli.sim import apply_sets, isolation_specs, main, parse_controllers, parse_set
+from isp_core.cli.sim import apply_sets, main, parse_controllers, parse_set
 from isp_core.controllers import CONTROLLER_TYPES
-from isp_core.metrics import isolation_curve
+from isp_core.metrics import isolation_curve, isolation_specs
 from isp_core.simulation import Scenario, simulate
 
 from isp_core.config import default_config_dir
@@ -253,7 +253,7 @@ def test_parallel_jobs_give_the_same_result(tmp_path: Path) -> None:
         ([CASE1, "--set", "nodeless"], "expected [NODE:]NAME=VALUE"),
         ([CASE1, "--set", "backstepping.k1=fast", "--controllers", "bsmc"], "backstepping.k1"),
         ([CASE1, "--duration", "-1"], "scenario.duration_s"),
-        ([CASE1, "--duration", "0.5"], "metrics window starts at 1 s"),
+        ([CASE1, "--duration", "0.5", "--transient", "1"], "metrics window starts at 1 s"),
         ([CASE1, "--bogus-option"], "unrecognized arguments"),
         ([CASE1, "--monte-carlo", "0", "--spread-file", "/nonexistent.yaml"], "no such"),
     ],

@@ -215,9 +215,10 @@ def test_graph_lockstep_bag_equals_offline(
     ros_env: dict[str, str], launch: Any, tmp_path: Path
 ) -> None:
     """Whole graph in lock-step, recorded by isp_record: the report sees the offline run."""
-    from isp_core.cli import report, sim
+    from isp_core.cli import report
     from isp_core.simulation import Scenario, simulate
 
+    from isp_core import metrics
     from isp_core.config import load_node_params
 
     duration = 1.2
@@ -264,10 +265,10 @@ def test_graph_lockstep_bag_equals_offline(
     off = simulate(scen)
     np.testing.assert_allclose(res.los_angle_rad, off.los_angle_rad, rtol=0, atol=1e-9)
     np.testing.assert_allclose(res.torque_applied_nm, off.torque_applied_nm, rtol=0, atol=1e-9)
-    specs, _ = sim.isolation_specs(params)
+    specs, _ = metrics.isolation_specs(params)
     for axis in (0, 1):
-        a = sim.axis_metrics(res, axis, 0.5, specs.get(axis))[0][0].to_dict()
-        b = sim.axis_metrics(off, axis, 0.5, specs.get(axis))[0][0].to_dict()
+        a = metrics.axis_metrics(res, axis, 0.5, specs.get(axis))[0][0].to_dict()
+        b = metrics.axis_metrics(off, axis, 0.5, specs.get(axis))[0][0].to_dict()
         for key, value in b.items():
             if value is not None:
                 assert a[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key

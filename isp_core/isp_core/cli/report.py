@@ -7,11 +7,12 @@
 Each bag (a rosbag2 MCAP directory written by ``isp_record``, or any rosbag2 MCAP bag
 holding the graph's topics) becomes an ``isp_core.simulation.SimResult`` (N = 1) on
 the offline sample grid, through the small table :data:`BAG_TOPICS` (topic -> arrays).
-From there everything is the offline tool's (``isp_core.cli.sim``): the isolation
-spec from the base-motion profile (``isolation_specs``), the per-axis metrics
-(``axis_metrics`` -> ``SimResult.metrics`` -> ``isp_core.metrics``), the table
-(``format_table``) and the figures (``isp_core.cli.plots``). Several bags appear side
-by side, one column (and one curve) per bag.
+From there everything is the offline tool's, from ``isp_core.metrics``: the metrics
+window (``window_start_s``), the isolation spec from the base-motion profile
+(``isolation_specs``), the per-axis metrics (``axis_metrics`` -> ``SimResult.metrics``),
+the table (``format_table``) and the figures (``isp_core.cli.plots``). Several bags
+appear side by side, one column (and one curve) per bag. ``isp-graph`` computes its
+table through :func:`bag_figures` too.
 
 The run's parameters (controller type, drive limit, profile, rise time) come from the
 bag's ``isp_params`` metadata record (``isp_record --params-file ...``), else from the
@@ -31,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -44,10 +44,27 @@ from numpy.typing import NDArray
 from ..bag import BagError, BagReader
 from ..config import ConfigError, check_params_file, known_names, load_node_params
 from ..layout import multiarray_samples
-from ..metrics import Metrics, format_table
+from ..metrics import (
+    IsolationCurve,
+    Metrics,
+    axis_metrics,
+    format_table,
+    isolation_specs,
+    window_start_s,
+)
 from ..simulation import AXES, SimResult
 
-__all__ = ["BAG_TOPICS", "TopicSpec", "bag_params", "main", "read_bag_result"]
+__all__ = [
+    "BAG_TOPICS",
+    "BagFigures",
+    "BagRun",
+    "TopicSpec",
+    "bag_figures",
+    "bag_params",
+    "main",
+    "read_bag",
+    "read_bag_result",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -69,7 +86,8 @@ BAG_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(
         "reference", "isp/reference", "trajectory_msgs/msg/JointTrajectory", True, "reference"
     ),
-    TopicSpec("command", "isp/torque_command", "sensor_msgs/msg/JointState", True, "torque"),
+    # without it, the command as sent is the controller signals' torque_sat_nm (same doubles)
+    TopicSpec("command", "isp/torque_command", "sensor_msgs/msg/JointState", False, "torque"),
     TopicSpec("base", "isp/base/imu", "sensor_msgs/msg/Imu", True, "base motion"),
     TopicSpec("gyro", "isp/gyro", "sensor_msgs/msg/Imu", False, "gyro"),
     TopicSpec(
@@ -224,7 +242,10 @@ def _on_grid(
     what: str,
     path: Path,
     hold_last: bool = False,
+    missing: dict[str, int] | None = None,
 ) -> FloatArray:
+    """``stream``'s ``field`` at each grid time; a gap is an error, or with
+    ``hold_last`` the sample before is held and counted in ``missing[what]``."""
     rows = []
     last: FloatArray | None = None
     for t in k_ns:
@@ -232,6 +253,8 @@ def _on_grid(
         if entry is None:
             if hold_last and last is not None:
                 rows.append(last)
+                if missing is not None:
+                    missing[what] = missing.get(what, 0) + 1
                 continue
             raise BagError(
                 f"{path}: {what} has no sample at t = {t * 1e-9:.6f} s (gap or late start)"
@@ -244,12 +267,50 @@ def _on_grid(
     return np.asarray(rows, dtype=np.float64)
 
 
-def read_bag_result(
+@dataclass(frozen=True)
+class BagRun:
+    """One bag read onto the offline grid.
+
+    Attributes
+    ----------
+    path : Path
+    result : SimResult
+        N = 1, sample ``k`` = truth ``k`` (torques from truth ``k + 1``).
+    params : dict
+        The run's flat parameters (:func:`bag_params`).
+    missing : dict of str to int
+        With ``hold_gaps``: grid samples without a ``"command"`` (controller signals,
+        else the command topic) or ``"reference"``, the one before held; ``"samples"``
+        the grid length.
+    """
+
+    path: Path
+    result: SimResult
+    params: dict[str, Any]
+    missing: dict[str, int]
+
+
+def read_bag(
     path: str | Path,
     overlays: Sequence[Path] = (),
     namespace: str = "",
-) -> tuple[SimResult, dict[str, Any]]:
-    """One bag as an offline-style SimResult (N = 1) and the run's parameters.
+    *,
+    hold_gaps: bool = False,
+) -> BagRun:
+    """One bag as an offline-style SimResult (N = 1), its parameters and gaps.
+
+    Parameters
+    ----------
+    path : path
+        Bag directory or ``.mcap`` file.
+    overlays : sequence of path
+        Scenario / params files applied on top of the bag's parameters.
+    namespace : str
+        Namespace of the recorded graph.
+    hold_gaps : bool
+        A real-time recording may miss a command, a reference or a base sample: hold
+        the one before (as the plant holds the newest command) and count them, instead
+        of refusing the bag. The ground truth must be complete either way.
 
     Raises
     ------
@@ -273,15 +334,21 @@ def read_bag_result(
     k0 = t_all[0] // dt_ns
     grid_all = [(k0 + i) * dt_ns for i in range(len(t_all))]
     if t_all != grid_all:
-        missing = sorted(set(grid_all) - set(t_all))[:1]
-        where = f" (first missing t = {missing[0] * 1e-9:.6f} s)" if missing else ""
+        missing_t = sorted(set(grid_all) - set(t_all))[:1]
+        where = f" (first missing t = {missing_t[0] * 1e-9:.6f} s)" if missing_t else ""
         raise BagError(f"{p}: ground truth is not one sample every {dt_ns} ns{where}")
     k_ns = t_all[:-1]
     nxt = t_all[1:]
     tr = "ground truth " + _topic_name(BAG_TOPICS[0], namespace)
+    gaps: dict[str, int] = {}
 
     def truth_rows(field: str, grid: Sequence[int]) -> FloatArray:
         return _on_grid(truth, field, grid, 2, tr, p)
+
+    def held(
+        stream: Mapping[int, Mapping[str, FloatArray]], field: str, width: int, what: str
+    ) -> FloatArray:
+        return _on_grid(stream, field, k_ns, width, what, p, hold_gaps, gaps)
 
     def n12(a: FloatArray) -> FloatArray:
         return a[None, :, :]
@@ -289,30 +356,38 @@ def read_bag_result(
     ref_what = "reference " + _topic_name(BAG_TOPICS[1], namespace)
     cmd_what = "torque command " + _topic_name(BAG_TOPICS[2], namespace)
     base_what = "base IMU " + _topic_name(BAG_TOPICS[3], namespace)
-    sent = _on_grid(streams["command"], "effort", k_ns, 2, cmd_what, p)
     signals: dict[str, FloatArray] = {}
     if streams.get("signals"):
         sig = streams["signals"]
         first = next(iter(sig.values()))
         for name in first:
-            signals[name] = n12(_on_grid(sig, name, k_ns, 2, "controller signals", p))
+            signals[name] = n12(held(sig, name, 2, "controller signals"))
+    if streams.get("command"):
+        sent = held(streams["command"], "effort", 2, cmd_what)
+    elif "torque_sat_nm" in signals:
+        sent = signals["torque_sat_nm"][0]
+    else:
+        raise BagError(f"{p}: no torque command: neither {cmd_what} nor controller signals")
     cmd = signals["torque_cmd_nm"][0] if "torque_cmd_nm" in signals else sent
     if streams.get("gyro"):
-        gyro = _on_grid(streams["gyro"], "rate", k_ns, 3, "gyro", p)
+        gyro = held(streams["gyro"], "rate", 3, "gyro")
     else:
         gyro = np.full((len(k_ns), 3), np.nan)  # not recorded (unused by the metrics)
     # bit-identical to the offline grid: t_k = k * dt
     t_s = (np.arange(len(k_ns), dtype=np.float64) + k0) * (
         1.0 / float(params["timing.control_rate_hz"])
     )
+    reference = held(streams["reference"], "angle", 2, ref_what)
     result = SimResult(
         controller=str(params.get("type", "controller")),
         scenario=p.name,
         t_s=t_s,
         los_angle_rad=n12(truth_rows("los_rad", k_ns)),
         los_rate_rad_s=n12(truth_rows("los_rate_rad_s", k_ns)),
-        reference_rad=n12(_on_grid(streams["reference"], "angle", k_ns, 2, ref_what, p)),
-        reference_rate_rad_s=n12(_on_grid(streams["reference"], "rate", k_ns, 2, ref_what, p)),
+        reference_rad=n12(reference),
+        reference_rate_rad_s=n12(
+            _on_grid(streams["reference"], "rate", k_ns, 2, ref_what, p, hold_gaps)
+        ),
         joint_angle_rad=n12(truth_rows("joint_position_rad", k_ns)),
         joint_rate_rad_s=n12(truth_rows("joint_velocity_rad_s", k_ns)),
         gyro_rad_s=gyro[None, :, :],
@@ -321,11 +396,82 @@ def read_bag_result(
         torque_applied_nm=n12(truth_rows("torque_applied_nm", nxt)),
         friction_torque_nm=n12(truth_rows("torque_friction_nm", nxt)),
         imbalance_torque_nm=np.full((1, len(k_ns), 2), np.nan),  # not published
-        base_rate_rad_s=n12(_on_grid(streams["base"], "rate", k_ns, 3, base_what, p)),
+        base_rate_rad_s=n12(held(streams["base"], "rate", 3, base_what)),
         torque_limit_nm=float(params["motor.torque_limit_nm"]),
         signals=signals,
     )
-    return result, params
+    cmd_gaps = gaps.get("controller signals" if signals else cmd_what, 0)
+    missing = {"commands": cmd_gaps, "reference": gaps.get(ref_what, 0), "samples": len(k_ns)}
+    return BagRun(p, result, params, missing)
+
+
+def read_bag_result(
+    path: str | Path,
+    overlays: Sequence[Path] = (),
+    namespace: str = "",
+) -> tuple[SimResult, dict[str, Any]]:
+    """One bag as an offline-style SimResult (N = 1) and the run's parameters.
+
+    :func:`read_bag` without gaps allowed.
+
+    Raises
+    ------
+    BagError
+        Unusable file, missing required topic, wrong type, gap in a stream.
+    ConfigError
+        Parameters missing or invalid.
+    """
+    run = read_bag(path, overlays, namespace)
+    return run.result, run.params
+
+
+@dataclass(frozen=True)
+class BagFigures:
+    """Metrics of one bag: per axis index, with the isolation curves and notes."""
+
+    transient_s: float
+    metrics: dict[int, Metrics]
+    curves: dict[int, IsolationCurve]
+    notes: list[str]
+
+
+def bag_figures(
+    run: BagRun, axes: Sequence[int] = (0, 1), transient_s: float | None = None
+) -> BagFigures:
+    """The offline tool's figures of a bag (``isp_core.metrics``), per axis.
+
+    Parameters
+    ----------
+    run : BagRun
+    axes : sequence of int
+        0 elevation, 1 azimuth.
+    transient_s : float, optional
+        Metrics window start; default the one rule,
+        :func:`isp_core.metrics.default_transient_s`.
+
+    Raises
+    ------
+    ValueError
+        A window that starts after the recording ends, a bad ``transient_s``.
+    """
+    res = run.result
+    duration = float(res.t_s.shape[0]) / float(run.params["timing.control_rate_hz"])
+    try:
+        transient = window_start_s(run.params, duration, transient_s)
+    except ValueError as exc:
+        if "window" not in str(exc):
+            raise
+        raise ValueError(f"{run.path}: {exc}; use --transient") from None
+    specs, notes = isolation_specs(run.params)
+    metrics: dict[int, Metrics] = {}
+    curves: dict[int, IsolationCurve] = {}
+    for a in axes:
+        members, curve, axis_notes = axis_metrics(res, a, transient, specs.get(a))
+        notes += [n for n in axis_notes if n not in notes]
+        metrics[a] = members[0]
+        if curve is not None:
+            curves[a] = curve
+    return BagFigures(transient, metrics, curves, notes)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -354,7 +500,7 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from . import sim
+    from .plots import CONTROLLER_LABELS
 
     overlays = [*args.scenario, *args.params_file]
     for f in overlays:
@@ -362,51 +508,30 @@ def _run(args: argparse.Namespace) -> int:
             raise ConfigError(f"overlay file not found: {f}")
     if args.label is not None and len(args.label) != len(args.bags):
         raise ValueError(f"--label needs {len(args.bags)} names, got {len(args.label)}")
-    results: dict[str, SimResult] = {}
-    params_of: dict[str, dict[str, Any]] = {}
+    runs: dict[str, BagRun] = {}
     for i, bag in enumerate(args.bags):
-        res, params = read_bag_result(bag, overlays, args.namespace)
-        label = args.label[i] if args.label else sim._label(res.controller)
-        if label in results:
+        run = read_bag(bag, overlays, args.namespace)
+        ctrl = run.result.controller
+        label = args.label[i] if args.label else CONTROLLER_LABELS.get(ctrl, ctrl)
+        if label in runs:
             label = f"{label} ({bag.name})"
-        results[label] = res
-        params_of[label] = params
+        runs[label] = run
     axes = [AXES.index(a) for a in args.axes]
     tables: dict[int, dict[str, Metrics]] = {a: {} for a in axes}
     curves: dict[int, dict[str, Any]] = {a: {} for a in axes}
     record: dict[str, Any] = {"bags": {}, "metrics": {}}
     notes: list[str] = []
-    for label, res in results.items():
-        params = params_of[label]
-        if args.transient is not None:
-            if not (math.isfinite(args.transient) and args.transient >= 0.0):
-                raise ValueError(f"--transient must be >= 0, got {args.transient}")
-            transient = float(args.transient)
-        else:
-            rise = params.get("reference.rise_time_s")
-            if not isinstance(rise, int | float) or isinstance(rise, bool):
-                raise ConfigError("reference.rise_time_s: missing or not a number")
-            transient = float(rise)
-        duration = float(res.t_s[-1] - res.t_s[0])
-        if transient >= duration:
-            raise ValueError(
-                f"{label}: the metrics window starts at {transient:g} s, after the recording "
-                f"ends ({duration:g} s); use --transient"
-            )
-        specs, spec_notes = sim.isolation_specs(params)
-        notes += [n for n in spec_notes if n not in notes]
-        entry: dict[str, Any] = {}
+    for label, run in runs.items():
+        figures = bag_figures(run, axes, args.transient)
+        notes += [n for n in figures.notes if n not in notes]
         for a in axes:
-            members, curve, axis_notes = sim.axis_metrics(res, a, transient, specs.get(a))
-            notes += [n for n in axis_notes if n not in notes]
-            tables[a][label] = members[0]
-            entry[AXES[a]] = members[0].to_dict()
-            if curve is not None:
-                curves[a][label] = curve
-        record["metrics"][label] = entry
-        record["bags"][label] = str(args.bags[list(results).index(label)])
+            tables[a][label] = figures.metrics[a]
+            if a in figures.curves:
+                curves[a][label] = figures.curves[a]
+        record["metrics"][label] = {AXES[a]: figures.metrics[a].to_dict() for a in axes}
+        record["bags"][label] = str(run.path)
     for a in axes:
-        print(f"\n{AXES[a]} (from {len(results)} bag{'s' if len(results) > 1 else ''}):")
+        print(f"\n{AXES[a]} (from {len(runs)} bag{'s' if len(runs) > 1 else ''}):")
         print(format_table(tables[a], style=args.table_style), end="")
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
@@ -418,6 +543,7 @@ def _run(args: argparse.Namespace) -> int:
         if not args.no_plots:
             from . import plots
 
+            results = {label: run.result for label, run in runs.items()}
             n_png = 0
             for a in axes:
                 n_png += len(plots.plot_axis(results, a, args.out))

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import multiprocessing
 import os
 import sys
@@ -28,7 +27,7 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -36,17 +35,17 @@ import numpy as np
 import yaml
 
 from .. import __version__
-from ..config import NODE_NAMES, ConfigError, validate_params
+from ..config import NODE_NAMES, ConfigError
 from ..controllers import CONTROLLER_TYPES
-from ..disturbances import PARAM_SPECS as PROFILE_SPECS
-from ..disturbances import SweepProfile, make_profile
 from ..metrics import (
     TABLE2_ROWS,
     IsolationCurve,
     Metrics,
+    axis_metrics,
     format_table,
-    isolation_curve,
+    isolation_specs,
     percentiles,
+    window_start_s,
 )
 from ..montecarlo import FACTOR_NAMES, MonteCarloParams, draw_perturbation
 from ..plant import Perturbation
@@ -56,11 +55,8 @@ from .warm import compile_notice, warm_up
 
 __all__ = [
     "DEFAULT_CONTROLLERS",
-    "IsolationSpec",
     "apply_sets",
-    "axis_metrics",
     "build_parser",
-    "isolation_specs",
     "main",
     "parse_controllers",
     "parse_set",
@@ -70,7 +66,6 @@ __all__ = [
 DEFAULT_CONTROLLERS: tuple[str, ...] = ("bsmc_nn", "bsmc", "smc")
 
 _PROG = "isp-sim"
-_BASE_AXIS = {"x": 0, "y": 1, "z": 2}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -233,111 +228,6 @@ def apply_sets(scenario: Scenario, sets: Sequence[str]) -> Scenario:
 _ATTR = {"isp_plant": "plant", "isp_controller": "controller", "isp_swing_table": "swing_table"}
 
 
-# ----------------------------------------------------------------------------- isolation
-
-
-@dataclass(frozen=True)
-class IsolationSpec:
-    """How isolation is measured on one LOS axis.
-
-    Attributes
-    ----------
-    base_axis : int
-        Component of the base rate in B (0 x, 1 y, 2 z) that disturbs this axis.
-    frequency_hz : float or None
-        Single disturbance frequency (case1, swing_table).
-    segments : tuple or None
-        Stepped-sine segments ``(frequency_hz, t_start_s, t_end_s)`` (sweep).
-    """
-
-    base_axis: int
-    frequency_hz: float | None = None
-    segments: tuple[tuple[float, float, float], ...] | None = None
-
-
-def isolation_specs(swing_table: Mapping[str, Any]) -> tuple[dict[int, IsolationSpec], list[str]]:
-    """Isolation measurement per LOS axis from the base-motion profile, and notes.
-
-    The single-axis profiles disturb the elevation loop when on base ``x`` or ``y`` and
-    the azimuth loop when on ``z`` (``docs/DESIGN.md``: the elevation axis is ``x_A``);
-    the swing table's yaw motion (base ``z``) disturbs azimuth. Profiles without a
-    defined frequency (still, case2, road, csv, chirps) give no isolation.
-    """
-    flat = {k: v for k, v in swing_table.items() if k.startswith("profile.")}
-    flat["scenario.seed"] = swing_table.get("scenario.seed")
-    p = validate_params(flat, PROFILE_SPECS)
-    kind = p["profile.type"]
-    axis_name = p["profile.axis"]
-    base_axis = _BASE_AXIS[axis_name]
-    los_axis = 1 if axis_name == "z" else 0
-    specs: dict[int, IsolationSpec] = {}
-    notes: list[str] = []
-    if kind == "case1":
-        if p["profile.case1.amplitude"] > 0.0:
-            specs[los_axis] = IsolationSpec(base_axis, p["profile.case1.frequency_hz"])
-    elif kind == "swing_table":
-        if p["profile.swing_table.pitch_amplitude_deg"] > 0.0 and axis_name != "z":
-            f = p["profile.swing_table.pitch_frequency_hz"]
-            if f > 0.0:
-                specs[0] = IsolationSpec(base_axis, f)
-        fy = p["profile.swing_table.yaw_frequency_hz"]
-        if p["profile.swing_table.yaw_amplitude_deg"] > 0.0 and fy > 0.0:
-            specs[1] = IsolationSpec(2, fy)
-    elif kind == "sweep":
-        if p["profile.sweep.kind"] == "stepped":
-            profile = make_profile(swing_table)
-            assert isinstance(profile, SweepProfile)
-            segs = tuple((s.frequency_hz, s.t_start_s, s.t_end_s) for s in profile.segments())
-            specs[los_axis] = IsolationSpec(base_axis, segments=segs)
-        else:
-            notes.append("chirp sweep: no isolation curve (use profile.sweep.kind stepped)")
-    return specs, notes
-
-
-def axis_metrics(
-    result: SimResult, axis: int, transient_s: float, spec: IsolationSpec | None
-) -> tuple[list[Metrics], IsolationCurve | None, list[str]]:
-    """Metrics per member of one axis, the isolation curve (sweep) and notes.
-
-    A single-frequency isolation needs one whole period in the window; a stepped-sine
-    segment counts if it ends inside the run. Otherwise the isolation is left out
-    (None) with a note saying why.
-    """
-    notes: list[str] = []
-    hz: float | None = None
-    base_axis = 0
-    curve: IsolationCurve | None = None
-    t_end = float(result.t_s[-1]) + float(result.t_s[1] - result.t_s[0])
-    if spec is not None:
-        base_axis = spec.base_axis
-        if spec.frequency_hz is not None:
-            if (t_end - transient_s) * spec.frequency_hz >= 1.0 - 1e-9:
-                hz = spec.frequency_hz
-            else:
-                notes.append(
-                    f"{AXES[axis]}: isolation at {spec.frequency_hz:g} Hz needs one period "
-                    f"after the {transient_s:g} s transient; left out"
-                )
-        if spec.segments is not None:
-            segs = [s for s in spec.segments if s[2] <= t_end + 1e-9]
-            if len(segs) < len(spec.segments):
-                notes.append(
-                    f"{AXES[axis]}: {len(spec.segments) - len(segs)} of {len(spec.segments)} "
-                    "sweep steps lie beyond the run end; left out of the isolation curve"
-                )
-            if segs:
-                curve = isolation_curve(
-                    result.t_s,
-                    result.los_rate_rad_s[:, :, axis],
-                    result.base_rate_rad_s[:, :, base_axis],
-                    segs,
-                )
-    runs = result.metrics(
-        axis=axis, transient_s=transient_s, disturbance_hz=hz, base_axis=base_axis
-    )
-    return runs, curve, notes
-
-
 # ----------------------------------------------------------------------------- running
 
 
@@ -433,12 +323,6 @@ def _run_all(
         _DONE = None
 
 
-def _label(ctrl: str) -> str:
-    from .plots import CONTROLLER_LABELS
-
-    return CONTROLLER_LABELS.get(ctrl, ctrl)
-
-
 def _percentile_metrics(pct: Mapping[str, Mapping[str, float]], key: str) -> Metrics:
     """A Metrics holding one percentile of every metric (for the side-by-side table)."""
     values: dict[str, Any] = {
@@ -447,15 +331,10 @@ def _percentile_metrics(pct: Mapping[str, Mapping[str, float]], key: str) -> Met
     return Metrics(**values)
 
 
-def _transient(args: argparse.Namespace, scenario: Scenario) -> float:
-    if args.transient is not None:
-        if not (math.isfinite(args.transient) and args.transient >= 0.0):
-            raise ValueError(f"--transient must be >= 0, got {args.transient}")
-        return float(args.transient)
-    rise = scenario.swing_table.get("reference.rise_time_s")
-    if not isinstance(rise, int | float) or isinstance(rise, bool):
-        raise ConfigError("reference.rise_time_s: missing or not a number")
-    return float(rise)
+def _label(ctrl: str) -> str:
+    from .plots import CONTROLLER_LABELS
+
+    return CONTROLLER_LABELS.get(ctrl, ctrl)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -489,12 +368,12 @@ def _run(args: argparse.Namespace) -> int:
         validate_scenario(scenario)
         # kernels compiled (or loaded) once here, not in each worker
         warm_up(scenario)
-    transient = _transient(args, scenario)
-    if transient >= duration:
-        raise ValueError(
-            f"the metrics window starts at {transient:g} s, after the run ends ({duration:g} s);"
-            " use --transient or a longer --duration"
-        )
+    try:
+        transient = window_start_s(scenario.swing_table, duration, args.transient)
+    except ValueError as exc:
+        if "window" not in str(exc):
+            raise
+        raise ValueError(f"{exc}; use --transient or a longer --duration") from None
     axes = [0, 1] if args.axis == "both" else [AXES.index(args.axis)]
     specs, notes = isolation_specs(scenario.swing_table)
 

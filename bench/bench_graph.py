@@ -117,11 +117,10 @@ def graph(
     extra: dict[str, str] | None = None,
     controller: str | None = None,
 ) -> object:
-    sys.path.insert(0, str(REPO / "isp_bringup"))
     from isp_bringup.graph import run_graph
 
-    os.environ["ROS_DOMAIN_ID"] = _domain(offset)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env = {**os.environ, "ROS_DOMAIN_ID": _domain(offset)}
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return run_graph(
         scenario,
         mode=mode,
@@ -129,14 +128,14 @@ def graph(
         log_dir=out,
         extra_params=extra,
         controller=controller,
+        env=env,
     )
 
 
 def quality(args: argparse.Namespace, out: Path, extra: dict[str, str]) -> None:
     """Part 4: real-time closed-loop figures against the offline run, per controller."""
+    from isp_bringup.graph import graph_figures
     from isp_core.simulation import Scenario, simulate
-
-    from isp_bringup.graph import run_metrics
 
     print(f"the gimbal held, real time {args.quality_duration:g} s vs isp-sim (same scenario):")
     for i, kind in enumerate(c for c in args.controllers.split(",") if c):
@@ -148,7 +147,7 @@ def quality(args: argparse.Namespace, out: Path, extra: dict[str, str]) -> None:
         )
         off = simulate(sc.with_controller(kind)).metrics(axis=0, transient_s=1.0)[0]
         try:
-            figures = run_metrics(run)  # type: ignore[arg-type]
+            figures, _missing = graph_figures(run)  # type: ignore[arg-type]
         except ValueError as exc:
             print(f"  {kind}: no figures ({exc}); {run.message}")  # type: ignore[attr-defined]
             continue
@@ -161,7 +160,7 @@ def quality(args: argparse.Namespace, out: Path, extra: dict[str, str]) -> None:
             f"; peak error {rt.tracking_error_peak_mrad:.3g} (offline "
             f"{off.tracking_error_peak_mrad:.3g}) mrad; saturated {rt.saturation_pct:.3g} %; "
             f"latency p50/p99 {diag['latency_median_ms']}/{diag['latency_p99_ms']} ms, "
-            f"on time {diag['on_time_share']}, missing {figures['missing']['commands']} commands, "
+            f"on time {diag['on_time_share']}, missing {_missing['commands']} commands, "
             f"slips {diag['overrun_slips']}"
         )
 
@@ -197,7 +196,7 @@ def main() -> int:
 
     for i in range(args.repeat):
         run = graph("lockstep", args.scenario, args.duration, out / f"lockstep{i}", 10, extra)
-        speed = run.recording.sim_speed()  # type: ignore[attr-defined]
+        speed = run.summary.sim_speed(1e-3)  # type: ignore[attr-defined]
         print(
             f"lock-step graph: {speed:.2f} simulated s per wall s ({run.message}); "  # type: ignore[attr-defined]
             f"ratio to the ring: {speed / (ring / 1000):.2f}"
@@ -221,8 +220,8 @@ def main() -> int:
 
 
 def _plant_diagnostics(run: object) -> dict[str, object]:
-    """The plant's last /diagnostics report as the launcher's recorder received it."""
-    diag = run.recording.diagnostics.get("isp_plant", {})  # type: ignore[attr-defined]
+    """The plant's last /diagnostics report as the bag of the run holds it."""
+    diag = run.summary.diagnostics.get("isp_plant", {})  # type: ignore[attr-defined]
     return {
         "latency_median_ms": diag.get("command_latency_run_median_ms"),
         "latency_p99_ms": diag.get("command_latency_run_p99_ms"),

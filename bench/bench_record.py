@@ -22,7 +22,6 @@ import textwrap
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "isp_bringup"))
 
 LOAD = textwrap.dedent(
     """
@@ -82,9 +81,9 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--compression", nargs="+", default=["zstd", "lz4", "none"])
     args = ap.parse_args()
-    from isp_bringup.graph import find_executable, stop_process, workspace_env
+    from isp_bringup.graph import find_executable, stop_process
 
-    env = workspace_env(REPO / "ros2_ws" / "install", dict(os.environ))
+    env = dict(os.environ)  # a sourced workspace or the activated .venv
     env["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 101)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     exe = find_executable("isp_recorder", "isp_record", env)

@@ -46,19 +46,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "isp_bringup"))
-
-from isp_bringup.graph import (  # noqa: E402
+from isp_bringup.graph import (
     NODES,
-    _repo_install,
     find_executable,
     node_command,
     stop_process,
-    workspace_env,
     write_overrides,
 )
+
+REPO = Path(__file__).resolve().parents[1]
+
 
 #: In-flight margin at the end [samples]: what was still on the wire at the stop.
 MARGIN = 200
@@ -95,13 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.duration <= 0:
         ap.error("--duration must be > 0")
-    env = workspace_env(_repo_install())
+    # the environment run in (a sourced workspace or the activated .venv), a domain of its own
+    env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(150 + os.getpid() % 80)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.update(env)
-    for entry in reversed(env.get("PYTHONPATH", "").split(os.pathsep)):
-        if entry and entry not in sys.path:
-            sys.path.insert(1, entry)
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from isp_core.kinematics import JOINT_NAMES
@@ -134,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     over_file = write_overrides(out / "soak_overrides.yaml", {n: over for _, _, n in NODES})
     files = [*default_files(), args.scenario.resolve(), over_file]
 
-    rclpy.init()
+    rclpy.init(domain_id=int(env["ROS_DOMAIN_ID"]))
     node = Node("isp_soak_observer")
     qos = QoSProfile(
         history=HistoryPolicy.KEEP_LAST,

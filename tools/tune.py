@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -37,13 +36,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from isp_core.controllers import validate_gains
+from isp_core.plant import Perturbation
+from isp_core.simulation import Scenario, SimResult, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "isp_core"))
-
-from isp_core.controllers import validate_gains  # noqa: E402
-from isp_core.plant import Perturbation  # noqa: E402
-from isp_core.simulation import Scenario, SimResult, simulate  # noqa: E402
 
 from isp_core.config import ConfigError  # noqa: E402
 

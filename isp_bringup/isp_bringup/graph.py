@@ -5,22 +5,27 @@
 
 Starts ``isp_plant``, ``isp_controller`` and ``isp_swing_table`` as separate
 processes (each in its own process group) with ``--ros-args --params-file`` for
-every default parameter file plus the scenario overlay, records the ground truth,
-torque commands and controller signals from their topics, stops the nodes cleanly
-when the plant published its last sample, and prints the metrics table computed
-from the recording (``isp_core.metrics``). Ctrl-C stops everything: SIGINT, then
-SIGTERM, then SIGKILL to each process group, with bounded waits.
+every default parameter file plus the scenario overlay, and ``isp_record`` (a
+fourth process) to record their topics into a rosbag2 (MCAP) bag (``--record``, else
+``<out>/bag``); the plant starts once the recorder is ready, the recorder closes the
+bag after the plant's last ground-truth sample, and the launcher then stops the nodes
+cleanly and prints the metrics table computed from the bag by the bag report's path
+(``isp_core.cli.report``, ``isp_core.metrics``: the figures ``isp-sim`` gives). Ctrl-C
+stops everything: SIGINT, then SIGTERM, then SIGKILL to each process group, with
+bounded waits.
 
-Executables are found as ``ros2 run`` finds them: ``AMENT_PREFIX_PATH`` ->
-``share/ament_index/resource_index/packages/<pkg>`` -> ``<prefix>/lib/<pkg>/<exe>``.
-Without ``AMENT_PREFIX_PATH`` the repository's ``ros2_ws/install`` is used and the
-children get the environment sourcing its ``setup.bash`` would give.
+Executables are found in the environment the launcher runs in, never set up by it:
+as ``ros2 run`` finds them in a sourced workspace (``AMENT_PREFIX_PATH`` ->
+``share/ament_index/resource_index/packages/<pkg>`` -> ``<prefix>/lib/<pkg>/<exe>``),
+else as the console scripts beside this interpreter (the activated ``.venv/bin``), else
+on ``PATH``. The children inherit the launcher's environment unchanged.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -34,14 +39,18 @@ import numpy as np
 
 __all__ = [
     "NODES",
+    "BagSummary",
     "GraphRun",
-    "Recording",
+    "driver_table",
     "find_executable",
+    "graph_figures",
     "main",
+    "metrics_table",
     "node_command",
+    "read_summary",
     "run_graph",
     "stop_process",
-    "workspace_env",
+    "write_overrides",
 ]
 
 #: (package, executable, node name) of the three nodes.
@@ -54,71 +63,21 @@ NODES: tuple[tuple[str, str, str], ...] = (
 #: Longest wait for isp_record to finish the bag once the last sample was published [s].
 BAG_CLOSE_TIMEOUT_S = 30.0
 
-REPO_ROOT = Path(__file__).resolve().parents[1]  # isp_bringup/ -> repository (source tree)
 
+# ----------------------------------------------------------------------------- executables
+def find_executable(package: str, executable: str, env: Mapping[str, str] | None = None) -> Path:
+    """Path of ``executable`` of ``package`` in the environment ``env`` (default: this one).
 
-def _repo_install() -> Path:
-    """The workspace install dir: next to the source tree (symlink installs resolve here)."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        cand = parent / "ros2_ws" / "install"
-        if cand.is_dir():
-            return cand
-    return REPO_ROOT / "ros2_ws" / "install"
-
-
-# ----------------------------------------------------------------------------- environment
-def _apply_dsv(env: dict[str, str], prefix: Path, dsv: Path, seen: set[Path]) -> None:
-    """Apply one colcon ``.dsv`` file (what ``setup.bash`` sources) to ``env``."""
-    if dsv in seen or not dsv.is_file():
-        return
-    seen.add(dsv)
-    for line in dsv.read_text(encoding="utf-8").splitlines():
-        parts = line.strip().split(";")
-        if len(parts) < 2:
-            continue
-        kind, rest = parts[0], parts[1:]
-        if kind == "source":
-            target = Path(rest[0])
-            target = target if target.is_absolute() else prefix / target
-            if target.suffix == ".dsv":
-                _apply_dsv(env, prefix, target.resolve(), seen)
-        elif kind in ("prepend-non-duplicate", "prepend-non-duplicate-if-exists"):
-            name = rest[0]
-            values = [v for v in rest[1:] if v != ""] or [""]
-            for value in values:
-                path = Path(value) if os.path.isabs(value) else prefix / value if value else prefix
-                if kind.endswith("if-exists") and not path.exists():
-                    continue
-                current = [p for p in env.get(name, "").split(os.pathsep) if p]
-                if str(path) not in current:
-                    env[name] = os.pathsep.join([str(path), *current])
-        elif kind == "set" and len(rest) >= 2:
-            env[rest[0]] = rest[1]
-
-
-def workspace_env(install: Path, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment after sourcing ``install/setup.bash`` (colcon isolated layout).
-
-    Applies each package's ``share/<pkg>/package.dsv`` (AMENT_PREFIX_PATH, PYTHONPATH
-    and the develop-mode PYTHONPATH of ``--symlink-install``).
-    """
-    env = dict(os.environ if base is None else base)
-    seen: set[Path] = set()
-    pkgs = sorted(p for p in install.iterdir() if (p / "share" / p.name / "package.dsv").is_file())
-    for pkg in pkgs:
-        _apply_dsv(env, pkg, pkg / "share" / pkg.name / "package.dsv", seen)
-    return env
-
-
-def find_executable(package: str, executable: str, env: Mapping[str, str]) -> Path:
-    """Path of ``executable`` of ``package``, looked up as ``ros2 run`` does.
+    Looked up as ``ros2 run`` does when ``AMENT_PREFIX_PATH`` holds the package (a
+    sourced workspace or ROS installation); else the console script beside the running
+    interpreter (``.venv/bin``, where ``pip install`` put it), else on ``PATH``.
 
     Raises
     ------
     FileNotFoundError
-        With the prefixes searched and a hint to build the workspace.
+        With where it looked and how to set the environment up.
     """
+    env = os.environ if env is None else env
     prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     for prefix in prefixes:
         marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / package
@@ -127,9 +86,16 @@ def find_executable(package: str, executable: str, env: Mapping[str, str]) -> Pa
             if exe.is_file() and os.access(exe, os.X_OK):
                 return exe
             raise FileNotFoundError(f"package '{package}' in {prefix} has no executable {exe}")
+    beside = Path(sys.executable).parent / executable
+    if beside.is_file() and os.access(beside, os.X_OK):
+        return beside
+    found = shutil.which(executable, path=env.get("PATH", os.defpath))
+    if found:
+        return Path(found)
     raise FileNotFoundError(
-        f"package '{package}' not found in AMENT_PREFIX_PATH ({', '.join(prefixes) or 'empty'}); "
-        "build the workspace first: cd ros2_ws && colcon build --symlink-install"
+        f"package '{package}' not found in AMENT_PREFIX_PATH ({', '.join(prefixes) or 'empty'}) "
+        f"and no '{executable}' beside {sys.executable} or on PATH; after `make build`, "
+        "`source ros2_ws/install/setup.bash` or `source .venv/bin/activate`"
     )
 
 
@@ -210,164 +176,6 @@ def cpu_seconds(pid: int) -> float:
         return float("nan")
 
 
-# ----------------------------------------------------------------------------- recording
-@dataclass
-class Recording:
-    """What crossed the topics, indexed by sample ``k``."""
-
-    n_steps: int
-    truth: dict[int, tuple[float, dict[str, np.ndarray]]] = field(default_factory=dict)
-    command: dict[int, np.ndarray] = field(default_factory=dict)
-    signals: dict[int, tuple[float, dict[str, np.ndarray]]] = field(default_factory=dict)
-    truth_wall: dict[int, float] = field(default_factory=dict)  # arrival [s, monotonic]
-    reference: dict[int, np.ndarray] = field(default_factory=dict)  # angle (2,)
-    base_rate: dict[int, np.ndarray] = field(default_factory=dict)  # omega_B (3,)
-    diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)  # last, per node
-    gyro_k: list[int] = field(default_factory=list)  # stamps of the sensor samples seen
-    encoder_k: list[int] = field(default_factory=list)
-
-    def sim_speed(self) -> float:
-        """Simulated seconds per wall second between the first and last truth sample."""
-        ks = sorted(self.truth_wall)
-        if len(ks) < 2:
-            return float("nan")
-        wall = self.truth_wall[ks[-1]] - self.truth_wall[ks[0]]
-        sim = self.truth[ks[-1]][0] - self.truth[ks[0]][0]
-        return sim / wall if wall > 0 else float("nan")
-
-    @property
-    def complete(self) -> bool:
-        """The plant's last sample (k = n_steps) arrived."""
-        return self.n_steps in self.truth
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """Dense arrays over the truth samples received: ``t_s`` (K,), quantities (K, 2)."""
-        ks = sorted(self.truth)
-        out: dict[str, np.ndarray] = {"k": np.array(ks, dtype=np.int64)}
-        out["t_s"] = np.array([self.truth[k][0] for k in ks])
-        if ks:
-            for name in self.truth[ks[0]][1]:
-                out[name] = np.array([self.truth[k][1][name] for k in ks])
-        kc = sorted(self.command)
-        out["command_k"] = np.array(kc, dtype=np.int64)
-        out["command_nm"] = np.array([self.command[k] for k in kc]).reshape(-1, 2)
-        kr = sorted(self.reference)
-        out["reference_k"] = np.array(kr, dtype=np.int64)
-        out["reference_rad"] = np.array([self.reference[k] for k in kr]).reshape(-1, 2)
-        kb = sorted(self.base_rate)
-        out["base_k"] = np.array(kb, dtype=np.int64)
-        out["base_rate_rad_s"] = np.array([self.base_rate[k] for k in kb]).reshape(-1, 3)
-        out["gyro_k"] = np.array(self.gyro_k, dtype=np.int64)
-        out["encoder_k"] = np.array(self.encoder_k, dtype=np.int64)
-        ksig = sorted(self.signals)
-        out["signals_k"] = np.array(ksig, dtype=np.int64)
-        if ksig:
-            for name in self.signals[ksig[0]][1]:
-                out["signal_" + name] = np.array([self.signals[k][1][name] for k in ksig])
-        return out
-
-
-def _make_recorder(
-    rec: Recording, dt_ns: int, depth: int, record_all: bool, wait_for_bag: bool = False
-) -> Any:
-    from diagnostic_msgs.msg import DiagnosticArray
-    from isp_core.kinematics import JOINT_NAMES
-    from isp_ros_common.convert import joint_vector
-    from isp_ros_common.qos import reliable_qos
-    from rclpy.node import Node
-    from sensor_msgs.msg import Imu, JointState
-    from std_msgs.msg import Empty, Float64MultiArray
-    from trajectory_msgs.msg import JointTrajectory
-
-    from isp_ros_common import topics, wire
-
-    node = Node("isp_graph_recorder", namespace=topics.DEFAULT_NAMESPACE or None)
-    # raw CDR (isp_ros_common.wire): the recorder shares the two cores with the graph
-    raw = wire.use_fast()
-    read_multiarray = wire.read_multiarray
-
-    def on_truth(msg: Float64MultiArray) -> None:
-        now = time.monotonic()
-        for t_s, rows in read_multiarray(msg):  # a block of samples
-            k = round(t_s * 1e9 / dt_ns)
-            rec.truth[k] = (t_s, rows)
-            rec.truth_wall[k] = now
-
-    def on_signals(msg: Float64MultiArray) -> None:
-        for t_s, rows in read_multiarray(msg):
-            k = round(t_s * 1e9 / dt_ns)
-            rec.signals[k] = (t_s, rows)
-            if not record_all:
-                # torque_sat_nm is the command as sent, the same doubles: one reader less
-                # on the command topic, whose publish is on the control step's path
-                rec.command[k] = rows["torque_sat_nm"]
-
-    def on_command(msg: JointState) -> None:
-        data = wire.read_joint_state(msg)
-        effort = joint_vector(data, "effort", JOINT_NAMES)  # type: ignore[arg-type]
-        if effort is not None:
-            rec.command[data.stamp_ns // dt_ns] = effort.reshape(2)
-
-    def on_reference(msg: JointTrajectory) -> None:
-        samples = wire.reference_samples(wire.read_joint_trajectory(msg), JOINT_NAMES)
-        for t_ns, angle, _rate, _accel in samples or ():
-            rec.reference[t_ns // dt_ns] = angle.reshape(2)
-
-    def on_base(msg: Imu) -> None:
-        rec.base_rate[wire.stamp_ns(msg) // dt_ns] = np.array(wire.read_imu(msg).angular_velocity)
-
-    def on_gyro(msg: Imu) -> None:
-        rec.gyro_k.append(wire.stamp_ns(msg) // dt_ns)
-
-    def on_encoder(msg: JointState) -> None:
-        rec.encoder_k.append(wire.stamp_ns(msg) // dt_ns)
-
-    def on_diagnostics(msg: DiagnosticArray) -> None:
-        for st in msg.status:
-            rec.diagnostics[st.name.split(":")[0]] = {kv.key: kv.value for kv in st.values}
-
-    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, 10)
-    qos = reliable_qos(depth)
-    # What the metrics need; the sensor stamps and controller signals only on request
-    # (each subscription costs CPU the two-core graph is short of).
-    subs = [
-        node.create_subscription(JointTrajectory, topics.REFERENCE, on_reference, qos, raw=raw),
-        node.create_subscription(Imu, topics.BASE_IMU, on_base, qos, raw=raw),
-        node.create_subscription(Float64MultiArray, topics.TRUTH, on_truth, qos, raw=raw),
-    ]
-    subs.append(
-        node.create_subscription(
-            Float64MultiArray, topics.CONTROLLER_SIGNALS, on_signals, qos, raw=raw
-        )
-    )
-    if record_all:
-        subs += [
-            node.create_subscription(JointState, topics.TORQUE_COMMAND, on_command, qos, raw=raw),
-            node.create_subscription(Imu, topics.GYRO, on_gyro, qos, raw=raw),
-            node.create_subscription(JointState, topics.ENCODER, on_encoder, qos, raw=raw),
-        ]
-    ready: list[Any] = []
-    matched_since: dict[str, float] = {}
-
-    def check_ready() -> None:
-        # Announce readiness (a publisher the plant waits for) only once every
-        # subscription matched its publisher: samples sent before would be lost.
-        # With a bag recorder (isp_record), also wait for its own ready publisher, so the
-        # plant, which waits for ours, starts only once the bag misses nothing either.
-        # And only after topics.RECORDER_READY_SETTLE_S (as isp_record).
-        bag_ready = not wait_for_bag or node.count_publishers(topics.RECORDER_READY) > 0
-        now = time.monotonic()
-        if not (bag_ready and all(sub.get_publisher_count() > 0 for sub in subs)):
-            matched_since.clear()
-            return
-        first = matched_since.setdefault("t", now)
-        if not ready and now - first >= topics.RECORDER_READY_SETTLE_S:
-            ready.append(node.create_publisher(Empty, topics.RECORDER_READY, 1))
-
-    node.check_ready = check_ready  # type: ignore[attr-defined]
-    return node
-
-
 # ----------------------------------------------------------------------------- no plant
 class _DriverRelay:
     """``--no-plant``: watch the external driver's gyro and pace the swing table.
@@ -434,6 +242,8 @@ class _DriverRelay:
             self.first_wall = time.monotonic()
         t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         k, rem = divmod(t_ns, self.dt_ns)
+        if self.last_k >= self.n_steps:
+            return  # the run is over; the driver's later samples are no mistake
         if not self.error and (rem or k > self.n_steps):
             why = (
                 f"off the {self.dt_ns} ns sample grid"
@@ -451,6 +261,143 @@ class _DriverRelay:
             self._clock.clock = msg.header.stamp
             self._pub.publish(self._clock)
 
+    @classmethod
+    def start(
+        cls, params: Mapping[str, Any], dt_ns: int, n_steps: int, env: Mapping[str, str]
+    ) -> _DriverRelay:
+        """A relay on a node of its own (in ``env``'s ROS domain), spun by :meth:`spin`."""
+        import rclpy
+        from isp_ros_common.rt import set_fifo_priority, support_priority
+        from isp_ros_common.spin import make_executor
+        from rclpy.node import Node
+        from rclpy.signals import SignalHandlerOptions
+
+        from isp_ros_common import topics
+
+        domain = env.get("ROS_DOMAIN_ID", "")
+        kwargs: dict[str, Any] = {"domain_id": int(domain)} if domain.isdigit() else {}
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO, **kwargs)
+        node = Node("isp_graph_relay", namespace=topics.DEFAULT_NAMESPACE or None)
+        relay = cls(
+            node,
+            dt_ns,
+            int(params["ros.qos.sensor_depth"]),
+            n_steps,
+            int(params["ros.clock_every_steps"]),
+        )
+        relay._node = node
+        relay._executor = make_executor()
+        relay._executor.add_node(node)
+        # /clock keeps up with nodes under SCHED_FIFO only if the relay is one too
+        set_fifo_priority(support_priority(int(params["ros.realtime_priority"])))
+        return relay
+
+    def spin(self, timeout_s: float) -> None:
+        """Handle what arrived, waiting at most ``timeout_s``."""
+        self._executor.spin_once(timeout_sec=timeout_s)
+
+    def close(self) -> None:
+        """Destroy the node, shut rclpy down, back to normal scheduling."""
+        import rclpy
+        from isp_ros_common.rt import reset_scheduling
+
+        reset_scheduling()
+        self._executor.shutdown(timeout_sec=1.0)
+        self._node.destroy_node()
+        rclpy.try_shutdown()
+
+
+# ----------------------------------------------------------------------------- the bag
+@dataclass
+class BagSummary:
+    """What the run's bag holds beyond the metrics: counts, stamps, diagnostics.
+
+    Sample indices ``k`` are stamps over the control period; the sensor and command
+    stamps of samples past the run (an external driver goes on) are left out.
+    """
+
+    truth_k: list[int] = field(default_factory=list)
+    truth_wall_s: list[float] = field(default_factory=list)  # reception, wall clock
+    gyro_k: list[int] = field(default_factory=list)
+    encoder_k: list[int] = field(default_factory=list)
+    command_k: list[int] = field(default_factory=list)
+    signals_k: list[int] = field(default_factory=list)
+    signals: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)  # last, per node
+
+    def sim_speed(self, dt_s: float) -> float:
+        """Simulated seconds per wall second between the first and last truth sample."""
+        if len(self.truth_k) < 2:
+            return float("nan")
+        wall = self.truth_wall_s[-1] - self.truth_wall_s[0]
+        sim = (self.truth_k[-1] - self.truth_k[0]) * dt_s
+        return sim / wall if wall > 0 else float("nan")
+
+
+def read_summary(bag: Path, dt_ns: int, n_steps: int) -> BagSummary:
+    """The :class:`BagSummary` of a closed bag of the graph (``isp_core.bag.BagReader``)."""
+    from isp_core.bag import BagReader
+    from isp_core.layout import multiarray_samples
+
+    from isp_ros_common import topics
+
+    def name(topic: str) -> str:
+        return topic if topic.startswith("/") else "/" + topic
+
+    def stamp_k(msg: Any) -> int:
+        st = msg.header.stamp
+        return (int(st.sec) * 1_000_000_000 + int(st.nanosec)) // dt_ns
+
+    def blocks(msg: Any) -> list[tuple[float, dict[str, np.ndarray]]]:
+        dims = [(str(d.label), int(d.size), int(d.stride)) for d in msg.layout.dim]
+        data = np.asarray(msg.data, dtype=np.float64)
+        return multiarray_samples(dims, int(msg.layout.data_offset), data)
+
+    out = BagSummary()
+    want = {
+        name(t): t
+        for t in (
+            topics.TRUTH,
+            topics.GYRO,
+            topics.ENCODER,
+            topics.TORQUE_COMMAND,
+            topics.CONTROLLER_SIGNALS,
+            topics.DIAGNOSTICS,
+        )
+    }
+    with BagReader(bag) as reader:
+        present = [t for t in want if t in reader.topics]
+        truth_wall = {
+            m.log_time_ns: m.publish_time_ns for m in reader.messages([name(topics.TRUTH)])
+        }
+        for topic, log_ns, msg in reader.decoded(present):
+            kind = want[topic]
+            if kind == topics.TRUTH:
+                for t_s, _rows in blocks(msg):
+                    out.truth_k.append(round(t_s * 1e9 / dt_ns))
+                    out.truth_wall_s.append(truth_wall.get(log_ns, 0) * 1e-9)
+            elif kind == topics.CONTROLLER_SIGNALS:
+                for t_s, rows in blocks(msg):
+                    k = round(t_s * 1e9 / dt_ns)
+                    if k <= n_steps:
+                        out.signals_k.append(k)
+                        for key, value in rows.items():
+                            out.signals.setdefault(key, []).append(value)
+            elif kind == topics.DIAGNOSTICS:
+                for st in msg.status:
+                    out.diagnostics[st.name.split(":")[0]] = {kv.key: kv.value for kv in st.values}
+            else:
+                k = stamp_k(msg)
+                if k <= n_steps:
+                    {
+                        topics.GYRO: out.gyro_k,
+                        topics.ENCODER: out.encoder_k,
+                        topics.TORQUE_COMMAND: out.command_k,
+                    }[kind].append(k)
+    if not out.command_k and "torque_sat_nm" in out.signals:
+        out.command_k = list(out.signals_k)  # the command as sent, from the signals
+    return out
+
 
 # ----------------------------------------------------------------------------- run
 @dataclass
@@ -460,16 +407,17 @@ class GraphRun:
     ok: bool
     message: str
     exit_codes: dict[str, int]
-    recording: Recording
+    bag: Path
+    n_steps: int
     wall_s: float
     log_dir: Path
     params: dict[str, Any]
     cpu_s: dict[str, float] = field(default_factory=dict)
+    summary: BagSummary = field(default_factory=BagSummary)
 
 
-#: Longest the launcher waits after the plant's last sample for queued samples [s] ...
-DRAIN_MAX_S = 12.0
-#: ... and longest without a new one while some are missing (> Fast DDS's 3 s heartbeat).
+#: How long the launcher lets the last samples of an external driver's run reach the bag
+#: before it closes it (longer than Fast DDS's 3 s heartbeat, which re-sends a lost one) [s].
 DRAIN_QUIET_S = 4.0
 
 
@@ -488,6 +436,21 @@ def _scenario_params(files: Sequence[Path], scenario: Path | None) -> dict[str, 
     return merged
 
 
+def _record_topics(full: bool, record_all: bool) -> list[str] | None:
+    """``isp_record --topics``: None (every graph topic) for a full bag; else what the
+    metrics need (the command as sent comes with the controller signals: one reader less
+    on the command topic, whose publish is on the control step's path)."""
+    from isp_ros_common import topics
+
+    if full:
+        return None
+    names = [topics.TRUTH, topics.REFERENCE, topics.BASE_IMU, topics.CONTROLLER_SIGNALS]
+    names.append(topics.DIAGNOSTICS)
+    if record_all:
+        names += [topics.TORQUE_COMMAND, topics.GYRO, topics.ENCODER]
+    return names
+
+
 def run_graph(
     scenario: Path | None,
     *,
@@ -504,8 +467,9 @@ def run_graph(
     external_driver_timeout_s: float = 30.0,
     bag_dir: Path | None = None,
     bag_compression: str = "zstd",
+    env: Mapping[str, str] | None = None,
 ) -> GraphRun:
-    """Start the graph, record until the plant's last sample, stop it.
+    """Start the graph and its recorder, run until the bag is closed, stop it.
 
     Parameters
     ----------
@@ -517,7 +481,7 @@ def run_graph(
     duration_s : float, optional
         Overrides ``scenario.duration_s`` on every node.
     log_dir : path
-        Where each node's output goes (``<node>.log``).
+        Where each node's output goes (``<node>.log``), and the bag without ``bag_dir``.
     extra_params : mapping, optional
         More ``-p name:=value`` for every node.
     timeout_s : float, optional
@@ -527,8 +491,8 @@ def run_graph(
     echo : text stream, optional
         Progress lines go there.
     record_all : bool
-        Also subscribe to the torque commands (else they come from the controller
-        signals' ``torque_sat_nm``, the same values) and record the gyro and encoder stamps.
+        Also record the torque commands (else they come from the controller signals'
+        ``torque_sat_nm``, the same values) and the gyro and encoder samples.
     no_plant : bool
         Real time only: do not start ``isp_plant``; an external driver provides
         gyro, encoder and takes the torque commands (docs/HARDWARE.md). The run ends
@@ -536,38 +500,30 @@ def run_graph(
     external_driver_timeout_s : float
         With ``no_plant``: longest wait for the driver's first gyro sample [s].
     bag_dir : path, optional
-        Also record every topic of the graph into this rosbag2 (MCAP) directory with
-        ``isp_record`` (a fourth process); the plant starts only once it is ready, and
-        the run waits for it to close the bag after the last ground-truth sample.
+        Record every topic of the graph into this rosbag2 (MCAP) directory; without it
+        the bag goes to ``log_dir / "bag"`` with the topics the metrics need.
     bag_compression : {"zstd", "lz4", "none"}
         Chunk compression of the bag.
+    env : mapping, optional
+        Environment of the processes (default: this process's, unchanged).
     """
-    if "AMENT_PREFIX_PATH" not in os.environ:
-        os.environ.update(workspace_env(_repo_install()))
-        for entry in reversed(os.environ.get("PYTHONPATH", "").split(os.pathsep)):
-            if entry and entry not in sys.path:
-                sys.path.insert(1, entry)
-    import rclpy
-    from isp_ros_common.convert import dt_ns_of
-    from isp_ros_common.rt import reset_scheduling, set_fifo_priority, support_priority
-    from isp_ros_common.spin import make_executor
-    from isp_ros_common.topics import GYRO as GYRO_TOPIC
-    from isp_ros_common.topics import TRUTH as TRUTH_TOPIC
-    from rclpy.signals import SignalHandlerOptions
-
     from isp_core.config import default_files, known_names, split_by_node
+    from isp_ros_common import topics
 
     if mode not in ("lockstep", "realtime"):
         raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
-    env = dict(os.environ)
+    if no_plant and mode != "realtime":
+        raise ValueError("--no-plant needs --mode realtime (a real driver cannot lock-step)")
+    if no_plant and bag_dir is not None:
+        raise ValueError("--record needs the simulated plant (its last truth sample ends it)")
+    env = dict(os.environ if env is None else env)
     files = default_files()
     params = _scenario_params(files, scenario)
     if duration_s is not None:
         params["scenario.duration_s"] = float(duration_s)
     rate = float(params["timing.control_rate_hz"])
-    dt_ns = dt_ns_of(rate)
+    dt_ns = round(1e9 / rate)
     n_steps = round(float(params["scenario.duration_s"]) / (1.0 / rate))
-    enc_every = round(rate / float(params["timing.encoder_rate_hz"]))
     overrides: dict[str, Any] = {
         "ros.time_mode": mode,
         "use_sim_time": mode == "lockstep",
@@ -576,17 +532,12 @@ def run_graph(
         overrides["scenario.duration_s"] = float(duration_s)
     extras = {k: _yaml_value(v) for k, v in (extra_params or {}).items()}
     params.update(extras)
-    # Plant and swing table start only once this recorder matched, so no sample is missed.
-    overrides["ros.wait_for_recorder"] = True
-    if no_plant:
-        if mode != "realtime":
-            raise ValueError("--no-plant needs --mode realtime (a real driver cannot lock-step)")
-        # the recorder announces itself only once truth matched, which nobody publishes now
-        overrides["ros.wait_for_recorder"] = False
+    # Plant and swing table start only once isp_record is ready, so no sample is missed;
+    # an external driver does not wait for it (the recorder's ready needs the truth topic).
+    wait = {"ros.wait_for_recorder": not no_plant}
     # each -p goes to the nodes that read it (a name no node reads is refused); the
     # recorder gating above stays the launcher's
     own = split_by_node(extras, known_names(files))
-    wait = {"ros.wait_for_recorder": overrides["ros.wait_for_recorder"]}
     per_node = {name: {**overrides, **own[name], **wait} for _, _, name in NODES}
     if controller:
         per_node["isp_controller"]["type"] = controller
@@ -596,10 +547,35 @@ def run_graph(
     if timeout_s is None:
         sim = float(params["scenario.duration_s"])
         timeout_s = 60.0 + (10.0 * sim if mode == "lockstep" else 2.0 * sim)
+    bag = bag_dir if bag_dir is not None else log_dir / "bag"
+    if bag_dir is None and bag.is_dir():
+        shutil.rmtree(bag)  # the launcher's own bag of an earlier run in the same --out
 
-    rec = Recording(n_steps=n_steps)
-    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    interrupted = {"sig": None}
+    rec_cmd = [str(find_executable("isp_recorder", "isp_record", env)), "-o", str(bag)]
+    rec_cmd += ["--compression", bag_compression]
+    names = _record_topics(bag_dir is not None, record_all or no_plant)
+    if names is not None:
+        rec_cmd += ["--topics", *names]
+    if not no_plant:
+        # truth goes in blocks of ros.block_steps samples (the last one may be short)
+        block = int(params["ros.block_steps"])
+        rec_cmd += ["--stop-after", f"{topics.TRUTH}:{-(-(n_steps + 1) // block)}"]
+    else:
+        # a support process (as the relay): not above the controller an external driver,
+        # under normal scheduling, must keep up with on two cores
+        from isp_ros_common.rt import support_priority
+
+        prio = support_priority(int(params["ros.realtime_priority"]))
+        rec_cmd += ["--realtime-priority", str(prio)]
+    for f in all_files:
+        rec_cmd += ["--params-file", str(f)]
+    rec_cmd += ["--ros-args", "-p", f"use_sim_time:={'true' if mode == 'lockstep' else 'false'}"]
+    commands = {"isp_record": rec_cmd}
+    for pkg, exe_name, name in NODES:
+        if not (no_plant and name == "isp_plant"):
+            commands[name] = node_command(find_executable(pkg, exe_name, env), all_files, log_level)
+
+    interrupted: dict[str, int | None] = {"sig": None}
 
     def _on_signal(signum: int, _frame: object) -> None:
         interrupted["sig"] = signum
@@ -608,253 +584,124 @@ def run_graph(
     procs: dict[str, subprocess.Popen[Any]] = {}
     logs: list[IO[bytes]] = []
     codes: dict[str, int] = {}
+    cpu: dict[str, float] = {}
     ok, message = False, ""
     t0 = time.monotonic()
-    node = None
-    executor = None
+    relay: _DriverRelay | None = None
     try:
-        bag_proc = None
-        if bag_dir is not None:
-            if no_plant:
-                raise ValueError(
-                    "--record needs the simulated plant (its last truth sample ends it)"
-                )
-            bag_cmd = [str(find_executable("isp_recorder", "isp_record", env)), "-o", str(bag_dir)]
-            bag_cmd += ["--compression", bag_compression]
-            # truth goes in blocks of ros.block_steps samples (the last one may be short)
-            block = int(params["ros.block_steps"])
-            bag_cmd += ["--stop-after", f"{TRUTH_TOPIC}:{-(-(n_steps + 1) // block)}"]
-            for f in all_files:
-                bag_cmd += ["--params-file", str(f)]
-            bag_cmd += [
-                "--ros-args",
-                "-p",
-                f"use_sim_time:={'true' if mode == 'lockstep' else 'false'}",
-            ]
-            log = open(log_dir / "isp_record.log", "wb")
-            logs.append(log)
-            bag_proc = subprocess.Popen(
-                bag_cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-            )
-        node = _make_recorder(
-            rec,
-            dt_ns,
-            int(params["ros.qos.record_depth"]),
-            record_all,
-            wait_for_bag=bag_proc is not None,
-        )
-        relay = (
-            _DriverRelay(
-                node,
-                dt_ns,
-                int(params["ros.qos.sensor_depth"]),
-                n_steps,
-                int(params["ros.clock_every_steps"]),
-            )
-            if no_plant
-            else None
-        )
-        executor = make_executor()
-        executor.add_node(node)
-        for pkg, exe_name, name in NODES:
-            if no_plant and name == "isp_plant":
-                continue
-            exe = find_executable(pkg, exe_name, env)
-            cmd = node_command(exe, all_files, log_level)
+        if no_plant:  # first: it must see the driver's first samples, as the controller
+            relay = _DriverRelay.start(params, dt_ns, n_steps, env)
+        for name, cmd in commands.items():
             log = open(log_dir / f"{name}.log", "wb")
             logs.append(log)
             procs[name] = subprocess.Popen(
                 cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
             )
-        # the recorder keeps up with nodes under SCHED_FIFO only if it is one too (set
-        # after the nodes started: they set their own, from the same parameter)
-        _, sched = set_fifo_priority(support_priority(int(params["ros.realtime_priority"])))
         if echo:
             print(
                 f"isp-graph: {mode}, {n_steps} steps, nodes started (logs in {log_dir}); "
-                f"recorder scheduling: {sched}",
+                f"recording into {bag}",
                 file=echo,
                 flush=True,
             )
+        recorder = procs["isp_record"]
+        t_done: float | None = None
         while True:
-            executor.spin_once(timeout_sec=0.05)
-            node.check_ready()
-            if relay is not None and relay.error:
-                message = f"external driver: {relay.error}"
-                break
-            if rec.complete or (relay is not None and relay.last_k >= n_steps):
-                ok, message = True, "run complete"
-                if relay is not None and not rec.command:
-                    ok, message = False, "run complete but the controller sent 0 commands"
-                break
-            if (
-                relay is not None
-                and relay.first_wall is None
-                and time.monotonic() - t0 > external_driver_timeout_s
-            ):
-                message = (
-                    f"no external driver: no sample on {GYRO_TOPIC} within "
-                    f"{external_driver_timeout_s:g} s (--no-plant)"
-                )
-                break
+            if relay is not None and t_done is None:
+                relay.spin(0.05)
+            else:
+                time.sleep(0.05)  # polling the processes (the recorder ends the run)
             if interrupted["sig"] is not None:
                 message = "interrupted"
                 break
+            if relay is not None and t_done is not None:
+                if time.monotonic() - t_done >= DRAIN_QUIET_S:
+                    codes["isp_record"] = stop_process(recorder)  # SIGINT closes the bag
+                    ok, message = codes["isp_record"] == 0, "run complete"
+                    break
+            elif relay is not None:
+                if relay.error:
+                    message = f"external driver: {relay.error}"
+                    break
+                if relay.first_wall is None and time.monotonic() - t0 > external_driver_timeout_s:
+                    message = (
+                        f"no external driver: no sample on {topics.GYRO} within "
+                        f"{external_driver_timeout_s:g} s (--no-plant)"
+                    )
+                    break
+                if relay.last_k >= n_steps:
+                    t_done = time.monotonic()  # the last samples may still be on their way
+            if recorder.poll() == 0 and relay is None:
+                # isp_record closed the bag after the plant's last truth sample
+                ok, message = True, "run complete"
+                break
             dead = {n: p.poll() for n, p in procs.items() if p.poll() is not None}
-            if bag_proc is not None and bag_proc.poll() not in (None, 0):
-                dead["isp_record"] = bag_proc.poll()
             if dead:
                 name, code = next(iter(dead.items()))
                 message = f"{name} exited early with code {code} (see {log_dir / (name + '.log')})"
                 break
             if time.monotonic() - t0 > timeout_s:
-                message = f"timed out after {timeout_s:g} s at sample {max(rec.truth, default=-1)}"
+                message = f"timed out after {timeout_s:g} s (the bag was not closed)"
                 break
-
-        # The last signals, commands (and with --record-all the sensor stamps) may still
-        # be queued: the per-sample topics reach this lower-priority recorder after the
-        # truth blocks, and a sample the transport dropped under load comes back only
-        # with the writer's next heartbeat (Fast DDS: every 3 s). Drain while anything
-        # is missing, until DRAIN_QUIET_S without a new sample or DRAIN_MAX_S.
-        def pending() -> bool:
-            if len(rec.command) < n_steps or len(rec.signals) < n_steps:
-                return True
-            if len(rec.reference) < n_steps + 1 or len(rec.base_rate) < n_steps + 1:
-                return True
-            if not record_all or no_plant:
-                return False
-            return len(rec.gyro_k) < n_steps + 1 or len(rec.encoder_k) < n_steps // enc_every + 1
-
-        t_end = time.monotonic() + DRAIN_MAX_S
-        seen, t_quiet = -1, time.monotonic() + DRAIN_QUIET_S
-        while ok and pending() and time.monotonic() < min(t_end, t_quiet):
-            executor.spin_once(timeout_sec=0.05)
-            now_count = sum(
-                map(len, (rec.command, rec.signals, rec.gyro_k, rec.encoder_k, rec.reference))
-            ) + len(rec.base_rate)
-            if now_count != seen:
-                seen, t_quiet = now_count, time.monotonic() + DRAIN_QUIET_S
-        if ok and bag_proc is not None:
-            # isp_record closes the bag by itself after the last truth sample (--stop-after).
-            try:
-                bag_proc.wait(timeout=BAG_CLOSE_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                ok, message = (
-                    False,
-                    f"isp_record did not close the bag within {BAG_CLOSE_TIMEOUT_S:g} s",
-                )
     finally:
-        reset_scheduling()  # the metrics and plots after the run: normal scheduling
-        if bag_proc is not None:
-            codes["isp_record"] = stop_process(bag_proc)
-        cpu = {name: cpu_seconds(proc.pid) for name, proc in procs.items()}
         for name, proc in procs.items():
-            codes[name] = stop_process(proc)
+            cpu[name] = cpu_seconds(proc.pid)
+        for name, proc in procs.items():
+            if name not in codes:
+                codes[name] = stop_process(proc)
         for log in logs:
             log.close()
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        if relay is not None:
+            relay.close()
         for s, h in old.items():
             signal.signal(s, h)
     bad = {n: c for n, c in codes.items() if c != 0}
     if ok and bad:
         ok, message = False, f"run complete but nodes exited with {bad}"
+    summary = BagSummary()
+    if ok:
+        summary = read_summary(bag, dt_ns, n_steps)
+        if not summary.command_k:
+            ok, message = False, "run complete but the controller sent 0 commands"
     params.update({"ros.time_mode": mode})
     if controller:
         params["type"] = controller
-    cpu["recorder"] = time.process_time()
-    return GraphRun(ok, message, codes, rec, time.monotonic() - t0, log_dir, params, cpu)
+    wall = time.monotonic() - t0
+    return GraphRun(ok, message, codes, bag, n_steps, wall, log_dir, params, cpu, summary)
 
 
 # ----------------------------------------------------------------------------- metrics
-def run_metrics(run: GraphRun) -> dict[str, Any]:
-    """Per-axis ``isp_core.metrics.Metrics`` of a recorded run, from the topic data.
+def graph_figures(run: GraphRun) -> tuple[dict[str, Any], dict[str, int]]:
+    """Per-axis ``isp_core.metrics.Metrics`` of a run, from its bag, and the gaps.
 
-    LOS angle / rate and applied torque come from the ground truth, the commanded
-    torque from ``torque_command``, the reference from ``reference`` and the base
-    rate from ``base/imu`` (all on the truth sample grid ``k = 0 .. n_steps``).
+    The bag report's path (``isp_core.cli.report.read_bag`` + ``bag_figures``: the
+    figures ``isp-sim`` gives on the same data, the window by
+    ``isp_core.metrics.default_transient_s``). A real-time recording may miss a
+    command or a reference sample: the one before is held (as the plant holds the
+    newest command), and ``missing`` counts them.
+
+    Returns
+    -------
+    figures : dict
+        ``{"elevation": Metrics, "azimuth": Metrics}``.
+    missing : dict
+        ``{"commands": int, "reference": int, "samples": int}``.
     """
-    from isp_core.metrics import compute_metrics
+    from isp_core.cli.report import bag_figures, read_bag
+    from isp_core.simulation import AXES
 
-    arr = run.recording.arrays()
-    n = run.recording.n_steps
-    if sorted(arr["k"].tolist()) != list(range(n + 1)):
-        raise ValueError(f"ground truth incomplete: {len(arr['k'])} of {n + 1} samples recorded")
-    # On the offline grid (isp_core.simulation.SimResult): sample k = 0 .. n-1 holds the
-    # state at t_k and the torque applied over [t_k, t_k+1), which the truth message of
-    # sample k+1 carries (its torques are means over the period that ended then).
-    ks = arr["k"][:n]
-    p = run.params
-
-    def on_grid(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray | None, int]:
-        """``values`` on the sample grid, a missing sample holding the one before (as
-        the plant holds the newest command); ``(None, n)`` if the first is missing."""
-        lookup = {int(k): i for i, k in enumerate(keys)}
-        rows, last, missing = [], None, 0
-        for k in ks:
-            i = lookup.get(int(k))
-            if i is None:
-                missing += 1
-                if last is None:
-                    return None, len(ks)
-                i = last
-            rows.append(i)
-            last = i
-        return values[rows], missing
-
-    # the designed law T_c (controller signals) as offline; T_u from the command topic
-    # when the signals were not recorded
-    cmd_grid, cmd_missing = None, n
-    if len(arr["signals_k"]):
-        cmd_grid, cmd_missing = on_grid(arr["signals_k"], arr["signal_torque_cmd_nm"])
-    if cmd_grid is None:
-        cmd_grid, cmd_missing = on_grid(arr["command_k"], arr["command_nm"])
-    if cmd_grid is None:
-        raise ValueError("no torque command for sample 0 in the recording")
-    applied = arr["torque_applied_nm"][1 : n + 1]
-    ref, ref_missing = on_grid(arr["reference_k"], arr["reference_rad"])
-    if ref is None:
-        raise ValueError("no reference sample 0 in the recording")
-    base, _ = on_grid(arr["base_k"], arr["base_rate_rad_s"])
-    kind = str(p.get("profile.type", ""))
-    freq = p.get(f"profile.{kind}.frequency_hz")
-    axis = {"x": 0, "y": 1, "z": 2}.get(str(p.get("profile.axis", "")), None)
-    # the metrics window starts after the 1 s transient (docs/METRICS.md); a run shorter
-    # than 2 s (a quick check) uses its second half
-    t_s = arr["t_s"][:n]
-    duration = float(t_s[-1] - t_s[0])
-    transient = min(1.0, 0.5 * duration)
-    if freq is not None and duration - transient < 1.0 / float(freq):
-        freq = None  # isolation needs one whole disturbance period in the window
-    out = {}
-    for j, name in enumerate(("elevation", "azimuth")):
-        out[name] = compute_metrics(
-            t_s,
-            arr["los_rad"][:n, j],
-            ref[:, j],
-            arr["los_rate_rad_s"][:n, j],
-            torque_cmd_nm=cmd_grid[:, j],
-            torque_applied_nm=applied[:, j],
-            torque_limit_nm=float(p["motor.torque_limit_nm"]),
-            base_rate_rad_s=None if base is None or axis is None else base[:, axis],
-            transient_s=transient,
-            disturbance_hz=None if freq is None else float(freq),
-        )
-    out["missing"] = {"commands": cmd_missing, "reference": ref_missing, "samples": n}
-    return out
+    bag_run = read_bag(run.bag, hold_gaps=True)
+    figures = bag_figures(bag_run, (0, 1))
+    return {AXES[a]: m for a, m in figures.metrics.items()}, bag_run.missing
 
 
 def metrics_table(run: GraphRun) -> str:
-    """The metrics table of the recording (isp_core.metrics.format_table), with a line
-    counting the samples whose command (or reference) did not reach the recording."""
+    """The metrics table of the run (isp_core.metrics.format_table), with a line
+    counting the samples whose command (or reference) did not reach the bag."""
     from isp_core.metrics import format_table
 
     ctrl = str(run.params.get("type", "controller"))
-    figures = run_metrics(run)
-    missing = figures.pop("missing")
+    figures, missing = graph_figures(run)
     named = {f"{ctrl} {axis}": m for axis, m in figures.items()}
     note = ""
     if missing["commands"] or missing["reference"]:
@@ -870,25 +717,27 @@ def driver_table(run: GraphRun) -> str:
     """``--no-plant``: what the controller saw of the driver (no ground truth there).
 
     Samples and commands counted on the stamps, the controller's own tracking-error
-    estimate ``z1`` (LOS estimate from the gyro minus the reference), the share of
-    steps whose designed torque exceeded the limit and the final safety state.
+    estimate ``z1`` (LOS estimate from the gyro minus the reference) after the metrics
+    window start (``isp_core.metrics.default_transient_s``), the share of those steps
+    whose designed torque exceeded the limit and the final safety state.
     """
-    rec = run.recording
-    arr = rec.arrays()
-    n = rec.n_steps
+    from isp_core.metrics import default_transient_s
+
+    rec = run.summary
+    n = run.n_steps
     rate = float(run.params["timing.control_rate_hz"])
     lines = [
         f"driver samples: gyro {len(set(rec.gyro_k))} of {n + 1}, encoder "
-        f"{len(set(rec.encoder_k))}; controller steps (signals) {len(arr['signals_k'])}, "
-        f"commands {len(rec.command)}"
+        f"{len(set(rec.encoder_k))}; controller steps (signals) {len(rec.signals_k)}, "
+        f"commands {len(rec.command_k)}"
     ]
-    ks = arr["signals_k"]
+    ks = np.asarray(rec.signals_k)
     if len(ks):
-        late = ks / rate >= min(1.0, 0.5 * n / rate)
-        z1 = arr["signal_z1"].reshape(-1, 2)[late]
-        tc = arr["signal_torque_cmd_nm"].reshape(-1, 2)[late]
+        late = ks / rate >= default_transient_s(run.params, n / rate)
+        z1 = np.asarray(rec.signals["z1"]).reshape(-1, 2)[late]
+        tc = np.asarray(rec.signals["torque_cmd_nm"]).reshape(-1, 2)[late]
         lim = float(run.params["motor.torque_limit_nm"])
-        state = arr["signal_safety_state"].reshape(-1, 2)[-1, 0]
+        state = np.asarray(rec.signals["safety_state"]).reshape(-1, 2)[-1, 0]
         names = {-1: "disabled", 0: "NORMAL", 1: "RECOVERING", 2: "FALLBACK", 3: "HOLDING"}
         names[4] = "FAULT"
         if len(z1):
@@ -905,20 +754,20 @@ def driver_table(run: GraphRun) -> str:
 
 
 def _summary(run: GraphRun) -> str:
-    rec = run.recording
-    sim_s = rec.n_steps / float(run.params["timing.control_rate_hz"])
-    if not rec.truth:  # --no-plant: the driver's stamps, no ground truth
+    rec = run.summary
+    dt_s = 1.0 / float(run.params["timing.control_rate_hz"])
+    cpu = ", ".join(f"{n} {c:.1f}" for n, c in run.cpu_s.items())
+    if not rec.truth_k:  # --no-plant: the driver's stamps, no ground truth
         return (
-            f"{run.message}: {len(set(rec.gyro_k))}/{rec.n_steps + 1} gyro samples from the "
-            f"driver, {len(rec.command)} commands, {run.wall_s:.1f} s wall; exit codes "
-            f"{run.exit_codes}; CPU s " + ", ".join(f"{n} {c:.1f}" for n, c in run.cpu_s.items())
+            f"{run.message}: {len(set(rec.gyro_k))}/{run.n_steps + 1} gyro samples from the "
+            f"driver, {len(rec.command_k)} commands, {run.wall_s:.1f} s wall; exit codes "
+            f"{run.exit_codes}; CPU s {cpu}"
         )
     return (
-        f"{run.message}: {len(rec.truth)}/{rec.n_steps + 1} truth samples, "
-        f"{len(rec.command)} commands, {run.wall_s:.1f} s wall for {sim_s:g} s simulated "
-        f"({rec.sim_speed():.2f}x real time while running); "
-        f"exit codes {run.exit_codes}; CPU s "
-        + ", ".join(f"{n} {c:.1f}" for n, c in run.cpu_s.items())
+        f"{run.message}: {len(rec.truth_k)}/{run.n_steps + 1} truth samples, "
+        f"{len(rec.command_k)} commands, {run.wall_s:.1f} s wall for {run.n_steps * dt_s:g} s "
+        f"simulated ({rec.sim_speed(dt_s):.2f}x real time while running); "
+        f"exit codes {run.exit_codes}; CPU s {cpu}"
     )
 
 
@@ -929,7 +778,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--controller", help="controller type (smc, bsmc, bsmc_nn, pid, adrc)")
     ap.add_argument("--duration", type=float, help="override scenario.duration_s [s]")
-    ap.add_argument("--out", type=Path, help="directory for node logs and the recording (npz)")
+    ap.add_argument(
+        "--out", type=Path, help="directory for node logs and the bag (<out>/bag without --record)"
+    )
     ap.add_argument("--timeout", type=float, help="wall-time limit of the run [s]")
     ap.add_argument(
         "--no-plant",
@@ -946,19 +797,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--record",
         type=Path,
         metavar="BAG_DIR",
-        help="also record the graph's topics into a rosbag2 (MCAP) bag (docs/BAGS.md)",
+        help="record every topic of the graph into this rosbag2 (MCAP) bag (docs/BAGS.md; "
+        "without it <out>/bag holds what the metrics need)",
     )
     ap.add_argument(
         "--compression",
         choices=("zstd", "lz4", "none"),
         default="zstd",
-        help="chunk compression of the --record bag",
+        help="chunk compression of the bag",
     )
     ap.add_argument("--log-level", help="ROS log level of the nodes (debug, info, warn, ...)")
     ap.add_argument(
         "--record-all",
         action="store_true",
-        help="also record the gyro and encoder stamps",
+        help="also record the torque commands and the gyro and encoder samples",
     )
     ap.add_argument(
         "-p",
@@ -1001,7 +853,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         print(f"isp-graph: error: {exc}", file=sys.stderr)
         return 2
-    np.savez(out / "recording.npz", **run.recording.arrays())
     print(_summary(run))
     if args.record is not None and run.ok:
         print(f"isp-graph: bag of the run: {args.record}")
@@ -1019,7 +870,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         print(metrics_table(run))
-    except (ImportError, ValueError) as exc:
+    except (ImportError, ValueError, OSError) as exc:
         print(f"isp-graph: no metrics table: {exc}", file=sys.stderr)
         return 1
     return 0

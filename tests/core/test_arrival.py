@@ -2,11 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "isp_ros_common"))
-
 from isp_ros_common.arrival import ArrivalClock
 
 DT = 1e-3

@@ -13,14 +13,12 @@ from __future__ import annotations
 import math
 import string
 import struct
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "isp_ros_common"))
 
 rclpy_ser = pytest.importorskip("rclpy.serialization")
 

@@ -29,10 +29,7 @@ from typing import Any
 
 import pytest
 from conftest import REPO, find_executable, stop_process, write_params
-
 from isp_bringup.graph import write_overrides
-
-sys.path.insert(0, str(REPO / "isp_conformance"))  # the pure parts, without a sourced workspace
 
 pytestmark = pytest.mark.ros
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, write_params
+from conftest import REPO, bag_arrays, write_params
 
 pytestmark = pytest.mark.ros
 
@@ -18,29 +18,29 @@ DURATION_S = 0.8
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory: pytest.TempPathFactory) -> object:
     """One lock-step run of the graph through the launcher's API (recording all topics)."""
-    from conftest import graph_environment
-
+    from conftest import graph_env
     from isp_bringup.graph import run_graph
 
-    with graph_environment():
-        return run_graph(
-            SCENARIO,
-            mode="lockstep",
-            duration_s=DURATION_S,
-            log_dir=tmp_path_factory.mktemp("graph"),
-            record_all=True,
-            timeout_s=120.0,
-        )
+    return run_graph(
+        SCENARIO,
+        mode="lockstep",
+        duration_s=DURATION_S,
+        log_dir=tmp_path_factory.mktemp("graph"),
+        record_all=True,
+        timeout_s=120.0,
+        env=graph_env(50),
+    )
 
 
 def test_lockstep_completes_and_nodes_exit_cleanly(lockstep_run: object) -> None:
     run = lockstep_run
     assert run.ok, run.message  # type: ignore[attr-defined]
-    assert run.exit_codes == {"isp_plant": 0, "isp_controller": 0, "isp_swing_table": 0}  # type: ignore[attr-defined]
+    codes = {"isp_record": 0, "isp_plant": 0, "isp_controller": 0, "isp_swing_table": 0}
+    assert run.exit_codes == codes  # type: ignore[attr-defined]
 
 
 def test_lockstep_rates_in_sim_time(lockstep_run: object) -> None:
-    arr = lockstep_run.recording.arrays()  # type: ignore[attr-defined]
+    arr = bag_arrays(lockstep_run.bag)  # type: ignore[attr-defined]
     n = round(DURATION_S * 1000)
     # gyro: every 1 ms of sim time, exactly once; encoder: every 8th sample (125 Hz)
     assert sorted(arr["gyro_k"].tolist()) == list(range(n + 1))
@@ -54,7 +54,7 @@ def test_lockstep_rates_in_sim_time(lockstep_run: object) -> None:
 def test_lockstep_equals_offline_simulation(lockstep_run: object) -> None:
     from isp_core.simulation import Scenario, simulate
 
-    arr = lockstep_run.recording.arrays()  # type: ignore[attr-defined]
+    arr = bag_arrays(lockstep_run.bag)  # type: ignore[attr-defined]
     scen = Scenario.load([SCENARIO]).with_overrides("/**", {"scenario.duration_s": DURATION_S})
     off = simulate(scen)
     n = off.t_s.shape[0]  # offline records k = 0 .. n-1, the graph also k = n

@@ -27,26 +27,25 @@ MAX_P99_MS = 5.0
 
 @pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
 def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFactory) -> None:
-    from conftest import graph_environment
+    from conftest import graph_env
+    from isp_bringup.graph import graph_figures, metrics_table, run_graph
     from isp_core.simulation import Scenario, simulate
 
-    from isp_bringup.graph import metrics_table, run_graph, run_metrics
-
-    with graph_environment():
-        run = run_graph(
-            SCENARIO,
-            mode="realtime",
-            controller=kind,
-            duration_s=DURATION_S,
-            log_dir=tmp_path_factory.mktemp(f"rt-{kind}"),
-            timeout_s=240.0,
-        )
+    run = run_graph(
+        SCENARIO,
+        mode="realtime",
+        controller=kind,
+        duration_s=DURATION_S,
+        log_dir=tmp_path_factory.mktemp(f"rt-{kind}"),
+        timeout_s=240.0,
+        env=graph_env(50),
+    )
     assert run.ok, run.message
     # Precondition: the machine kept real time in this run (the plant's own figures). A
     # host that stalls the whole VM (measured here: p99 18 ms, overrun slips, 56 % on
     # time, with nothing else running) makes any closed-loop figure meaningless; the
     # test then says so instead of judging the controller.
-    plant = run.recording.diagnostics.get("isp_plant", {})
+    plant = run.summary.diagnostics.get("isp_plant", {})
     slips = int(float(plant.get("overrun_slips", "0")))
     p99_ms = float(plant.get("command_latency_run_p99_ms", "nan"))
     if slips > MAX_SLIPS or not p99_ms <= MAX_P99_MS:
@@ -54,7 +53,7 @@ def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFa
             f"the machine did not keep real time in this run ({slips} plant overrun slips, "
             f"command latency p99 {p99_ms:.3g} ms; needs <= {MAX_SLIPS} and <= {MAX_P99_MS} ms)"
         )
-    figures = run_metrics(run)
+    figures, missing = graph_figures(run)
     rt = figures["elevation"]
     off = simulate(
         Scenario.load([SCENARIO])
@@ -65,7 +64,7 @@ def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFa
     detail = (
         f"{kind}: real time {rt.los_rate_rms_mrad_s:.3f} mrad/s, offline "
         f"{off.los_rate_rms_mrad_s:.3f} mrad/s (ratio {ratio:.3f}), saturated "
-        f"{rt.saturation_pct:.3g} %, missing {figures['missing']}"
+        f"{rt.saturation_pct:.3g} %, missing {missing}"
     )
     assert abs(ratio - 1.0) <= TOLERANCE, detail
     assert rt.saturation_pct is not None and rt.saturation_pct < 1.0, detail

@@ -43,23 +43,22 @@ def _graph(
     log_dir: Path, bag_dir: Path, duration_s: float, extra: dict[str, str] | None = None
 ) -> Any:
     """run_graph in lock-step, in a domain of its own, recording a bag."""
-    from conftest import graph_environment
-
+    from conftest import graph_env
     from isp_bringup.graph import run_graph
 
     # Base motion and reference writers keep ros.qos.stream_depth (100) samples: under
     # load the recorder can fall that far behind and lose some (a gap); keep them all.
     params = {"ros.qos.stream_depth": str(10 * N_STEPS), **(extra or {})}
-    with graph_environment():
-        run = run_graph(
-            SCENARIO,
-            mode="lockstep",
-            duration_s=duration_s,
-            log_dir=log_dir,
-            extra_params=params,
-            timeout_s=120.0,
-            bag_dir=bag_dir,
-        )
+    run = run_graph(
+        SCENARIO,
+        mode="lockstep",
+        duration_s=duration_s,
+        log_dir=log_dir,
+        extra_params=params,
+        timeout_s=120.0,
+        bag_dir=bag_dir,
+        env=graph_env(50),
+    )
     assert run.ok, run.message
     return run
 

@@ -530,24 +530,23 @@ def _fault_scenario(path: Path) -> Path:
 
 
 def test_lockstep_fault_scenario_equals_offline(tmp_path: Path) -> None:
-    from conftest import graph_environment
+    from conftest import bag_arrays, graph_env
+    from isp_bringup.graph import run_graph
     from isp_core.safety import SafetyState
     from isp_core.simulation import Scenario, simulate
 
-    from isp_bringup.graph import run_graph
-
     scenario = _fault_scenario(tmp_path / "faults_command_link_dropout.yaml")
-    with graph_environment():
-        run = run_graph(
-            scenario,
-            mode="lockstep",
-            duration_s=FAULT_DURATION_S,
-            log_dir=tmp_path / "graph",
-            record_all=True,
-            timeout_s=120.0,
-        )
+    run = run_graph(
+        scenario,
+        mode="lockstep",
+        duration_s=FAULT_DURATION_S,
+        log_dir=tmp_path / "graph",
+        record_all=True,
+        timeout_s=120.0,
+        env=graph_env(50),
+    )
     assert run.ok, run.message
-    arr = run.recording.arrays()
+    arr = bag_arrays(run.bag)
     scen = Scenario.load([scenario]).with_overrides(
         "/**", {"scenario.duration_s": FAULT_DURATION_S}
     )

@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
 
 from isp_core.config import ConfigError, ParamSpec, validate_params
+from isp_core.metrics import IsolationSpec
 from isp_core.sensors import STREAM_ROAD, member_rng
 
 __all__ = [
@@ -52,6 +53,7 @@ __all__ = [
     "SwingTableProfile",
     "euler_rates_to_body",
     "euler_to_quat",
+    "isolation_specs",
     "make_profile",
 ]
 
@@ -1146,3 +1148,57 @@ def make_profile(flat: Mapping[str, Any], first_member: int = 0) -> BaseMotionPr
         return CsvProfile(g("path"))
     except ValueError as exc:
         raise ConfigError(f"profile.{kind}: {exc}") from exc
+
+
+# ----------------------------------------------------------------------------- isolation
+
+
+def isolation_specs(swing_table: Mapping[str, Any]) -> tuple[dict[int, IsolationSpec], list[str]]:
+    """Isolation measurement per LOS axis from the base-motion profile, and notes.
+
+    The single-axis profiles disturb the elevation loop when on base ``x`` or ``y`` and
+    the azimuth loop when on ``z`` (``docs/DESIGN.md``: the elevation axis is ``x_A``);
+    the swing table's yaw motion (base ``z``) disturbs azimuth. Profiles without a
+    defined frequency (still, case2, road, csv, chirps) give no isolation.
+
+    Parameters
+    ----------
+    swing_table : mapping
+        The swing table's flat parameters (``profile.*``, ``scenario.seed``).
+
+    Returns
+    -------
+    specs : dict of int to isp_core.metrics.IsolationSpec
+        Per LOS axis (0 elevation, 1 azimuth) that has an isolation.
+    notes : list of str
+        What was left out and why.
+    """
+    flat = {k: v for k, v in swing_table.items() if k.startswith("profile.")}
+    flat["scenario.seed"] = swing_table.get("scenario.seed")
+    p = validate_params(flat, PARAM_SPECS)
+    kind = p["profile.type"]
+    axis_name = p["profile.axis"]
+    base_axis = _AXIS_INDEX[axis_name]
+    los_axis = 1 if axis_name == "z" else 0
+    specs: dict[int, IsolationSpec] = {}
+    notes: list[str] = []
+    if kind == "case1":
+        if p["profile.case1.amplitude"] > 0.0:
+            specs[los_axis] = IsolationSpec(base_axis, p["profile.case1.frequency_hz"])
+    elif kind == "swing_table":
+        if p["profile.swing_table.pitch_amplitude_deg"] > 0.0 and axis_name != "z":
+            f = p["profile.swing_table.pitch_frequency_hz"]
+            if f > 0.0:
+                specs[0] = IsolationSpec(base_axis, f)
+        fy = p["profile.swing_table.yaw_frequency_hz"]
+        if p["profile.swing_table.yaw_amplitude_deg"] > 0.0 and fy > 0.0:
+            specs[1] = IsolationSpec(2, fy)
+    elif kind == "sweep":
+        if p["profile.sweep.kind"] == "stepped":
+            profile = make_profile(swing_table)
+            assert isinstance(profile, SweepProfile)
+            segs = tuple((s.frequency_hz, s.t_start_s, s.t_end_s) for s in profile.segments())
+            specs[los_axis] = IsolationSpec(base_axis, segments=segs)
+        else:
+            notes.append("chirp sweep: no isolation curve (use profile.sweep.kind stepped)")
+    return specs, notes

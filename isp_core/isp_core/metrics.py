@@ -13,26 +13,25 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-if TYPE_CHECKING:
-    from .simulation import SimResult
+from .kinematics import JOINT_NAMES
 
 __all__ = [
     "TABLE2_ROWS",
     "IsolationCurve",
     "IsolationSpec",
     "Metrics",
+    "RunSeries",
     "axis_metrics",
     "compute_metrics",
     "compute_metrics_batch",
     "default_transient_s",
     "format_table",
     "isolation_curve",
-    "isolation_specs",
     "percentiles",
     "sine_amplitude",
     "window_start_s",
@@ -485,9 +484,6 @@ def format_table(
 
 
 # ----------------------------------------------------------------------------- runs
-_BASE_AXIS = {"x": 0, "y": 1, "z": 2}
-
-
 def default_transient_s(params: Mapping[str, Any], duration_s: float) -> float:
     """Start of the metrics window when none is given [s]: the one rule of every tool.
 
@@ -565,56 +561,37 @@ class IsolationSpec:
     segments: tuple[tuple[float, float, float], ...] | None = None
 
 
-def isolation_specs(swing_table: Mapping[str, Any]) -> tuple[dict[int, IsolationSpec], list[str]]:
-    """Isolation measurement per LOS axis from the base-motion profile, and notes.
+#: Axis names by index (0 elevation, 1 azimuth), for the notes.
+_AXIS_NAMES = tuple(name.removesuffix("_joint") for name in JOINT_NAMES)
 
-    The single-axis profiles disturb the elevation loop when on base ``x`` or ``y`` and
-    the azimuth loop when on ``z`` (``docs/DESIGN.md``: the elevation axis is ``x_A``);
-    the swing table's yaw motion (base ``z``) disturbs azimuth. Profiles without a
-    defined frequency (still, case2, road, csv, chirps) give no isolation.
 
-    Parameters
-    ----------
-    swing_table : mapping
-        The swing table's flat parameters (``profile.*``, ``scenario.seed``).
-    """
-    from .config import validate_params
-    from .disturbances import PARAM_SPECS as PROFILE_SPECS
-    from .disturbances import SweepProfile, make_profile
+class RunSeries(Protocol):
+    """What :func:`axis_metrics` reads of a run (``isp_core.simulation.SimResult``)."""
 
-    flat = {k: v for k, v in swing_table.items() if k.startswith("profile.")}
-    flat["scenario.seed"] = swing_table.get("scenario.seed")
-    p = validate_params(flat, PROFILE_SPECS)
-    kind = p["profile.type"]
-    axis_name = p["profile.axis"]
-    base_axis = _BASE_AXIS[axis_name]
-    los_axis = 1 if axis_name == "z" else 0
-    specs: dict[int, IsolationSpec] = {}
-    notes: list[str] = []
-    if kind == "case1":
-        if p["profile.case1.amplitude"] > 0.0:
-            specs[los_axis] = IsolationSpec(base_axis, p["profile.case1.frequency_hz"])
-    elif kind == "swing_table":
-        if p["profile.swing_table.pitch_amplitude_deg"] > 0.0 and axis_name != "z":
-            f = p["profile.swing_table.pitch_frequency_hz"]
-            if f > 0.0:
-                specs[0] = IsolationSpec(base_axis, f)
-        fy = p["profile.swing_table.yaw_frequency_hz"]
-        if p["profile.swing_table.yaw_amplitude_deg"] > 0.0 and fy > 0.0:
-            specs[1] = IsolationSpec(2, fy)
-    elif kind == "sweep":
-        if p["profile.sweep.kind"] == "stepped":
-            profile = make_profile(swing_table)
-            assert isinstance(profile, SweepProfile)
-            segs = tuple((s.frequency_hz, s.t_start_s, s.t_end_s) for s in profile.segments())
-            specs[los_axis] = IsolationSpec(base_axis, segments=segs)
-        else:
-            notes.append("chirp sweep: no isolation curve (use profile.sweep.kind stepped)")
-    return specs, notes
+    @property
+    def t_s(self) -> FloatArray:
+        """Sample times (T,) [s]."""
+
+    @property
+    def los_rate_rad_s(self) -> FloatArray:
+        """LOS rates (N, T, 2) [rad/s]."""
+
+    @property
+    def base_rate_rad_s(self) -> FloatArray:
+        """Base rates in B (N, T, 3) [rad/s]."""
+
+    def metrics(
+        self,
+        axis: int = 0,
+        transient_s: float = 1.0,
+        disturbance_hz: float | None = None,
+        base_axis: int = 0,
+    ) -> list[Metrics]:
+        """Metrics per member of one axis."""
 
 
 def axis_metrics(
-    result: SimResult, axis: int, transient_s: float, spec: IsolationSpec | None
+    result: RunSeries, axis: int, transient_s: float, spec: IsolationSpec | None
 ) -> tuple[list[Metrics], IsolationCurve | None, list[str]]:
     """Metrics per member of one axis of a run, the isolation curve (sweep) and notes.
 
@@ -625,16 +602,16 @@ def axis_metrics(
 
     Parameters
     ----------
-    result : isp_core.simulation.SimResult
+    result : RunSeries
+        An ``isp_core.simulation.SimResult``.
     axis : int
         0 elevation, 1 azimuth.
     transient_s : float
         Start of the metrics window [s].
     spec : IsolationSpec or None
-        From :func:`isolation_specs`; None: no isolation on this axis.
+        From ``isp_core.disturbances.isolation_specs``; None: no isolation on this axis.
     """
-    from .simulation import AXES
-
+    AXES = _AXIS_NAMES
     notes: list[str] = []
     hz: float | None = None
     base_axis = 0

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from isp_core.bag import BagWriter, make_qos
 from isp_core.cli import report
+from isp_core.disturbances import isolation_specs
 from isp_core.simulation import Scenario, SimResult, simulate
 from rosbags.typesys import Stores, get_typestore
 
@@ -231,7 +232,7 @@ def test_bag_result_equals_offline(
     ):
         np.testing.assert_array_equal(getattr(res, field), getattr(offline, field), err_msg=field)
     assert res.torque_limit_nm == offline.torque_limit_nm
-    specs, _ = metrics.isolation_specs(params)
+    specs, _ = isolation_specs(params)
     for axis in (0, 1):
         ours = metrics.axis_metrics(res, axis, 0.5, specs.get(axis))[0][0]
         ref = metrics.axis_metrics(offline, axis, 0.5, specs.get(axis))[0][0]

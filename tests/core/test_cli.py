@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from isp_core.cli.sim import apply_sets, main, parse_controllers, parse_set
 from isp_core.controllers import CONTROLLER_TYPES
-from isp_core.metrics import isolation_curve, isolation_specs
+from isp_core.disturbances import isolation_specs
+from isp_core.metrics import isolation_curve
 from isp_core.simulation import Scenario, simulate
 
 from isp_core.config import default_config_dir

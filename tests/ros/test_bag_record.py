@@ -216,6 +216,7 @@ def test_graph_lockstep_bag_equals_offline(
 ) -> None:
     """Whole graph in lock-step, recorded by isp_record: the report sees the offline run."""
     from isp_core.cli import report
+    from isp_core.disturbances import isolation_specs
     from isp_core.simulation import Scenario, simulate
 
     from isp_core import metrics
@@ -265,7 +266,7 @@ def test_graph_lockstep_bag_equals_offline(
     off = simulate(scen)
     np.testing.assert_allclose(res.los_angle_rad, off.los_angle_rad, rtol=0, atol=1e-9)
     np.testing.assert_allclose(res.torque_applied_nm, off.torque_applied_nm, rtol=0, atol=1e-9)
-    specs, _ = metrics.isolation_specs(params)
+    specs, _ = isolation_specs(params)
     for axis in (0, 1):
         a = metrics.axis_metrics(res, axis, 0.5, specs.get(axis))[0][0].to_dict()
         b = metrics.axis_metrics(off, axis, 0.5, specs.get(axis))[0][0].to_dict()

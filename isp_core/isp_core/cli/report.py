@@ -9,10 +9,10 @@ holding the graph's topics) becomes an ``isp_core.simulation.SimResult`` (N = 1)
 the offline sample grid, through the small table :data:`BAG_TOPICS` (topic -> arrays).
 From there everything is the offline tool's, from ``isp_core.metrics``: the metrics
 window (``window_start_s``), the isolation spec from the base-motion profile
-(``isolation_specs``), the per-axis metrics (``axis_metrics`` -> ``SimResult.metrics``),
-the table (``format_table``) and the figures (``isp_core.cli.plots``). Several bags
-appear side by side, one column (and one curve) per bag. ``isp-graph`` computes its
-table through :func:`bag_figures` too.
+(``isp_core.disturbances.isolation_specs``), the per-axis metrics (``axis_metrics`` ->
+``SimResult.metrics``), the table (``format_table``) and the figures
+(``isp_core.cli.plots``). Several bags appear side by side, one column (and one curve)
+per bag. ``isp-graph`` computes its table through :func:`bag_figures` too.
 
 The run's parameters (controller type, drive limit, profile, rise time) come from the
 bag's ``isp_params`` metadata record (``isp_record --params-file ...``), else from the
@@ -43,13 +43,13 @@ from numpy.typing import NDArray
 
 from ..bag import BagError, BagReader
 from ..config import ConfigError, check_params_file, known_names, load_node_params
+from ..disturbances import isolation_specs
 from ..layout import multiarray_samples
 from ..metrics import (
     IsolationCurve,
     Metrics,
     axis_metrics,
     format_table,
-    isolation_specs,
     window_start_s,
 )
 from ..simulation import AXES, SimResult

@@ -37,13 +37,13 @@ import yaml
 from .. import __version__
 from ..config import NODE_NAMES, ConfigError
 from ..controllers import CONTROLLER_TYPES
+from ..disturbances import isolation_specs
 from ..metrics import (
     TABLE2_ROWS,
     IsolationCurve,
     Metrics,
     axis_metrics,
     format_table,
-    isolation_specs,
     percentiles,
     window_start_s,
 )

@@ -581,13 +581,9 @@ class RunSeries(Protocol):
         """Base rates in B (N, T, 3) [rad/s]."""
 
     def metrics(
-        self,
-        axis: int = 0,
-        transient_s: float = 1.0,
-        disturbance_hz: float | None = None,
-        base_axis: int = 0,
+        self, *, axis: int, transient_s: float, disturbance_hz: float | None, base_axis: int
     ) -> list[Metrics]:
-        """Metrics per member of one axis."""
+        """Metrics per member of one axis (keywords as :func:`axis_metrics` passes them)."""
 
 
 def axis_metrics(

@@ -756,7 +756,8 @@ def driver_table(run: GraphRun) -> str:
 def _summary(run: GraphRun) -> str:
     rec = run.summary
     dt_s = 1.0 / float(run.params["timing.control_rate_hz"])
-    cpu = ", ".join(f"{n} {c:.1f}" for n, c in run.cpu_s.items())
+    # (a process that ended by itself, as isp_record does, has no figure left to read)
+    cpu = ", ".join(f"{n} {c:.1f}" for n, c in run.cpu_s.items() if c == c)
     if not rec.truth_k:  # --no-plant: the driver's stamps, no ground truth
         return (
             f"{run.message}: {len(set(rec.gyro_k))}/{run.n_steps + 1} gyro samples from the "

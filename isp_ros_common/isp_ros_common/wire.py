@@ -61,7 +61,6 @@ __all__ = [
     "read_multiarray",
     "reference_samples",
     "stamp_ns",
-    "use_fast",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -82,15 +81,6 @@ _UNKNOWN_COV = (-1.0,) + (0.0,) * 8  # REP 145 / Imu docs: this field is not pro
 
 class CdrError(ValueError):
     """A payload that is not the expected little-endian CDR message."""
-
-
-def use_fast() -> bool:
-    """True: the per-step topics are CDR bytes, subscribed with ``raw=True``.
-
-    The message-object alternative (``ISP_ROS_CODEC=messages``) is gone
-    (``bench/bench_wire.py``); kept for callers that pass it to ``raw=``.
-    """
-    return True
 
 
 # ----------------------------------------------------------------------------- writing

@@ -560,9 +560,11 @@ def run_graph(
         # truth goes in blocks of ros.block_steps samples (the last one may be short)
         block = int(params["ros.block_steps"])
         rec_cmd += ["--stop-after", f"{topics.TRUTH}:{-(-(n_steps + 1) // block)}"]
-    else:
-        # a support process (as the relay): not above the controller an external driver,
-        # under normal scheduling, must keep up with on two cores
+    if no_plant or mode == "realtime":
+        # a support process (as the relay and the swing table): on the wall clock it must
+        # not delay the plant or controller (or an external driver under normal
+        # scheduling) on two cores; the writers' history covers its lag. In lock-step
+        # the emulated time waits, and at the nodes' priority it loses nothing.
         from isp_ros_common.rt import support_priority
 
         prio = support_priority(int(params["ros.realtime_priority"]))

@@ -16,9 +16,9 @@ from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 import numpy as np
+from estimator_oracle import JointEstimator, nominal_dynamics
 from isp_core.controllers import SIGNAL_NAMES, ControllerParams, ControlOutput, Reference
 from isp_core.controllers.base import check_finite, check_inputs, check_shape, shaped_inputs
-from isp_core.controllers.estimator import JointEstimator, nominal_dynamics
 from isp_core.controllers.gains import PARAM_SPECS
 from numpy.typing import NDArray
 

@@ -76,7 +76,11 @@ KIND_CODES: dict[str, int] = {
 
 @jit
 def nominal(par, sp, cp, wpx, wpy, wpz, qdp, qda):  # type: ignore[no-untyped-def]
-    """``f1, f2, b1, b2`` as ``estimator.nominal_dynamics`` (same operation order)."""
+    """``f1, f2, b1, b2`` of Eq. 25 (``docs/CONTROLLERS.md``).
+
+    The same operation order as the tests' oracle (``nominal_dynamics`` in
+    ``tests/core/estimator_oracle.py``).
+    """
     ixx = par[P_NOM]
     iyy = par[P_NOM + 1]
     izz = par[P_NOM + 2]
@@ -134,7 +138,7 @@ def control_member(  # type: ignore[no-untyped-def]
     kind = int(par[P_KIND])
     lim = par[P_TLIM]
     hdt = 0.5 * dt
-    # -- estimator (JointEstimator.update)
+    # -- estimator (the oracle's JointEstimator.update)
     if enc_mode == ENC_FIRST or enc_mode == ENC_SAMPLE:
         if enc_mode == ENC_SAMPLE:
             state[i, X_QD] = (e0 - state[i, X_ENC]) / enc_dt

@@ -15,9 +15,9 @@ not used yet (if any) and the newest reference not after ``t_k``.
 
 Gains can be changed live (``ros2 param set``), the rclpy way: the on-set parameters
 callback judges a change once (each value against its ParamSpec, the candidate full set
-with ``isp_core.controllers.validate_gains``) and refuses it with a reason, leaving the
-running controller untouched; the post-set callback applies an accepted one
-(``set_gains``).
+with the controller's ``check_gains``) and refuses it with a reason, leaving the running
+controller untouched; the post-set callback adopts the gains it judged
+(``adopt_gains``), without judging them again.
 
 Safety (``safety.enabled``, docs/SAFETY.md "In the nodes"): the controller runs inside
 ``isp_core.safety.SafetySupervisor``, which gets every gyro sample as it arrives (a
@@ -113,6 +113,8 @@ class ControllerNode(IspNode):
         if SafetySupervisor.enabled_in(self.core_flat, realtime=not self.lockstep):
             self.supervisor = SafetySupervisor.from_params(self.inner, self.core_flat)
         self.controller: Any = self.inner if self.supervisor is None else self.supervisor
+        #: The change the on-set callback judged, for the post-set callback to adopt.
+        self._accepted: tuple[list[str], controllers.ControllerParams] | None = None
         self.torque_limit_nm = float(motor.MotorParams.from_params(self.core_flat).torque_limit_nm)
         self.gyro_timeout_s = (
             None if self.supervisor is None else float(self.supervisor.params.gyro_timeout_s)
@@ -629,7 +631,7 @@ class ControllerNode(IspNode):
 
         rclpy has checked type, range and read-only already; here each value against
         its ParamSpec, then the whole candidate set against the controller's stability
-        conditions (``isp_core.controllers.validate_gains``).
+        conditions (``ControllerBase.check_gains``).
         """
         refusal = reject_invalid(self.specs, params)
         if refusal is not None:
@@ -640,16 +642,23 @@ class ControllerNode(IspNode):
                 f"{', '.join(fixed)}: safety.* is fixed at start (restart the node to change it)"
             )
         try:
-            controllers.validate_gains(self.kind, strip_ros(self._with_changes(params)))
+            checked = self.inner.check_gains(strip_ros(self._with_changes(params)))
         except ConfigError as exc:
+            self._accepted = None
             return self._refused(str(exc))
+        # rclpy runs the post-set callbacks right after this one, for the same change
+        self._accepted = ([p.name for p in params], checked)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
-        """Post-set callback: the change was accepted and set; the controller adopts it."""
+        """Post-set callback: the change was judged and set; the controller adopts it."""
         self.flat = self._with_changes(params)
         self.core_flat = strip_ros(self.flat)
-        self.controller.set_gains(self.core_flat)
+        accepted, self._accepted = self._accepted, None
+        if accepted is not None and accepted[0] == [p.name for p in params]:
+            self.inner.adopt_gains(accepted[1])
+        else:  # not judged by this node's callback (cannot happen in rclpy): judge it now
+            self.inner.set_gains(self.core_flat)
         self.gain_changes += 1
         names = ", ".join(p.name for p in params)
         self.get_logger().info(f"parameters changed: {names}")

@@ -137,3 +137,22 @@ def test_set_gains_keeps_learned_weights() -> None:
     out = c.step(5e-3, np.zeros((1, 3)), None, _ref(1))
     assert not np.allclose(out.signals["nn_weight_norm"], np.full((1, 2), 0.1 * np.sqrt(50)))
     assert out.signals["nn_weight_norm"] == pytest.approx(norm, rel=0.05)
+
+
+def test_check_gains_judges_without_changing_and_adopt_gains_adopts() -> None:
+    """The node's two callbacks: check_gains (on-set) changes nothing, adopt_gains (post-set)."""
+    c = make_controller(_p(type="bsmc_nn"), 1)
+    before = c.params
+    checked = c.check_gains(_p(type="bsmc_nn", **{"backstepping.k1": 7.0}))
+    assert c.params is before and checked.backstepping.k1 == 7.0
+    with pytest.raises(ConfigError, match="K1 > 0"):
+        c.check_gains(_p(type="bsmc_nn", **{"backstepping.k1": 0.0}))
+    with pytest.raises(ConfigError, match="read-only"):
+        c.check_gains(_p(type="bsmc_nn", **{"bsmc_nn.n_neurons": 7}))
+    assert c.params is before
+    c.adopt_gains(checked)
+    assert c.params is checked
+    # set_gains is the two in one: the same packed gains as the two steps
+    d = make_controller(_p(type="bsmc_nn"), 1)
+    d.set_gains(_p(type="bsmc_nn", **{"backstepping.k1": 7.0}))
+    assert np.array_equal(d._par, c._par)

@@ -279,13 +279,33 @@ class ControllerBase:
     def set_gains(self, flat_params: Mapping[str, Any]) -> None:
         """Validate a full parameter set and adopt its gains; unchanged on refusal.
 
-        The learned state (weights, ``zeta``, integrators) is kept.
+        :meth:`check_gains` then :meth:`adopt_gains`. The learned state (weights,
+        ``zeta``, integrators) is kept.
 
         Raises
         ------
         ConfigError
-            Violated stability/sanity condition, or a change to a read-only parameter
-            (``type``, ``bsmc_nn.n_neurons``).
+            As :meth:`check_gains`.
+        """
+        self.adopt_gains(self.check_gains(flat_params))
+
+    def check_gains(self, flat_params: Mapping[str, Any]) -> ControllerParams:
+        """Judge a full parameter set for this running controller; change nothing.
+
+        For a ROS node's on-set-parameters callback (the one judgement of a change);
+        the post-set callback then hands the result to :meth:`adopt_gains`.
+
+        Returns
+        -------
+        ControllerParams
+            The checked gains.
+
+        Raises
+        ------
+        ConfigError
+            A missing, unknown or out-of-range parameter, a violated stability/sanity
+            condition, or a change to a read-only parameter (``type``,
+            ``bsmc_nn.n_neurons``).
         """
         new = ControllerParams.from_params(flat_params, check_stability=False)
         if new.type != self.kind:
@@ -293,9 +313,16 @@ class ControllerBase:
         for spec in PARAM_SPECS:
             if spec.read_only and new.values[spec.name] != self.params.values[spec.name]:
                 raise ConfigError(f"{spec.name}: read-only on a running controller")
-        ControllerParams.from_params(flat_params, check_stability=True)
-        self.params = new
-        self._extrapolate = new.extrapolate_joints
+        new.check_conditions()
+        return new
+
+    def adopt_gains(self, checked: ControllerParams) -> None:
+        """Adopt gains that :meth:`check_gains` returned (not judged again).
+
+        The learned state (weights, ``zeta``, integrators) is kept.
+        """
+        self.params = checked
+        self._extrapolate = checked.extrapolate_joints
         self._par = self._pack()
         self.hold_adaptation(self._hold)
 

@@ -180,8 +180,18 @@ class ControllerParams:
             values=p,
         )
         if check_stability:
-            _check_conditions(out)
+            out.check_conditions()
         return out
+
+    def check_conditions(self) -> None:
+        """Apply the stability conditions and sanity checks of the selected ``type``.
+
+        Raises
+        ------
+        ConfigError
+            Naming the violated condition.
+        """
+        _check_conditions(self)
 
 
 def _check_conditions(p: ControllerParams) -> None:

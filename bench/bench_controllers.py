@@ -62,16 +62,29 @@ def _inputs(n: int, steps: int) -> tuple[Any, Any, Any]:
     return gyro, enc, refs
 
 
+def _oracle_maker() -> Any:
+    """``make_oracle`` of the tests' numpy oracle, loaded from its files (not a package)."""
+    import importlib.util
+
+    mod: Any = None
+    for name in ("estimator_oracle", "controller_oracle"):  # the second imports the first
+        if name not in sys.modules:
+            path = REPO / "tests" / "core" / f"{name}.py"
+            spec = importlib.util.spec_from_file_location(name, path)
+            assert spec is not None and spec.loader is not None
+            sys.modules[name] = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(sys.modules[name])
+        mod = sys.modules[name]
+    return mod.make_oracle
+
+
 def _time_controller(kind: str, backend: str, n: int, steps: int, repeat: int) -> float:
     from isp_core.controllers import make_controller
 
     from isp_core.config import load_node_params
 
     if backend == "numpy":
-        sys.path.insert(0, str(REPO / "tests" / "core"))
-        from controller_oracle import make_oracle
-
-        make = make_oracle
+        make = _oracle_maker()
     else:
         make = make_controller
     p = load_node_params("isp_controller")

@@ -745,7 +745,7 @@ class GimbalPlant:
         flags.setflags(write=False)
         truth: PlantTruth = object.__new__(PlantTruth)
         # Filling __dict__ directly skips the frozen dataclass's per-field
-        # object.__setattr__ (~1.5 us of a ~5 us step at N = 1); same object.
+        # object.__setattr__ (a large share of a step at N = 1); same object.
         truth.__dict__.update(
             t_s=self._t,
             joint_angles_rad=out[_S_Q],

@@ -18,11 +18,10 @@ import os
 
 __all__ = ["SUPPORT_PRIORITY_OFFSET", "reset_scheduling", "set_fifo_priority", "support_priority"]
 
-#: The processes off the control step's path (swing table, the launcher's recorder,
-#: isp_conformance) run this much
-#: below ``ros.realtime_priority``: still ahead of ordinary processes, but under
-#: SCHED_FIFO a thread of equal priority is never preempted, and a recorder busy with a
-#: backlog then held the plant off its core (commands on time 96-98 % -> 94 %).
+#: The processes off the control step's path (swing table, isp_record on the wall clock,
+#: isp_conformance) run this much below ``ros.realtime_priority``: still ahead of
+#: ordinary processes, but under SCHED_FIFO a thread of equal priority is never
+#: preempted, and a recorder busy with a backlog would hold the plant off its core.
 SUPPORT_PRIORITY_OFFSET = 10
 
 

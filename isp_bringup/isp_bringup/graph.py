@@ -205,6 +205,7 @@ class _DriverRelay:
         self.n_steps = n_steps
         self.clock_every = max(1, int(clock_every))
         self.last_k = -1
+        self.received = 0  # gyro messages handled
         self.first_wall: float | None = None
         self.error = ""  # a driver mistake that ends the run
         self._clock = Clock()
@@ -238,13 +239,16 @@ class _DriverRelay:
             )
 
     def _on_gyro(self, msg: Any) -> None:
+        self.received += 1
         if self.first_wall is None:
             self.first_wall = time.monotonic()
         t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         k, rem = divmod(t_ns, self.dt_ns)
         if self.last_k >= self.n_steps:
             return  # the run is over; the driver's later samples are no mistake
-        if not self.error and (rem or k > self.n_steps):
+        # past the end on the first sample: stamps not counted from the driver's start;
+        # later (a driver that skipped ticks, a relay that lost samples) it ends the run
+        if not self.error and (rem or (k > self.n_steps and self.last_k < 0)):
             why = (
                 f"off the {self.dt_ns} ns sample grid"
                 if rem
@@ -293,8 +297,19 @@ class _DriverRelay:
         return relay
 
     def spin(self, timeout_s: float) -> None:
-        """Handle what arrived, waiting at most ``timeout_s``."""
+        """Handle everything that arrived, waiting at most ``timeout_s`` for the first.
+
+        All of it, not one message per call: the launcher's loop polls the processes
+        between calls, and a relay that takes one 1 kHz sample per loop falls behind
+        the driver on a loaded machine (then /clock lags and the swing table stalls).
+        """
+        seen = self.received
         self._executor.spin_once(timeout_sec=timeout_s)
+        for _ in range(1000):
+            if self.received == seen:
+                break
+            seen = self.received
+            self._executor.spin_once(timeout_sec=0.0)
 
     def close(self) -> None:
         """Destroy the node, shut rclpy down, back to normal scheduling."""

@@ -283,6 +283,8 @@ def test_gyro_dropout_latches_fault_and_zero_torque(fake: tuple[FakePlant, Any])
     # the gyro comes back: the fault stays latched (zero torque) until clear_fault
     n_back = len(plant.commands)
     plant.stream(k + 2000, 100)
+    # the answers may still be on their way when the stream ends (a slow machine)
+    plant.until(lambda: len(plant.commands) > n_back, 10.0, "no command after the gyro returned")
     back = plant.commands[n_back:]
     assert back and all(c[2] == [0.0, 0.0] for c in back)
 

@@ -30,6 +30,7 @@ from typing import Any
 import pytest
 from conftest import REPO, find_executable, stop_process, write_params
 from isp_bringup.graph import write_overrides
+from isp_core.bag import BagError, BagReader
 
 pytestmark = pytest.mark.ros
 
@@ -360,13 +361,15 @@ def test_launcher_runs_the_skeleton_driver(
 
 
 def _bag_count(bag: Path, topic: str) -> int | None:
-    """Messages of ``topic`` in a closed bag (its metadata.yaml), None without one."""
-    meta = bag / "metadata.yaml"
-    if not meta.is_file():
+    """Messages of ``topic`` in a closed bag (``isp_core.bag``), None without one."""
+    if not (bag / "metadata.yaml").is_file():  # written when the bag is closed
         return None
-    text = meta.read_text()
-    m = re.search(r"name: " + re.escape(topic) + r"\n(?:.*\n)*?\s*message_count: (\d+)", text)
-    return int(m.group(1)) if m else None
+    try:
+        with BagReader(bag) as reader:
+            info = reader.topics.get(topic)
+    except BagError:
+        return None
+    return None if info is None else info.message_count
 
 
 def test_launcher_names_a_best_effort_gyro(

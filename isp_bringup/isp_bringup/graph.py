@@ -183,7 +183,8 @@ class _DriverRelay:
     The swing table publishes a window ahead of ``/clock``, which the plant would
     publish; without it this relay republishes the driver's gyro stamps as ``/clock``
     (the driver stamps sample ``k`` as ``k * dt``, docs/HARDWARE.md), every
-    ``clock_every`` samples as the plant does (``ros.clock_every_steps``), not at 1 kHz.
+    ``clock_every`` samples as the plant does (``ros.clock_every_steps``), not at 1 kHz,
+    and the run's last.
 
     The mistakes a driver author makes show here, as ``error`` (the run then stops
     and exits non-zero): a gyro offered with a QoS the controller's RELIABLE reader
@@ -260,10 +261,15 @@ class _DriverRelay:
                 "start, not from the wall clock (docs/HARDWARE.md, Stamps)"
             )
             return
-        self.last_k = max(self.last_k, k)
-        if k % self.clock_every == 0:
+        # once per block of clock_every samples, and the run's end: a driver that skipped
+        # ticks may never stamp the multiple of clock_every itself (then /clock, and the
+        # swing table's window behind it, would stop short of the end)
+        if k // self.clock_every > self.last_k // self.clock_every or (
+            k >= self.n_steps > self.last_k
+        ):
             self._clock.clock = msg.header.stamp
             self._pub.publish(self._clock)
+        self.last_k = max(self.last_k, k)
 
     @classmethod
     def start(

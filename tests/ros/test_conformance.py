@@ -425,3 +425,38 @@ def test_limit_pulses_have_zero_net_impulse() -> None:
     for axis in (0, 1):
         assert sum(by[n].torque_nm[axis] for n in PULSES) == 0.0
     assert lim.pulse_samples == 50
+
+
+def test_relay_clock_reaches_the_end_when_the_driver_skips_ticks() -> None:
+    """--no-plant: /clock once per block of clock_every samples and at the run's end,
+    also when the driver's stamps skip the block's multiple (a driver that fell behind)."""
+    from types import SimpleNamespace
+
+    from isp_bringup.graph import _DriverRelay
+
+    def relay(n_steps: int) -> tuple[Any, list[int]]:
+        r: Any = object.__new__(_DriverRelay)
+        sent: list[int] = []
+        r.dt_ns, r.n_steps, r.clock_every = 1_000_000, n_steps, 10
+        r.last_k, r.received, r.first_wall, r.error, r._topic = -1, 0, None, "", "/isp/gyro"
+        r._clock = SimpleNamespace(clock=None)
+        r._pub = SimpleNamespace(publish=lambda m: sent.append(m.clock.nanosec // 1_000_000))
+        return r, sent
+
+    def gyro(k: int) -> Any:
+        return SimpleNamespace(
+            header=SimpleNamespace(stamp=SimpleNamespace(sec=0, nanosec=k * 1_000_000))
+        )
+
+    r, sent = relay(200)
+    for k in range(0, 206):
+        r._on_gyro(gyro(k))
+    assert sent == list(range(0, 201, 10)) and not r.error  # as every 10th, to the end
+    r, sent = relay(200)
+    for k in [*range(0, 143), *range(151, 188), 203, 204]:  # skips 143-150 and 188-202
+        r._on_gyro(gyro(k))
+    assert sent == [*range(0, 141, 10), 151, *range(160, 181, 10), 203] and not r.error
+    r, sent = relay(205)  # a run length off the block grid: its last sample still sent
+    for k in range(0, 210):
+        r._on_gyro(gyro(k))
+    assert sent == [*range(0, 201, 10), 205]

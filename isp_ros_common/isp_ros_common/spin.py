@@ -139,8 +139,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         code = EXIT_ERROR
     finally:
         _stop_profiler(profiler, node)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        # our handler stays through the clean-up: a stop signal now (a launcher stopping a
+        # node that is already ending) must not raise KeyboardInterrupt inside rclpy's destroy
         if executor is not None:
             try:
                 executor.shutdown(timeout_sec=1.0)
@@ -155,6 +155,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
                     _log(node, "error while closing:\n" + traceback.format_exc())
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
 
 

@@ -799,6 +799,27 @@ class Checker:
             detail,
         )
 
+    def _applied_impulse(self, by: dict[str, Phase]) -> tuple[float, float, float] | None:
+        """Net torque impulse the device applied over the pulses and rests, by its feedback.
+
+        Zero is commanded; a latency that differs from one switch to the next makes it
+        non-zero, and every ms of it at the limit moves a viscous-damped gimbal by
+        ``limit * 1 ms / B`` rad after the rest. Returns (elevation, azimuth) [N m s] and
+        the larger as milliseconds at the torque limit, or None without feedback.
+        """
+        fb = self.feedback.get(self.fb_source or "")
+        a, rest = by["limit_a"], by["limit_rest"]
+        if fb is None or not fb.k or a.first_k < 0 or rest.last_k < 0:
+            return None
+        _, k, torque = fb.arrays()
+        keep = (k >= a.first_k) & (k <= rest.last_k)
+        if not np.any(keep):
+            return None
+        dt_s = self.dt_ns * 1e-9
+        imp = torque[keep].sum(axis=0) * dt_s
+        worst_ms = float(np.max(np.abs(imp))) / self.lim.torque_limit_nm * 1e3
+        return float(imp[0]), float(imp[1]), worst_ms
+
     def _motion_items(self) -> list[ItemResult]:
         lim = self.lim
         out: list[ItemResult] = []
@@ -827,10 +848,18 @@ class Checker:
             )
             ok = worst <= lim.pulse_return_rad
             detail = pulse
+            applied = self._applied_impulse(by)
+            if applied is not None:
+                detail += (
+                    f"; applied net impulse [{applied[0]:+.4f}, {applied[1]:+.4f}] N m s "
+                    f"by the feedback ({applied[2]:.1f} ms at the limit)"
+                )
             if not ok:
                 detail += (
                     "; this pulse sequence moved the device: it applied the pulses for "
-                    "unequal times, or its friction or load (mass imbalance) is asymmetric"
+                    "unequal times (a non-zero applied impulse: latency that varies from "
+                    "switch to switch), or its friction or load (mass imbalance) is "
+                    "asymmetric"
                 )
             if not still:
                 detail += "; still moving at the end of the rest"

@@ -216,9 +216,19 @@ def test_simulated_plant_realtime_passes(
     # answered up to ~150 samples earlier, hence the long settle (the later options win).
     plant_opts = ["--stamp-latency-ms", "1500"]
     plant_opts += ["--settle-steps", "200", "--window-s", "0.6"]
+    # limit.returns: each ms by which the latency of one switch differs from another's
+    # leaves 0.5 N m * 1 ms of net impulse, and moves this gimbal 2.5 mrad (B = 0.2 N m s
+    # per rad); the real-time plant's latency varies by 0-8 ms from switch to switch even
+    # on an idle machine (the item's applied-impulse figure), which the offline plant
+    # with those lags turns into up to 0.2 rad. Hence 0.25 rad, as for the skeleton.
+    plant_opts += ["--pulse-return-rad", "0.25"]
     code, report = run_checker(ros_env, plant_opts)
     assert report["feedback_topic"] == "/isp/truth", _table(report)
     assert code == 0 and report["passed"], _table(report)
+    detail = {r["item"]: r for r in report["items"]}["limit.returns"]["detail"]
+    half = re.search(r"after the first four \[([-+.0-9]+), ([-+.0-9]+)\]", detail)
+    assert half is not None and max(abs(float(g)) for g in half.groups()) > 0.1, detail
+    assert "applied net impulse" in detail, detail
 
 
 # retried like the other real-time process tests: on a loaded machine the checker's or the

@@ -11,6 +11,9 @@ p99 <= 5 ms); otherwise the test skips with the figures that show why.
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import pytest
 from conftest import REPO
 
@@ -25,21 +28,38 @@ MAX_SLIPS = 0
 MAX_P99_MS = 5.0
 
 
+def _logged_slips(plant_log: Path) -> int:
+    """The last overrun-slip count the plant logged ("... (N slips, M ms so far)"), or 0."""
+    text = plant_log.read_text(errors="replace") if plant_log.exists() else ""
+    counts = re.findall(r"\((\d+) slips?, ", text)
+    return int(counts[-1]) if counts else 0
+
+
 @pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
 def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFactory) -> None:
     from conftest import graph_env
     from isp_bringup.graph import graph_figures, metrics_table, run_graph
     from isp_core.simulation import Scenario, simulate
 
+    log_dir = tmp_path_factory.mktemp(f"rt-{kind}")
     run = run_graph(
         SCENARIO,
         mode="realtime",
         controller=kind,
         duration_s=DURATION_S,
-        log_dir=tmp_path_factory.mktemp(f"rt-{kind}"),
+        log_dir=log_dir,
         timeout_s=240.0,
         env=graph_env(50),
     )
+    if not run.ok:
+        # a run that ended early (a node's peer-lost stop) on a machine that stalled:
+        # the plant's own log counts its overrun slips up to then
+        slips = _logged_slips(log_dir / "isp_plant.log")
+        if slips > MAX_SLIPS:
+            pytest.skip(
+                f"the machine did not keep real time in this run ({slips} plant overrun "
+                f"slips before it ended: {run.message})"
+            )
     assert run.ok, run.message
     # Precondition: the machine kept real time in this run (the plant's own figures). A
     # host that stalls the whole VM (measured here: p99 18 ms, overrun slips, 56 % on

@@ -17,6 +17,7 @@ PROBE = textwrap.dedent(
     stop = threading.Event()
     t = threading.Thread(target=stop.wait, daemon=True)  # started before the call
     t.start()
+    before = len(os.listdir("/proc/self/task"))  # main, t (and any DDS-less helper)
     n, what = set_fifo_priority(int(sys.argv[1]))
     late = []  # and one started after it, by a switched thread: it inherits
     t2 = threading.Thread(target=lambda: late.append(os.sched_getscheduler(0)))
@@ -28,7 +29,9 @@ PROBE = textwrap.dedent(
         except ProcessLookupError:
             pass  # t2 has ended
     stop.set(); t.join()
-    print(json.dumps({"n": n, "what": what, "policies": policies, "late": late[0]}))
+    print(json.dumps(
+        {"n": n, "what": what, "before": before, "policies": policies, "late": late[0]}
+    ))
     """
 )
 
@@ -63,7 +66,9 @@ def test_every_thread_switched_or_refusal_reported(ros_env: dict[str, str]) -> N
     policies = r["policies"]
     assert isinstance(policies, list) and len(policies) >= 2
     if r["what"] == "SCHED_FIFO 7":
-        assert r["n"] == len(policies)
+        # every thread there at the call; t2's task may linger after join() returned
+        # (Python releases the join lock before the OS thread exits), FIFO by inheritance
+        assert r["n"] == r["before"]
         assert all(_policy(p) == os.SCHED_FIFO for p in policies)
         assert _policy(r["late"]) == os.SCHED_FIFO
     else:  # no CAP_SYS_NICE / rtprio limit here: said so, nothing half-switched

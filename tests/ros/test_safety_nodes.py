@@ -350,7 +350,9 @@ def test_time_jump_back_reinitialises_and_ramps(fake: tuple[FakePlant, Any]) -> 
     # that a newer one overtook, so it need not be stamp 1), NORMAL before
     assert seq[i][1] == 1 and seq[i][0] < k, seq[i - 2 : i + 3]
     assert seq[i - 1][1] == 0, seq[i - 2 : i + 3]
-    k = plant.stream_until(400, lambda: _normal(plant), 10.0, "not NORMAL after the jump")
+    # on along the new time line (a loaded machine may have streamed it past 400 already
+    # before the jump was counted: starting again at 400 would be a second jump back)
+    k = plant.stream_until(max(k, 400), lambda: _normal(plant), 10.0, "not NORMAL after the jump")
     # exactly one jump back (a controller falling behind on a loaded machine may add a
     # forward jump of its own: skipped samples, which the supervisor counts too)
     main = plant.diag["isp_controller: /isp_controller"][2]

@@ -17,7 +17,7 @@ PROBE = textwrap.dedent(
     stop = threading.Event()
     t = threading.Thread(target=stop.wait, daemon=True)  # started before the call
     t.start()
-    before = len(os.listdir("/proc/self/task"))  # main, t (and any DDS-less helper)
+    before = len(os.listdir("/proc/self/task"))  # the threads the call must switch
     n, what = set_fifo_priority(int(sys.argv[1]))
     late = []  # and one started after it, by a switched thread: it inherits
     t2 = threading.Thread(target=lambda: late.append(os.sched_getscheduler(0)))

@@ -494,7 +494,7 @@ def test_controller_restart_watchdog_then_bumpless_takeover(
     except pytest.fail.Exception:
         # Seen here in about one run in five, never at a clean start: Fast DDS had not
         # matched the new participant's endpoints (either side) a minute after the old
-        # one was SIGKILLed (docs/STATUS.md "Known limits"); what this test judges is
+        # one was SIGKILLed (docs/STATUS.md "Known gaps"); what this test judges is
         # the takeover, once the samples flow.
         if ctrl2.proc.poll() is None and re.search(
             r"waiting for the (first )?gyro", ctrl2.output()
@@ -507,9 +507,8 @@ def test_controller_restart_watchdog_then_bumpless_takeover(
     found = re.search(r"plant already running \(first sample (\d+)\)", ctrl2.output())
     assert found, ctrl2.output()[-2000:]
     k_takeover = int(found.group(1))
-    dt_s = 1e-3
     obs.until(
-        lambda: bool(truth) and truth[-1][1] >= (k_takeover + 300) * dt_s,
+        lambda: bool(truth) and truth[-1][1] >= (k_takeover + 300) * DT_S,
         30.0,
         "truth stopped after the restart",
     )
@@ -534,10 +533,10 @@ def test_controller_restart_watchdog_then_bumpless_takeover(
     from isp_core.config import load_node_params
 
     ramp_s = float(load_node_params("isp_controller")["safety.takeover_ramp_s"])
-    rows = {round(tr[1] / dt_s): tr[2] for tr in truth[i_zero:]}
+    rows = {round(tr[1] / DT_S): tr[2] for tr in truth[i_zero:]}
     ks = np.array(sorted(k for k in rows if k_takeover - 50 <= k <= k_takeover + 300))
     applied = np.abs(np.array([rows[int(k)] for k in ks])).max(axis=1)
-    envelope = limit * np.clip((ks - 1 - k_takeover) * dt_s / ramp_s, 0.0, 1.0)
+    envelope = limit * np.clip((ks - 1 - k_takeover) * DT_S / ramp_s, 0.0, 1.0)
     assert len(ks) >= 300, (len(ks), k_takeover)
     assert (applied <= envelope + 1e-12).all(), [
         (int(k), a, e) for k, a, e in zip(ks, applied, envelope, strict=True) if a > e + 1e-12

@@ -17,19 +17,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Duration
+from isp_ros_common.topics import BASE_FRAME, GYRO_FRAME
+from rclpy import serialization as rclpy_ser
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from isp_ros_common import wire
 
 REPO = Path(__file__).resolve().parents[2]
-
-rclpy_ser = pytest.importorskip("rclpy.serialization")
-
-from builtin_interfaces.msg import Duration  # noqa: E402
-from isp_ros_common.topics import BASE_FRAME, GYRO_FRAME  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import Imu, JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
-
-from isp_ros_common import wire  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

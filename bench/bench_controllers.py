@@ -4,7 +4,9 @@
    N = 1000 (and per member), the compiled controller (``make_controller``) vs the
    vectorised numpy oracle of the tests (``tests/core/controller_oracle.py``), with the
    inputs the offline loop gives (gyro every step, encoder every 8th step, a smooth
-   reference; broadcast reference rows for N > 1 as ``simulate`` passes them).
+   reference; broadcast reference rows for N > 1 as ``simulate`` passes them); and the
+   compiled BSMC-NN inside the safety supervisor (``isp_core.safety``, compiled) vs
+   inside the tests' numpy oracle of the supervisor (``tests/core/safety_oracle.py``).
 2. Microseconds per ``RateGyro.sample`` with every error term on (noise, turn-on bias,
    random walk, scale factor, range, quantisation).
 3. ``--compile``: first-call time with an empty numba cache (compilation) and with the
@@ -78,12 +80,35 @@ def _oracle_maker() -> Any:
     return mod.make_oracle
 
 
-def _time_controller(kind: str, backend: str, n: int, steps: int, repeat: int) -> float:
+def _supervised_maker(backend: str) -> Any:
+    """``make(flat, n)``: the compiled BSMC-NN in the supervisor, compiled or numpy oracle."""
+    from isp_core.controllers import make_controller
+    from isp_core.safety import SafetySupervisor
+
+    cls: Any = SafetySupervisor
+    if backend == "numpy":
+        import importlib.util
+
+        if "safety_oracle" not in sys.modules:
+            path = REPO / "tests" / "core" / "safety_oracle.py"
+            spec = importlib.util.spec_from_file_location("safety_oracle", path)
+            assert spec is not None and spec.loader is not None
+            sys.modules["safety_oracle"] = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(sys.modules["safety_oracle"])
+        cls = sys.modules["safety_oracle"].OracleSupervisor
+    return lambda flat, n: cls.from_params(make_controller(flat, n), flat)
+
+
+def _time_controller(
+    kind: str, backend: str, n: int, steps: int, repeat: int, supervised: bool = False
+) -> float:
     from isp_core.controllers import make_controller
 
     from isp_core.config import load_node_params
 
-    if backend == "numpy":
+    if supervised:
+        make = _supervised_maker(backend)
+    elif backend == "numpy":
         make = _oracle_maker()
     else:
         make = make_controller
@@ -170,6 +195,16 @@ def main() -> None:
             f"  {kind:8s}              {1e6 * k1:9.2f} {1e6 * n1:7.1f} {n1 / k1:6.1f} |"
             f" {1e6 * kb:12.1f} {1e6 * nb:8.0f} {nb / kb:6.1f} | {n_big / kb:12.3g}"
         )
+    # the safety supervisor around the compiled BSMC-NN (every real-time controller node)
+    sk1 = _time_controller("bsmc_nn", "kernel", 1, a.steps, a.repeat, supervised=True)
+    sn1 = _time_controller("bsmc_nn", "numpy", 1, max(200, a.steps // 4), a.repeat, True)
+    skb = _time_controller("bsmc_nn", "kernel", n_big, steps_big, a.repeat, supervised=True)
+    snb = _time_controller("bsmc_nn", "numpy", n_big, max(10, steps_big // 4), a.repeat, True)
+    print(
+        f"  bsmc_nn + supervisor  {1e6 * sk1:9.2f} {1e6 * sn1:7.1f} {sn1 / sk1:6.1f} |"
+        f" {1e6 * skb:12.1f} {1e6 * snb:8.0f} {snb / skb:6.1f} | {n_big / skb:12.3g}"
+        "  (numpy: the oracle supervisor)"
+    )
     gk = _time_gyro("kernel", 1, a.steps * 5, a.repeat)
     gn = _time_gyro("numpy", 1, a.steps, a.repeat)
     gkb = _time_gyro("kernel", n_big, steps_big, a.repeat)

@@ -24,6 +24,7 @@ on ``PATH``. The children inherit the launcher's environment unchanged.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import signal
@@ -33,7 +34,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 
@@ -208,6 +209,7 @@ class _DriverRelay:
         self.last_k = -1
         self.received = 0  # gyro messages handled
         self.first_wall: float | None = None
+        self.last_wall: float | None = None  # the last sample of the run
         self.error = ""  # a driver mistake that ends the run
         self._clock = Clock()
         self._pub = node.create_publisher(Clock, topics.CLOCK, clock_qos())
@@ -270,6 +272,15 @@ class _DriverRelay:
             self._clock.clock = msg.header.stamp
             self._pub.publish(self._clock)
         self.last_k = max(self.last_k, k)
+        self.last_wall = time.monotonic()
+
+    @property
+    def pace(self) -> DriverPace:
+        """The driver's samples so far and the wall time they spanned."""
+        span = 0.0
+        if self.first_wall is not None and self.last_wall is not None:
+            span = self.last_wall - self.first_wall
+        return DriverPace(self.received, max(self.last_k, -1) + 1, span)
 
     @classmethod
     def start(
@@ -421,6 +432,29 @@ def read_summary(bag: Path, dt_ns: int, n_steps: int) -> BagSummary:
 
 
 # ----------------------------------------------------------------------------- run
+class DriverPace(NamedTuple):
+    """``--no-plant``: how fast the external driver delivered its samples (the relay's
+    count, independent of the bag).
+
+    Attributes
+    ----------
+    received : int
+        Gyro messages received.
+    steps : int
+        Samples of the run's grid covered (highest stamp index + 1).
+    span_s : float
+        Wall time from the first to the last sample of the run [s].
+    """
+
+    received: int
+    steps: int
+    span_s: float
+
+    def rate_hz(self) -> float:
+        """Samples of the grid per wall second (NaN before two samples)."""
+        return (self.steps - 1) / self.span_s if self.span_s > 0.0 else math.nan
+
+
 @dataclass
 class GraphRun:
     """Outcome of :func:`run_graph`."""
@@ -435,11 +469,16 @@ class GraphRun:
     params: dict[str, Any]
     cpu_s: dict[str, float] = field(default_factory=dict)
     summary: BagSummary = field(default_factory=BagSummary)
+    driver: DriverPace | None = None  # --no-plant only
 
 
 #: How long the launcher lets the last samples of an external driver's run reach the bag
 #: before it closes it (longer than Fast DDS's 3 s heartbeat, which re-sends a lost one) [s].
 DRAIN_QUIET_S = 4.0
+
+#: How long the recorder may take to close the bag after SIGINT before SIGTERM (it
+#: flushes its queue and writes the MCAP summary; a stalled machine took over 3 s) [s].
+RECORDER_CLOSE_S = 20.0
 
 
 def _scenario_params(files: Sequence[Path], scenario: Path | None) -> dict[str, Any]:
@@ -639,7 +678,8 @@ def run_graph(
                 break
             if relay is not None and t_done is not None:
                 if time.monotonic() - t_done >= DRAIN_QUIET_S:
-                    codes["isp_record"] = stop_process(recorder)  # SIGINT closes the bag
+                    # SIGINT closes the bag: its data, given time on a slow machine
+                    codes["isp_record"] = stop_process(recorder, grace_s=RECORDER_CLOSE_S)
                     ok, message = codes["isp_record"] == 0, "run complete"
                     break
             elif relay is not None:
@@ -671,7 +711,8 @@ def run_graph(
             cpu[name] = cpu_seconds(proc.pid)
         for name, proc in procs.items():
             if name not in codes:
-                codes[name] = stop_process(proc)
+                grace = RECORDER_CLOSE_S if name == "isp_record" else 3.0
+                codes[name] = stop_process(proc, grace_s=grace)
         for log in logs:
             log.close()
         if relay is not None:
@@ -690,7 +731,8 @@ def run_graph(
     if controller:
         params["type"] = controller
     wall = time.monotonic() - t0
-    return GraphRun(ok, message, codes, bag, n_steps, wall, log_dir, params, cpu, summary)
+    pace = relay.pace if relay is not None else None
+    return GraphRun(ok, message, codes, bag, n_steps, wall, log_dir, params, cpu, summary, pace)
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -782,10 +824,18 @@ def _summary(run: GraphRun) -> str:
     # (a process that ended by itself, as isp_record does, has no figure left to read)
     cpu = ", ".join(f"{n} {c:.1f}" for n, c in run.cpu_s.items() if c == c)
     if not rec.truth_k:  # --no-plant: the driver's stamps, no ground truth
+        pace = ""
+        if run.driver is not None:
+            # the relay's own count: there even when the bag could not be read
+            d = run.driver
+            pace = (
+                f" (relay: {d.received} received, {d.steps} of the grid in {d.span_s:.1f} s "
+                f"wall, {d.rate_hz():.0f} Hz of {1.0 / dt_s:.0f})"
+            )
         return (
             f"{run.message}: {len(set(rec.gyro_k))}/{run.n_steps + 1} gyro samples from the "
-            f"driver, {len(rec.command_k)} commands, {run.wall_s:.1f} s wall; exit codes "
-            f"{run.exit_codes}; CPU s {cpu}"
+            f"driver in the bag{pace}, {len(rec.command_k)} commands, {run.wall_s:.1f} s wall; "
+            f"exit codes {run.exit_codes}; CPU s {cpu}"
         )
     return (
         f"{run.message}: {len(rec.truth_k)}/{run.n_steps + 1} truth samples, "

@@ -464,6 +464,8 @@ class ControllerNode(IspNode):
     def _note_safety(self) -> None:
         """Log state changes of the supervisor (throttled by nature: on change only)."""
         assert self.supervisor is not None
+        if self.supervisor.state == self._last_safety:
+            return  # (every step: the full status, with its reason, only on a change)
         st = self.supervisor.status
         if st.state != self._last_safety:
             self._last_safety = st.state

@@ -55,9 +55,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _safety_kernel as _sk
 from .config import ParamSpec, validate_params
 from .controllers.base import SIGNAL_NAMES, Controller, ControlOutput, Reference
-from .controllers.estimator import los_axis_rates
 from .motor import MotorParams
 
 __all__ = [
@@ -318,13 +318,7 @@ def bumpless_reset(
     controller.reset(np.array(los, dtype=np.float64), np.array(encoder_rad, dtype=np.float64))
 
 
-def _rows(mask: NDArray[np.bool_]) -> BoolArray:
-    """Row-wise all() of an (N, k) mask as an (N,) bool array."""
-    return np.asarray(np.all(mask, axis=1), dtype=bool)
-
-
-def _any_rows(mask: NDArray[np.bool_]) -> BoolArray:
-    return np.asarray(np.any(mask, axis=1), dtype=bool)
+_K = _sk  # (short for the column names below)
 
 
 class SafetySupervisor:
@@ -337,12 +331,16 @@ class SafetySupervisor:
     params : SafetyParams
     torque_limit_nm : float
         ``motor.torque_limit_nm``: the output is always within ``+-`` this.
+    max_weight_norm : float, optional
+        NN weight bound (``bsmc_nn.max_weight_norm``); none by default.
 
     Notes
     -----
     Call :meth:`reset` before the first :meth:`step` (as for a controller). When every
     member is ``NORMAL`` the controller's own :class:`ControlOutput` is returned
     unchanged, so a run without incidents is bit-identical to the bare controller.
+    The checks run compiled (:mod:`isp_core._safety_kernel`, a few microseconds a step);
+    the reasons are written in Python, only when a member is not ``NORMAL``.
     """
 
     def __init__(
@@ -360,13 +358,27 @@ class SafetySupervisor:
         self._max_wn = float(max_weight_norm)
         n = controller.n_batch
         self._n = n
-        self._enc_lo = np.asarray(params.encoder_min_rad, dtype=np.float64)
-        self._enc_hi = np.asarray(params.encoder_max_rad, dtype=np.float64)
-        self._kd = np.asarray(params.fallback_damping_nm_s_rad, dtype=np.float64)
+        self._par = _sk.pack_params(
+            params.gyro_max_rad_s,
+            params.gyro_timeout_s,
+            params.gyro_lost_latch_s,
+            params.encoder_timeout_s,
+            params.encoder_stale_s,
+            params.encoder_stale_motion_rad,
+            params.saturation_share,
+            params.saturation_error_rad,
+            params.takeover_ramp_s,
+            self._lim,
+            self._max_wn,
+            params.encoder_min_rad,
+            params.encoder_max_rad,
+            params.fallback_damping_nm_s_rad,
+        )
+        _sk.load()
         self.time_jumps = 0
-        self.faults_latched = 0
-        self.gyro_dropouts = 0
-        self.encoder_fallbacks = 0
+        self._cnt = np.zeros(_sk.NC, dtype=np.int64)
+        self._no_gyro = np.zeros((n, 3))
+        self._no_enc = np.zeros((n, 2))
         self._clear_state(np.zeros((n, 2)))
 
     @classmethod
@@ -405,28 +417,36 @@ class SafetySupervisor:
         self._clear_state(np.array(initial_joint_angles_rad, dtype=np.float64))
 
     def _clear_state(self, q0: FloatArray) -> None:
-        n = self._n
+        cnt = self._cnt.copy()  # the event counters run since construction
+        self._fs, self._fl, self._cnt = _sk.new_state(q0.reshape(self._n, 2).astype(np.float64))
+        self._cnt[:] = cnt
         self._t_prev: float | None = None
-        self._last_gyro = np.zeros((n, 3))
-        self._last_enc = q0.reshape(n, 2).copy()
         self._last_los: FloatArray | None = None
-        self._last_torque = np.zeros((n, 2))
-        self._t_gyro = np.full(n, np.nan)
-        self._t_enc = np.full(n, np.nan)
-        self._t_enc_change = np.full(n, np.nan)
-        self._motion = np.zeros(n)
-        self._fault = np.zeros(n, dtype=bool)
-        self._fault_reason = [""] * n
-        self._ramp_start = np.full(n, -np.inf)
-        self._ramp_pending = np.zeros(n, dtype=bool)
-        self._ramp_from = np.zeros((n, 2))
-        self._modes = np.zeros(n, dtype=np.int64)
-        self._reasons = [""] * n
+        self._fault_reason = [""] * self._n
+        self._reasons = [""] * self._n
         self._pending_los: FloatArray | None = None
         self._reinit_pending = False
-        self._sat_share = np.zeros(n)  # saturated-time share, exponential window
-        self._err_avg = np.zeros(n)  # |z1| over the same window
-        self._gyro_out = np.zeros(n, dtype=bool)  # lost beyond gyro_timeout_s, not latched
+
+    # ------------------------------------------------------------------ counters
+    @property
+    def faults_latched(self) -> int:
+        """Faults latched since construction (members counted one by one)."""
+        return int(self._cnt[_K.C_FAULTS])
+
+    @property
+    def gyro_dropouts(self) -> int:
+        """Entries into ``HOLDING`` since construction."""
+        return int(self._cnt[_K.C_DROPOUTS])
+
+    @property
+    def encoder_fallbacks(self) -> int:
+        """Entries into ``FALLBACK`` since construction."""
+        return int(self._cnt[_K.C_FALLBACKS])
+
+    @property
+    def _fault(self) -> BoolArray:
+        """Latched fault per member (N,)."""
+        return np.asarray(self._fl[:, _K.L_FAULT] != 0)
 
     # ------------------------------------------------------------------ commands
     def clear_fault(self) -> None:
@@ -436,10 +456,10 @@ class SafetySupervisor:
         the last valid encoder reading; the torque ramps from zero over
         ``safety.takeover_ramp_s``. A condition that is still present faults again.
         """
-        self._fault[:] = False
+        self._fl[:, _K.L_FAULT] = 0
         self._fault_reason = [""] * self._n
-        self._sat_share[:] = 0.0
-        self._err_avg[:] = 0.0
+        self._fs[:, _K.F_SAT_SHARE] = 0.0
+        self._fs[:, _K.F_ERR_AVG] = 0.0
         self._takeover_next(np.ones(self._n, dtype=bool), np.zeros((self._n, 2)))
 
     def takeover(self) -> None:
@@ -453,13 +473,14 @@ class SafetySupervisor:
     def _takeover_next(self, members: BoolArray, start_torque: FloatArray) -> None:
         self._pending_los = self._last_los
         self._reinit_pending = True
-        self._ramp_pending |= members
-        self._ramp_from = np.where(members[:, None], start_torque, self._ramp_from)
+        self._fl[members, _K.L_RAMP_PENDING] = 1
+        cols = slice(_K.F_RAMP_FROM, _K.F_RAMP_FROM + 2)
+        self._fs[:, cols] = np.where(members[:, None], start_torque, self._fs[:, cols])
 
     @property
     def status(self) -> SafetyStatus:
         """Current state and reason (worst member), counters (for ``/diagnostics``)."""
-        states = tuple(SafetyState(int(m)) for m in self._modes)
+        states = tuple(SafetyState(int(m)) for m in self._fl[:, _K.L_MODE])
         worst = max(states)
         reason = ""
         if worst != SafetyState.NORMAL:
@@ -478,21 +499,55 @@ class SafetySupervisor:
     @property
     def state(self) -> SafetyState:
         """Worst member state."""
-        return SafetyState(int(self._modes.max()))
+        return SafetyState(int(self._fl[:, _K.L_MODE].max()))
 
     @property
     def member_states(self) -> NDArray[np.int64]:
         """Per-member state codes (N,) (:class:`SafetyState` values)."""
-        return self._modes.copy()
+        return self._fl[:, _K.L_MODE].copy()
 
     # ------------------------------------------------------------------ step
     def _latch(self, members: BoolArray, reason: str) -> None:
-        new = members & ~self._fault
-        if new.any():
-            self.faults_latched += int(new.sum())
-            for i in np.flatnonzero(new):
-                self._fault_reason[i] = reason
-        self._fault |= members
+        """Latch ``members`` from Python (time, controller error) with ``reason``."""
+        new = members & (self._fl[:, _K.L_FAULT] == 0)
+        self._cnt[_K.C_FAULTS] += int(new.sum())
+        for i in np.flatnonzero(new):
+            self._fault_reason[i] = reason
+        self._fl[members, _K.L_FAULT] = 1
+
+    def _name_new_faults(self) -> None:
+        """The reasons of the faults a kernel latched in this step (``L_CAUSE``)."""
+        p = self.params
+        fs, fl = self._fs, self._fl
+        ev = fl[:, _K.L_EVENT]
+        for i in np.flatnonzero(fl[:, _K.L_CAUSE]):
+            cause = int(fl[i, _K.L_CAUSE])
+            if self._fault_reason[i]:
+                continue  # named already (a Python latch of the same step)
+            if cause == _K.CAUSE_GYRO_RANGE:
+                why = f"gyro out of range (|w| > {p.gyro_max_rad_s:g} rad/s)"
+            elif cause == _K.CAUSE_GYRO_LOST:
+                gap = np.max(fs[(ev & _K.EV_GYRO_LATCH) != 0, _K.F_GAP])
+                why = f"gyro lost (no valid sample for {gap:.4g} s)"
+            elif cause == _K.CAUSE_ENC_RANGE:
+                why = "encoder out of range (outside safety.encoder_min/max_rad)"
+            elif cause == _K.CAUSE_LOST:
+                j = int(np.flatnonzero(ev & _K.EV_LOST)[0])
+                why = (
+                    f"gimbal lost: drive saturated {fs[j, _K.F_LOST_SHARE] * 100:.0f} % of the "
+                    f"last {p.saturation_window_s:g} s with a tracking error of "
+                    f"{fs[j, _K.F_LOST_ERR] * 1e3:.3g} mrad"
+                )
+            elif cause == _K.CAUSE_NN:
+                j = int(np.flatnonzero(ev & _K.EV_NN)[0])
+                why = (
+                    f"NN weight norm {fs[j, _K.F_WN]:.4g} beyond its bound "
+                    f"bsmc_nn.max_weight_norm = {self._max_wn:g}"
+                )
+            else:
+                why = "internal: non-finite torque replaced by zero"
+            self._fault_reason[i] = why
+        fl[:, _K.L_CAUSE] = 0
 
     def step(
         self,
@@ -526,18 +581,16 @@ class SafetySupervisor:
         n = self._n
         p = self.params
         t = float(t_s)
-        gyro = None if gyro_rad_s is None else np.asarray(gyro_rad_s, dtype=np.float64)
-        if gyro is not None and gyro.shape != (n, 3):
-            raise ValueError(f"gyro_rad_s: expected shape ({n}, 3), got {gyro.shape}")
-        enc = None if encoder_rad is None else np.asarray(encoder_rad, dtype=np.float64)
-        if enc is not None and enc.shape != (n, 2):
-            raise ValueError(f"encoder_rad: expected shape ({n}, 2), got {enc.shape}")
-        reasons = [""] * n
+        gyro = self._no_gyro if gyro_rad_s is None else _as_rows(gyro_rad_s, n, 3, "gyro_rad_s")
+        enc = self._no_enc if encoder_rad is None else _as_rows(encoder_rad, n, 2, "encoder_rad")
+        faults = self.faults_latched
 
         # ---- time
         if not math.isfinite(t):
             self._latch(np.ones(n, dtype=bool), f"time: non-finite t = {t_s!r}")
-            return self._output(t, None, reasons, np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+            self._fl[:, _K.L_HOLDING] = 0
+            self._fl[:, _K.L_STALE] = 0
+            return self._output(t, 0.0, None, "", faults)
         dt = 0.0
         jump = ""
         if self._t_prev is not None:
@@ -549,69 +602,44 @@ class SafetySupervisor:
         if jump:
             self.time_jumps += 1
             dt = 0.0
-            for arr in (self._t_gyro, self._t_enc, self._t_enc_change):
-                arr[:] = t
-            self._motion[:] = 0.0
-            self._takeover_next(~self._fault, self._last_torque)
-        for arr in (self._t_gyro, self._t_enc, self._t_enc_change):
-            np.copyto(arr, t, where=np.isnan(arr))
+            self._fs[:, _K.F_T_GYRO : _K.F_T_ENC_CHANGE + 1] = t
+            self._fs[:, _K.F_MOTION] = 0.0
+            torque = self._fs[:, _K.F_TORQUE : _K.F_TORQUE + 2].copy()
+            self._takeover_next(self._fl[:, _K.L_FAULT] == 0, torque)
         self._t_prev = t
 
-        # ---- gyro
-        if gyro is None:
-            g_ok = np.zeros(n, dtype=bool)
-            g_use = self._last_gyro
-        else:
-            finite = _rows(np.isfinite(gyro))
-            safe_g = np.where(np.isfinite(gyro), gyro, 0.0)
-            over = finite & _any_rows(np.abs(safe_g) > p.gyro_max_rad_s)
-            if over.any():
-                self._latch(over, f"gyro out of range (|w| > {p.gyro_max_rad_s:g} rad/s)")
-            g_ok = finite & ~over
-            g_use = np.where(g_ok[:, None], gyro, self._last_gyro)
-        self._t_gyro[g_ok] = t
-        self._last_gyro = g_use.copy()
-        gap = t - self._t_gyro
-        lost = ~g_ok & (gap > p.gyro_timeout_s)
-        latch = lost & (gap > p.gyro_lost_latch_s)
-        if latch.any():
-            self._latch(latch, f"gyro lost (no valid sample for {np.max(gap[latch]):.4g} s)")
-        # back after a loss: re-initialise (the estimates integrated a held sample) and
-        # ramp in from the zero torque of the loss
-        back = g_ok & self._gyro_out & ~self._fault
-        if back.any():
-            self._takeover_next(back, np.zeros((n, 2)))
-        self._gyro_out = lost & ~self._fault
-        holding = ~g_ok & ~self._fault
-
-        # ---- encoder
-        e_use: FloatArray | None = None
-        if enc is not None:
-            finite = _rows(np.isfinite(enc))
-            safe = np.where(np.isfinite(enc), enc, 0.0)
-            out_of = finite & _any_rows((safe < self._enc_lo) | (safe > self._enc_hi))
-            if out_of.any():
-                self._latch(out_of, "encoder out of range (outside safety.encoder_min/max_rad)")
-            valid = finite & ~out_of
-            changed = valid & _any_rows(enc != self._last_enc)
-            self._t_enc[valid] = t
-            self._t_enc_change[changed] = t
-            self._motion[changed] = 0.0
-            self._last_enc = np.where(valid[:, None], enc, self._last_enc)
-            e_use = self._last_enc.copy()
-        self._motion += np.sqrt(np.sum(g_use * g_use, axis=1)) * dt * g_ok
-        missing = t - self._t_enc > p.encoder_timeout_s
-        frozen = (t - self._t_enc_change > p.encoder_stale_s) & (
-            self._motion > p.encoder_stale_motion_rad
+        # ---- inputs (compiled): the gyro and encoder the controller gets
+        g_use = np.empty((n, 3))
+        e_use = np.empty((n, 2)) if encoder_rad is not None else None
+        back = _sk.pre_step(
+            t,
+            dt,
+            gyro_rad_s is not None,
+            gyro,
+            encoder_rad is not None,
+            enc,
+            self._par,
+            self._fs,
+            self._fl,
+            self._cnt,
+            g_use,
+            self._no_enc if e_use is None else e_use,
         )
-        stale = missing | frozen
+        if back:
+            self._pending_los = self._last_los
+            self._reinit_pending = True
 
         # ---- the controller (re-initialised first after a jump / takeover / clear)
         out: ControlOutput | None = None
         try:
             if self._reinit_pending:
                 self._reinit_pending = False
-                bumpless_reset(self.inner, reference, self._last_enc, self._pending_los)
+                bumpless_reset(
+                    self.inner,
+                    reference,
+                    self._fs[:, _K.F_ENC : _K.F_ENC + 2].copy(),
+                    self._pending_los,
+                )
             out = self.inner.step(t, g_use, e_use, reference)
         except (ValueError, ArithmeticError) as exc:
             self._latch(np.ones(n, dtype=bool), f"controller error: {exc}")
@@ -619,30 +647,11 @@ class SafetySupervisor:
             los = out.signals.get("los_est_rad")
             if los is not None and np.isfinite(los).all():
                 self._last_los = np.array(los, dtype=np.float64)
-            # only where the controller's own torque goes out this step
-            self._check_lost(out, dt, ~holding & ~stale & ~self._fault)
+        return self._output(t, dt, out, jump, faults)
 
-        # ---- per-member reasons
-        for i in range(n):
-            if self._fault[i]:
-                reasons[i] = self._fault_reason[i]
-            elif holding[i] and self._gyro_out[i]:
-                reasons[i] = (
-                    f"gyro lost ({gap[i] * 1e3:.3g} ms): zero torque until it returns (a fault "
-                    f"after {p.gyro_lost_latch_s:g} s)"
-                )
-            elif holding[i]:
-                reasons[i] = f"gyro dropout ({gap[i] * 1e3:.3g} ms): holding last torque"
-            elif stale[i]:
-                why = (
-                    f"no encoder sample for {t - self._t_enc[i]:.4g} s"
-                    if missing[i]
-                    else f"encoder frozen for {t - self._t_enc_change[i]:.4g} s while moving"
-                )
-                reasons[i] = f"{why}: rate-damping fallback"
-            elif jump:
-                reasons[i] = f"{jump}: controller re-initialised"
-        return self._output(t, out, reasons, holding, stale, g_use)
+    def _window_weight(self, dt: float) -> float:
+        """Weight of a step of ``dt`` in the lost rule's exponential window."""
+        return -math.expm1(-dt / self.params.saturation_window_s) if dt > 0.0 else 0.0
 
     def _check_lost(self, out: ControlOutput, dt: float, in_control: BoolArray) -> None:
         """Latch a lost gimbal: sustained saturation with an error, or NN weights too large.
@@ -655,109 +664,95 @@ class SafetySupervisor:
         Members whose torque is not the controller's this step (``in_control`` False:
         holding, fallback, fault) start the share anew.
         """
-        p = self.params
-        t_c = np.asarray(out.torque_cmd_nm, dtype=np.float64)
-        saturated = _any_rows(np.abs(t_c) > self._lim)
-        err = np.max(np.abs(np.asarray(out.signals["z1"], dtype=np.float64)), axis=1)
-        if dt > 0.0:
-            a = -math.expm1(-dt / p.saturation_window_s)
-            self._sat_share += (saturated - self._sat_share) * a
-            self._err_avg += (err - self._err_avg) * a
-        self._sat_share[~in_control] = 0.0
-        self._err_avg[~in_control] = err[~in_control]
-        # growing: above its own recent average (a saturated loop that is bringing a
-        # large error back, after a knock, is not lost)
-        lost = (
-            in_control
-            & (self._sat_share >= p.saturation_share)
-            & (err >= p.saturation_error_rad)
-            & (err > self._err_avg)
+        self._fl[:, _K.L_CAUSE] = 0
+        self._fl[:, _K.L_EVENT] = 0
+        _sk.check_lost(
+            self._window_weight(dt),
+            _as_rows(out.torque_cmd_nm, self._n, 2, "torque_cmd_nm"),
+            _as_rows(out.signals["z1"], self._n, 2, "z1"),
+            _as_rows(out.signals["nn_weight_norm"], self._n, -1, "nn_weight_norm"),
+            np.ascontiguousarray(in_control, dtype=np.bool_),
+            self._par,
+            self._fs,
+            self._fl,
+            self._cnt,
         )
-        if lost.any():
-            i = int(np.flatnonzero(lost)[0])
-            self._latch(
-                lost,
-                f"gimbal lost: drive saturated {self._sat_share[i] * 100:.0f} % of the last "
-                f"{p.saturation_window_s:g} s with a tracking error of {err[i] * 1e3:.3g} mrad",
-            )
-        wn = np.max(np.asarray(out.signals["nn_weight_norm"], dtype=np.float64), axis=1)
-        over = in_control & (wn > self._max_wn * (1.0 + 1e-9))
-        if over.any():
-            i = int(np.flatnonzero(over)[0])
-            self._latch(
-                over,
-                f"NN weight norm {wn[i]:.4g} beyond its bound bsmc_nn.max_weight_norm = "
-                f"{self._max_wn:g}",
-            )
+        self._name_new_faults()
 
     def _output(
-        self,
-        t: float,
-        out: ControlOutput | None,
-        reasons: list[str],
-        holding: BoolArray,
-        stale: BoolArray,
-        g_use: FloatArray | None = None,
+        self, t: float, dt: float, out: ControlOutput | None, jump: str, faults: int
     ) -> ControlOutput:
         n = self._n
-        lim = self._lim
-        prev = self._modes
-        modes = np.full(n, int(SafetyState.NORMAL))
-        # leaving FALLBACK blends back in; a pending takeover starts its ramp now
-        back = (prev == SafetyState.FALLBACK) & ~stale & ~holding & ~self._fault
-        if back.any():
-            self._ramp_pending |= back
-            self._ramp_from = np.where(back[:, None], self._last_torque, self._ramp_from)
-        start = self._ramp_pending & ~self._fault
-        self._ramp_start = np.where(start, t, self._ramp_start)
-        self._ramp_pending &= self._fault  # a faulted member keeps its pending ramp
-        r = ramp_factor(t, self._ramp_start, self.params.takeover_ramp_s)
-        recovering = r < 1.0
-        modes[recovering] = SafetyState.RECOVERING
-        modes[stale] = SafetyState.FALLBACK
-        modes[holding] = SafetyState.HOLDING
-        modes[self._fault] = SafetyState.FAULT
-        self.gyro_dropouts += int(
-            ((modes == SafetyState.HOLDING) & (prev != SafetyState.HOLDING)).sum()
-        )
-        self.encoder_fallbacks += int(
-            ((modes == SafetyState.FALLBACK) & (prev != SafetyState.FALLBACK)).sum()
-        )
-        for i in range(n):
-            if self._fault[i]:
-                reasons[i] = self._fault_reason[i]
-            elif modes[i] == SafetyState.RECOVERING and not reasons[i]:
-                reasons[i] = f"ramping in the controller torque ({r[i] * 100:.0f} %)"
-        self._modes = modes
-        self._reasons = reasons
-        if out is not None and not modes.any():
-            self._last_torque = np.asarray(out.torque_sat_nm, dtype=np.float64)
-            return out  # untouched: bit-identical to the bare controller
-
-        ctrl = np.zeros((n, 2)) if out is None else np.asarray(out.torque_sat_nm, dtype=np.float64)
-        ctrl_cmd = ctrl if out is None else np.asarray(out.torque_cmd_nm, dtype=np.float64)
-        torque = ctrl_cmd.copy()
-        rec = modes == SafetyState.RECOVERING
-        blend = self._ramp_from + r[:, None] * (ctrl - self._ramp_from)
-        torque = np.where(rec[:, None], blend, torque)
-        if g_use is not None and stale.any():
-            rates = los_axis_rates(g_use, self._last_enc[:, 0])
-            fallback = -self._kd * rates
-            torque = np.where((modes == SafetyState.FALLBACK)[:, None], fallback, torque)
-        torque = np.where((modes == SafetyState.HOLDING)[:, None], self._last_torque, torque)
-        torque = np.where(self._gyro_out[:, None], 0.0, torque)
-        torque = np.where((modes == SafetyState.FAULT)[:, None], 0.0, torque)
-        bad = ~_rows(np.isfinite(torque))
-        if bad.any():  # never expected: the last line of defence against a NaN torque
-            self._latch(bad, "internal: non-finite torque replaced by zero")
-            torque = np.where(bad[:, None], 0.0, torque)
-            modes[bad] = int(SafetyState.FAULT)
-            for j in np.flatnonzero(bad):
-                reasons[j] = self._fault_reason[j]
-        sat = np.minimum(np.maximum(torque, -lim), lim)
-        self._last_torque = sat
+        torque = np.empty((n, 2))
+        sat = np.empty((n, 2))
         if out is None:
-            signals = {name: np.zeros((n, 2)) for name in SIGNAL_NAMES}
+            t_cmd = t_sat = z1 = wn = self._no_enc
         else:
-            signals = dict(out.signals)
+            t_cmd = _as_rows(out.torque_cmd_nm, n, 2, "torque_cmd_nm")
+            t_sat = _as_rows(out.torque_sat_nm, n, 2, "torque_sat_nm")
+            z1 = _as_rows(out.signals["z1"], n, 2, "z1")
+            wn = _as_rows(out.signals["nn_weight_norm"], n, -1, "nn_weight_norm")
+        untouched = _sk.post_step(
+            t,
+            self._window_weight(dt),
+            out is not None,
+            t_cmd,
+            t_sat,
+            z1,
+            wn,
+            self._par,
+            self._fs,
+            self._fl,
+            self._cnt,
+            torque,
+            sat,
+        )
+        if self.faults_latched != faults:
+            self._name_new_faults()
+        if untouched:
+            self._reasons = [""] * n
+            assert out is not None
+            return out  # untouched: bit-identical to the bare controller
+        self._reasons = [self._reason(i, jump) for i in range(n)]
+        signals = (
+            {name: np.zeros((n, 2)) for name in SIGNAL_NAMES} if out is None else dict(out.signals)
+        )
         return ControlOutput(torque_cmd_nm=torque, torque_sat_nm=sat, signals=signals)
+
+    def _reason(self, i: int, jump: str) -> str:
+        """Why member ``i`` is in its state ("" when NORMAL)."""
+        p = self.params
+        fs, fl = self._fs, self._fl
+        mode = int(fl[i, _K.L_MODE])
+        t = self._t_prev if self._t_prev is not None else math.nan
+        if mode == SafetyState.FAULT:
+            return self._fault_reason[i]
+        if mode == SafetyState.HOLDING:
+            gap = fs[i, _K.F_GAP]
+            if fl[i, _K.L_GYRO_OUT]:
+                return (
+                    f"gyro lost ({gap * 1e3:.3g} ms): zero torque until it returns (a fault "
+                    f"after {p.gyro_lost_latch_s:g} s)"
+                )
+            return f"gyro dropout ({gap * 1e3:.3g} ms): holding last torque"
+        if mode == SafetyState.FALLBACK:
+            why = (
+                f"no encoder sample for {t - fs[i, _K.F_T_ENC]:.4g} s"
+                if fl[i, _K.L_MISSING]
+                else f"encoder frozen for {t - fs[i, _K.F_T_ENC_CHANGE]:.4g} s while moving"
+            )
+            return f"{why}: rate-damping fallback"
+        if mode == SafetyState.RECOVERING:
+            if jump:
+                return f"{jump}: controller re-initialised"
+            return f"ramping in the controller torque ({fs[i, _K.F_RAMP] * 100:.0f} %)"
+        return ""
+
+
+def _as_rows(a: Any, n: int, k: int, name: str) -> FloatArray:
+    """``a`` as a C-contiguous float64 (n, k) array (``k = -1``: any width >= 1)."""
+    arr = np.ascontiguousarray(a, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[0] != n or (arr.shape[1] != k if k > 0 else arr.shape[1] < 1):
+        want = f"({n}, {k})" if k > 0 else f"({n}, k)"
+        raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
+    return arr

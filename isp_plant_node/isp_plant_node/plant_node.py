@@ -503,7 +503,10 @@ class PlantNode(IspNode):
             self._step(torque, base_k, base_k1)
             self.progressed()
             self._publish_sample()
-            return 0.0
+            # wait for the next period taking events as they come; 0 (the loop drains
+            # what is queued first) only when that period is already due
+            nxt = self._t0_wall + (self.k + 1) * self.dt_s
+            return max(nxt - time.monotonic(), 0.0)
         return 0.05
 
     def tick(self, now_s: float) -> float:

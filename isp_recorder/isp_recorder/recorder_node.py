@@ -357,8 +357,8 @@ def spin_node(make_node: Any, args: Sequence[str], events: bool = True) -> int:
         print(traceback.format_exc(), file=sys.stderr, flush=True)
         code = 1
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        # our handler stays while the bag is closed: a launcher's second signal (SIGTERM
+        # after SIGINT on a slow machine) must not kill the process half-way through it
         if node is not None:
             try:
                 node.close()
@@ -370,6 +370,8 @@ def spin_node(make_node: Any, args: Sequence[str], events: bool = True) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
     return code
 
 

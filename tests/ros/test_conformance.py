@@ -30,7 +30,6 @@ from typing import Any
 import pytest
 from conftest import REPO, find_executable, stop_process, write_params
 from isp_bringup.graph import write_overrides
-from isp_core.bag import BagError, BagReader
 
 pytestmark = pytest.mark.ros
 
@@ -40,6 +39,8 @@ FAKE = Path(__file__).resolve().parent / "fake_driver.py"
 #: Device watchdog used in these tests [ms]: 10 ms (and even 100 ms) trips on this loaded machine
 #: whenever a process is descheduled for a moment.
 WATCHDOG_MS = 400.0
+#: below this the skeleton did not keep its pace (a stalled machine): a skip, not a failure
+MIN_DRIVER_RATE_HZ = 900.0
 
 #: Checker options every test uses (see the module docstring for why).
 LOOSE = [
@@ -378,29 +379,20 @@ def test_launcher_runs_the_skeleton_driver(
     proc = _no_plant_run(ros_env, tmp_path, driver, procs)
     out = proc.stdout + proc.stderr
     if proc.returncode != 0:
-        recorded = _bag_count(tmp_path / "g" / "bag", "/isp/gyro")
-        if recorded is not None and recorded < 2001:
-            # the device itself did not produce the run's samples in the whole run: a
-            # machine that cannot keep the driver at 1 kHz, not the launcher
+        # the device itself did not deliver the run's samples at 1 kHz (the launcher's
+        # relay counts them, bag or no bag): a machine that cannot keep the driver's
+        # pace, not the launcher; the same figures ending normally are a failure
+        pace = re.search(r"relay: (\d+) received, (\d+) of the grid in \S+ s wall, (\S+) Hz", out)
+        assert pace is not None, out
+        received, steps, rate_hz = int(pace[1]), int(pace[2]), float(pace[3])
+        if received < steps or not rate_hz >= MIN_DRIVER_RATE_HZ:
             pytest.skip(
-                f"the machine did not keep the driver at 1 kHz in this run: {recorded} of "
-                f"2001 gyro samples recorded by the end; launcher:\n{out}"
+                f"the machine did not keep the driver at 1 kHz in this run: {received} "
+                f"samples, {rate_hz:g} Hz; launcher:\n{out}"
             )
     assert proc.returncode == 0, out + (tmp_path / "driver.log").read_text(errors="replace")
     m = re.search(r"run complete: .*?(\d+) commands", out)
     assert m is not None and int(m.group(1)) > 0, out
-
-
-def _bag_count(bag: Path, topic: str) -> int | None:
-    """Messages of ``topic`` in a closed bag (``isp_core.bag``), None without one."""
-    if not (bag / "metadata.yaml").is_file():  # written when the bag is closed
-        return None
-    try:
-        with BagReader(bag) as reader:
-            info = reader.topics.get(topic)
-    except BagError:
-        return None
-    return None if info is None else info.message_count
 
 
 def test_launcher_names_a_best_effort_gyro(

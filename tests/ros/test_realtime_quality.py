@@ -4,9 +4,10 @@ docs/STATUS.md "Real time holds the gimbal". For BSMC-NN (the default) and PID, 
 runs 20 s on the wall clock through the launcher (plant, controller, swing table as
 separate processes, SCHED_FIFO where allowed): the elevation RMS LOS rate after 1 s
 (ground truth from the plant) must be within 15 % of ``isp-sim``'s on the same
-scenario, with under 1 % of the run saturated, and the launcher's table must be there,
-whenever the machine kept real time in that run (no plant overrun slip, command latency
-p99 <= 5 ms); otherwise the test skips with the figures that show why.
+scenario, with under 1 % of the run saturated, and the launcher's table must be there.
+A run whose figures are off on a machine that did not keep real time in it (a plant
+overrun slip, command latency p99 above 5 ms) skips with the figures that show why; a
+run that held the gimbal through such stalls passes.
 """
 
 from __future__ import annotations
@@ -61,18 +62,6 @@ def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFa
                 f"slips before it ended: {run.message})"
             )
     assert run.ok, run.message
-    # Precondition: the machine kept real time in this run (the plant's own figures). A
-    # host that stalls the whole VM (measured here: p99 18 ms, overrun slips, 56 % on
-    # time, with nothing else running) makes any closed-loop figure meaningless; the
-    # test then says so instead of judging the controller.
-    plant = run.summary.diagnostics.get("isp_plant", {})
-    slips = int(float(plant.get("overrun_slips", "0")))
-    p99_ms = float(plant.get("command_latency_run_p99_ms", "nan"))
-    if slips > MAX_SLIPS or not p99_ms <= MAX_P99_MS:
-        pytest.skip(
-            f"the machine did not keep real time in this run ({slips} plant overrun slips, "
-            f"command latency p99 {p99_ms:.3g} ms; needs <= {MAX_SLIPS} and <= {MAX_P99_MS} ms)"
-        )
     figures, missing = graph_figures(run)
     rt = figures["elevation"]
     off = simulate(
@@ -81,11 +70,27 @@ def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFa
         .with_controller(kind)
     ).metrics(axis=0, transient_s=1.0)[0]
     ratio = rt.los_rate_rms_mrad_s / off.los_rate_rms_mrad_s
+    plant = run.summary.diagnostics.get("isp_plant", {})
+    slips = int(float(plant.get("overrun_slips", "0")))
+    p99_ms = float(plant.get("command_latency_run_p99_ms", "nan"))
     detail = (
         f"{kind}: real time {rt.los_rate_rms_mrad_s:.3f} mrad/s, offline "
         f"{off.los_rate_rms_mrad_s:.3f} mrad/s (ratio {ratio:.3f}), saturated "
-        f"{rt.saturation_pct:.3g} %, missing {missing}"
+        f"{rt.saturation_pct:.3g} %, missing {missing}; the plant: {slips} overrun slips, "
+        f"command latency p99 {p99_ms:.3g} ms"
     )
+    held = abs(ratio - 1.0) <= TOLERANCE
+    held = held and rt.saturation_pct is not None and rt.saturation_pct < 1.0
+    if not held and (slips > MAX_SLIPS or not p99_ms <= MAX_P99_MS):
+        # Precondition of a failure: the machine kept real time in this run (the plant's
+        # own figures). A host that stalls the whole VM (measured here: p99 18 ms,
+        # overrun slips, 56 % on time, with nothing else running) makes the closed-loop
+        # figures meaningless; the test then says so instead of judging the controller.
+        # A run that held the gimbal through the stalls passes.
+        pytest.skip(
+            f"the machine did not keep real time in this run (needs <= {MAX_SLIPS} slips, "
+            f"p99 <= {MAX_P99_MS} ms) and the figures are off: {detail}"
+        )
     assert abs(ratio - 1.0) <= TOLERANCE, detail
     assert rt.saturation_pct is not None and rt.saturation_pct < 1.0, detail
     assert "Angle velocity, RMS" in metrics_table(run)

@@ -76,6 +76,9 @@ def warm_up(scenario: Scenario | None = None) -> float:
     short = base.with_overrides("/**", {"scenario.duration_s": 0.002})
     _simulate(short, 1, None, None, compiled=True)
     _simulate(short, 1, None, None, compiled=False)
+    from .. import _safety_kernel
+
+    _safety_kernel.load()  # the supervisor's (every real-time controller node runs it)
     return time.perf_counter() - t0
 
 

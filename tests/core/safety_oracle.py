@@ -1,0 +1,473 @@
+"""The oracle of the safety supervisor: its per-step logic vectorised in numpy over the batch.
+
+The production path (:class:`isp_core.safety.SafetySupervisor`) steps compiled kernels
+(:mod:`isp_core._safety_kernel`); this is the numpy implementation it replaced, kept as
+the reference that ``test_safety_kernel.py`` holds the kernels to (states, reasons,
+counters and torques on random fault sequences). Same constructor and ``step``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from isp_core.controllers.base import SIGNAL_NAMES, Controller, ControlOutput, Reference
+from isp_core.controllers.estimator import los_axis_rates
+from isp_core.motor import MotorParams
+from isp_core.safety import (
+    SafetyParams,
+    SafetyState,
+    SafetyStatus,
+    bumpless_reset,
+    ramp_factor,
+)
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+def _rows(mask: NDArray[np.bool_]) -> BoolArray:
+    return np.asarray(np.all(mask, axis=1), dtype=bool)
+
+
+def _any_rows(mask: NDArray[np.bool_]) -> BoolArray:
+    return np.asarray(np.any(mask, axis=1), dtype=bool)
+
+
+class OracleSupervisor:
+    """Safety wrapper with the :class:`~isp_core.controllers.Controller` interface.
+
+    Parameters
+    ----------
+    controller : Controller
+        The wrapped controller (any type).
+    params : SafetyParams
+    torque_limit_nm : float
+        ``motor.torque_limit_nm``: the output is always within ``+-`` this.
+
+    Notes
+    -----
+    Call :meth:`reset` before the first :meth:`step` (as for a controller). When every
+    member is ``NORMAL`` the controller's own :class:`ControlOutput` is returned
+    unchanged, so a run without incidents is bit-identical to the bare controller.
+    """
+
+    def __init__(
+        self,
+        controller: Controller,
+        params: SafetyParams,
+        torque_limit_nm: float,
+        max_weight_norm: float = math.inf,
+    ) -> None:
+        if not (torque_limit_nm > 0.0 and math.isfinite(torque_limit_nm)):
+            raise ValueError(f"torque_limit_nm must be positive and finite, got {torque_limit_nm}")
+        self.inner = controller
+        self.params = params
+        self._lim = float(torque_limit_nm)
+        self._max_wn = float(max_weight_norm)
+        n = controller.n_batch
+        self._n = n
+        self._enc_lo = np.asarray(params.encoder_min_rad, dtype=np.float64)
+        self._enc_hi = np.asarray(params.encoder_max_rad, dtype=np.float64)
+        self._kd = np.asarray(params.fallback_damping_nm_s_rad, dtype=np.float64)
+        self.time_jumps = 0
+        self.faults_latched = 0
+        self.gyro_dropouts = 0
+        self.encoder_fallbacks = 0
+        self._clear_state(np.zeros((n, 2)))
+
+    @classmethod
+    def from_params(cls, controller: Controller, flat: Mapping[str, Any]) -> OracleSupervisor:
+        """Wrap ``controller`` with ``safety.*``, ``motor.torque_limit_nm`` and, when
+        present, ``bsmc_nn.max_weight_norm`` (the NN weight bound) from ``flat``."""
+        return cls(
+            controller,
+            SafetyParams.from_params(flat),
+            MotorParams.from_params(flat).torque_limit_nm,
+            float(flat.get("bsmc_nn.max_weight_norm", math.inf)),
+        )
+
+    @staticmethod
+    def enabled_in(flat: Mapping[str, Any], realtime: bool = False) -> bool:
+        """Whether a parameter set runs the supervisor (validated with the rest of ``safety.*``).
+
+        ``safety.enabled``, or ``safety.enabled_in_realtime`` when ``realtime``.
+        """
+        p = SafetyParams.from_params(flat)
+        return p.enabled or (realtime and p.enabled_in_realtime)
+
+    # ------------------------------------------------------------------ protocol
+    @property
+    def n_batch(self) -> int:
+        """Batch size N."""
+        return self._n
+
+    def set_gains(self, flat_params: Mapping[str, Any]) -> None:
+        """Forwarded to the wrapped controller (the supervisor's own params are fixed)."""
+        self.inner.set_gains(flat_params)
+
+    def reset(self, initial_los_rad: FloatArray, initial_joint_angles_rad: FloatArray) -> None:
+        """Reset the controller and the supervisor (faults cleared, no ramp: a clean start)."""
+        self.inner.reset(initial_los_rad, initial_joint_angles_rad)
+        self._clear_state(np.array(initial_joint_angles_rad, dtype=np.float64))
+
+    def _clear_state(self, q0: FloatArray) -> None:
+        n = self._n
+        self._t_prev: float | None = None
+        self._last_gyro = np.zeros((n, 3))
+        self._last_enc = q0.reshape(n, 2).copy()
+        self._last_los: FloatArray | None = None
+        self._last_torque = np.zeros((n, 2))
+        self._t_gyro = np.full(n, np.nan)
+        self._t_enc = np.full(n, np.nan)
+        self._t_enc_change = np.full(n, np.nan)
+        self._motion = np.zeros(n)
+        self._fault = np.zeros(n, dtype=bool)
+        self._fault_reason = [""] * n
+        self._ramp_start = np.full(n, -np.inf)
+        self._ramp_pending = np.zeros(n, dtype=bool)
+        self._ramp_from = np.zeros((n, 2))
+        self._modes = np.zeros(n, dtype=np.int64)
+        self._reasons = [""] * n
+        self._pending_los: FloatArray | None = None
+        self._reinit_pending = False
+        self._sat_share = np.zeros(n)  # saturated-time share, exponential window
+        self._err_avg = np.zeros(n)  # |z1| over the same window
+        self._gyro_out = np.zeros(n, dtype=bool)  # lost beyond gyro_timeout_s, not latched
+
+    # ------------------------------------------------------------------ commands
+    def clear_fault(self) -> None:
+        """Unlatch every fault; the controller is re-initialised at the next step and ramps in.
+
+        The re-initialisation (:func:`bumpless_reset`) uses the last LOS estimate and
+        the last valid encoder reading; the torque ramps from zero over
+        ``safety.takeover_ramp_s``. A condition that is still present faults again.
+        """
+        self._fault[:] = False
+        self._fault_reason = [""] * self._n
+        self._sat_share[:] = 0.0
+        self._err_avg[:] = 0.0
+        self._takeover_next(np.ones(self._n, dtype=bool), np.zeros((self._n, 2)))
+
+    def takeover(self) -> None:
+        """Bumpless takeover of a restarted controller at the next :meth:`step`.
+
+        The controller is re-initialised from the current measurements
+        (:func:`bumpless_reset`) and its torque ramps in from zero.
+        """
+        self._takeover_next(np.ones(self._n, dtype=bool), np.zeros((self._n, 2)))
+
+    def _takeover_next(self, members: BoolArray, start_torque: FloatArray) -> None:
+        self._pending_los = self._last_los
+        self._reinit_pending = True
+        self._ramp_pending |= members
+        self._ramp_from = np.where(members[:, None], start_torque, self._ramp_from)
+
+    @property
+    def status(self) -> SafetyStatus:
+        """Current state and reason (worst member), counters (for ``/diagnostics``)."""
+        states = tuple(SafetyState(int(m)) for m in self._modes)
+        worst = max(states)
+        reason = ""
+        if worst != SafetyState.NORMAL:
+            i = states.index(worst)
+            reason = self._reasons[i] if self._n == 1 else f"member {i}: {self._reasons[i]}"
+        return SafetyStatus(
+            worst,
+            reason,
+            states,
+            self.time_jumps,
+            self.faults_latched,
+            self.gyro_dropouts,
+            self.encoder_fallbacks,
+        )
+
+    @property
+    def state(self) -> SafetyState:
+        """Worst member state."""
+        return SafetyState(int(self._modes.max()))
+
+    @property
+    def member_states(self) -> NDArray[np.int64]:
+        """Per-member state codes (N,) (:class:`SafetyState` values)."""
+        return self._modes.copy()
+
+    # ------------------------------------------------------------------ step
+    def _latch(self, members: BoolArray, reason: str) -> None:
+        new = members & ~self._fault
+        if new.any():
+            self.faults_latched += int(new.sum())
+            for i in np.flatnonzero(new):
+                self._fault_reason[i] = reason
+        self._fault |= members
+
+    def step(
+        self,
+        t_s: float,
+        gyro_rad_s: FloatArray | None,
+        encoder_rad: FloatArray | None,
+        reference: Reference,
+    ) -> ControlOutput:
+        """One supervised control step (same contract as ``Controller.step``).
+
+        Parameters
+        ----------
+        t_s : float
+            Sample time [s] (a non-increasing or jumping time is handled, not raised).
+        gyro_rad_s : ndarray, shape (N, 3), or None
+            Gyro sample; None or a non-finite row = no sample for that member.
+        encoder_rad : ndarray, shape (N, 2), or None
+            Encoder sample on encoder steps; a non-finite row = no sample.
+        reference : Reference
+
+        Returns
+        -------
+        ControlOutput
+            Finite torques within the limit, always.
+
+        Raises
+        ------
+        ValueError
+            Only for mis-shaped arrays (a programming error, not a sensor fault).
+        """
+        n = self._n
+        p = self.params
+        t = float(t_s)
+        gyro = None if gyro_rad_s is None else np.asarray(gyro_rad_s, dtype=np.float64)
+        if gyro is not None and gyro.shape != (n, 3):
+            raise ValueError(f"gyro_rad_s: expected shape ({n}, 3), got {gyro.shape}")
+        enc = None if encoder_rad is None else np.asarray(encoder_rad, dtype=np.float64)
+        if enc is not None and enc.shape != (n, 2):
+            raise ValueError(f"encoder_rad: expected shape ({n}, 2), got {enc.shape}")
+        reasons = [""] * n
+
+        # ---- time
+        if not math.isfinite(t):
+            self._latch(np.ones(n, dtype=bool), f"time: non-finite t = {t_s!r}")
+            return self._output(t, None, reasons, np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+        dt = 0.0
+        jump = ""
+        if self._t_prev is not None:
+            dt = t - self._t_prev
+            if not dt > 0.0:
+                jump = f"time jump back by {-dt:.6g} s (t {self._t_prev:.6g} -> {t:.6g})"
+            elif dt > p.max_time_step_s:
+                jump = f"time jump forward by {dt:.6g} s (t {self._t_prev:.6g} -> {t:.6g})"
+        if jump:
+            self.time_jumps += 1
+            dt = 0.0
+            for arr in (self._t_gyro, self._t_enc, self._t_enc_change):
+                arr[:] = t
+            self._motion[:] = 0.0
+            self._takeover_next(~self._fault, self._last_torque)
+        for arr in (self._t_gyro, self._t_enc, self._t_enc_change):
+            np.copyto(arr, t, where=np.isnan(arr))
+        self._t_prev = t
+
+        # ---- gyro
+        if gyro is None:
+            g_ok = np.zeros(n, dtype=bool)
+            g_use = self._last_gyro
+        else:
+            finite = _rows(np.isfinite(gyro))
+            safe_g = np.where(np.isfinite(gyro), gyro, 0.0)
+            over = finite & _any_rows(np.abs(safe_g) > p.gyro_max_rad_s)
+            if over.any():
+                self._latch(over, f"gyro out of range (|w| > {p.gyro_max_rad_s:g} rad/s)")
+            g_ok = finite & ~over
+            g_use = np.where(g_ok[:, None], gyro, self._last_gyro)
+        self._t_gyro[g_ok] = t
+        self._last_gyro = g_use.copy()
+        gap = t - self._t_gyro
+        lost = ~g_ok & (gap > p.gyro_timeout_s)
+        latch = lost & (gap > p.gyro_lost_latch_s)
+        if latch.any():
+            self._latch(latch, f"gyro lost (no valid sample for {np.max(gap[latch]):.4g} s)")
+        # back after a loss: re-initialise (the estimates integrated a held sample) and
+        # ramp in from the zero torque of the loss
+        back = g_ok & self._gyro_out & ~self._fault
+        if back.any():
+            self._takeover_next(back, np.zeros((n, 2)))
+        self._gyro_out = lost & ~self._fault
+        holding = ~g_ok & ~self._fault
+
+        # ---- encoder
+        e_use: FloatArray | None = None
+        if enc is not None:
+            finite = _rows(np.isfinite(enc))
+            safe = np.where(np.isfinite(enc), enc, 0.0)
+            out_of = finite & _any_rows((safe < self._enc_lo) | (safe > self._enc_hi))
+            if out_of.any():
+                self._latch(out_of, "encoder out of range (outside safety.encoder_min/max_rad)")
+            valid = finite & ~out_of
+            changed = valid & _any_rows(enc != self._last_enc)
+            self._t_enc[valid] = t
+            self._t_enc_change[changed] = t
+            self._motion[changed] = 0.0
+            self._last_enc = np.where(valid[:, None], enc, self._last_enc)
+            e_use = self._last_enc.copy()
+        self._motion += np.sqrt(np.sum(g_use * g_use, axis=1)) * dt * g_ok
+        missing = t - self._t_enc > p.encoder_timeout_s
+        frozen = (t - self._t_enc_change > p.encoder_stale_s) & (
+            self._motion > p.encoder_stale_motion_rad
+        )
+        stale = missing | frozen
+
+        # ---- the controller (re-initialised first after a jump / takeover / clear)
+        out: ControlOutput | None = None
+        try:
+            if self._reinit_pending:
+                self._reinit_pending = False
+                bumpless_reset(self.inner, reference, self._last_enc, self._pending_los)
+            out = self.inner.step(t, g_use, e_use, reference)
+        except (ValueError, ArithmeticError) as exc:
+            self._latch(np.ones(n, dtype=bool), f"controller error: {exc}")
+        if out is not None:
+            los = out.signals.get("los_est_rad")
+            if los is not None and np.isfinite(los).all():
+                self._last_los = np.array(los, dtype=np.float64)
+            # only where the controller's own torque goes out this step
+            self._check_lost(out, dt, ~holding & ~stale & ~self._fault)
+
+        # ---- per-member reasons
+        for i in range(n):
+            if self._fault[i]:
+                reasons[i] = self._fault_reason[i]
+            elif holding[i] and self._gyro_out[i]:
+                reasons[i] = (
+                    f"gyro lost ({gap[i] * 1e3:.3g} ms): zero torque until it returns (a fault "
+                    f"after {p.gyro_lost_latch_s:g} s)"
+                )
+            elif holding[i]:
+                reasons[i] = f"gyro dropout ({gap[i] * 1e3:.3g} ms): holding last torque"
+            elif stale[i]:
+                why = (
+                    f"no encoder sample for {t - self._t_enc[i]:.4g} s"
+                    if missing[i]
+                    else f"encoder frozen for {t - self._t_enc_change[i]:.4g} s while moving"
+                )
+                reasons[i] = f"{why}: rate-damping fallback"
+            elif jump:
+                reasons[i] = f"{jump}: controller re-initialised"
+        return self._output(t, out, reasons, holding, stale, g_use)
+
+    def _check_lost(self, out: ControlOutput, dt: float, in_control: BoolArray) -> None:
+        """Latch a lost gimbal: sustained saturation with an error, or NN weights too large.
+
+        The saturated share is an exponential average of "some axis of ``T_c`` beyond the
+        limit" with time constant ``saturation_window_s``; with ``saturation_share`` of
+        it, ``|z1| >= saturation_error_rad`` on some axis and ``|z1|`` above its own
+        average over the window (growing, not being brought back) the controller has lost
+        the gimbal (a healthy loop saturates only in the first catch of a moving base).
+        Members whose torque is not the controller's this step (``in_control`` False:
+        holding, fallback, fault) start the share anew.
+        """
+        p = self.params
+        t_c = np.asarray(out.torque_cmd_nm, dtype=np.float64)
+        saturated = _any_rows(np.abs(t_c) > self._lim)
+        err = np.max(np.abs(np.asarray(out.signals["z1"], dtype=np.float64)), axis=1)
+        if dt > 0.0:
+            a = -math.expm1(-dt / p.saturation_window_s)
+            self._sat_share += (saturated - self._sat_share) * a
+            self._err_avg += (err - self._err_avg) * a
+        self._sat_share[~in_control] = 0.0
+        self._err_avg[~in_control] = err[~in_control]
+        # growing: above its own recent average (a saturated loop that is bringing a
+        # large error back, after a knock, is not lost)
+        lost = (
+            in_control
+            & (self._sat_share >= p.saturation_share)
+            & (err >= p.saturation_error_rad)
+            & (err > self._err_avg)
+        )
+        if lost.any():
+            i = int(np.flatnonzero(lost)[0])
+            self._latch(
+                lost,
+                f"gimbal lost: drive saturated {self._sat_share[i] * 100:.0f} % of the last "
+                f"{p.saturation_window_s:g} s with a tracking error of {err[i] * 1e3:.3g} mrad",
+            )
+        wn = np.max(np.asarray(out.signals["nn_weight_norm"], dtype=np.float64), axis=1)
+        over = in_control & (wn > self._max_wn * (1.0 + 1e-9))
+        if over.any():
+            i = int(np.flatnonzero(over)[0])
+            self._latch(
+                over,
+                f"NN weight norm {wn[i]:.4g} beyond its bound bsmc_nn.max_weight_norm = "
+                f"{self._max_wn:g}",
+            )
+
+    def _output(
+        self,
+        t: float,
+        out: ControlOutput | None,
+        reasons: list[str],
+        holding: BoolArray,
+        stale: BoolArray,
+        g_use: FloatArray | None = None,
+    ) -> ControlOutput:
+        n = self._n
+        lim = self._lim
+        prev = self._modes
+        modes = np.full(n, int(SafetyState.NORMAL))
+        # leaving FALLBACK blends back in; a pending takeover starts its ramp now
+        back = (prev == SafetyState.FALLBACK) & ~stale & ~holding & ~self._fault
+        if back.any():
+            self._ramp_pending |= back
+            self._ramp_from = np.where(back[:, None], self._last_torque, self._ramp_from)
+        start = self._ramp_pending & ~self._fault
+        self._ramp_start = np.where(start, t, self._ramp_start)
+        self._ramp_pending &= self._fault  # a faulted member keeps its pending ramp
+        r = ramp_factor(t, self._ramp_start, self.params.takeover_ramp_s)
+        recovering = r < 1.0
+        modes[recovering] = SafetyState.RECOVERING
+        modes[stale] = SafetyState.FALLBACK
+        modes[holding] = SafetyState.HOLDING
+        modes[self._fault] = SafetyState.FAULT
+        self.gyro_dropouts += int(
+            ((modes == SafetyState.HOLDING) & (prev != SafetyState.HOLDING)).sum()
+        )
+        self.encoder_fallbacks += int(
+            ((modes == SafetyState.FALLBACK) & (prev != SafetyState.FALLBACK)).sum()
+        )
+        for i in range(n):
+            if self._fault[i]:
+                reasons[i] = self._fault_reason[i]
+            elif modes[i] == SafetyState.RECOVERING and not reasons[i]:
+                reasons[i] = f"ramping in the controller torque ({r[i] * 100:.0f} %)"
+        self._modes = modes
+        self._reasons = reasons
+        if out is not None and not modes.any():
+            self._last_torque = np.asarray(out.torque_sat_nm, dtype=np.float64)
+            return out  # untouched: bit-identical to the bare controller
+
+        ctrl = np.zeros((n, 2)) if out is None else np.asarray(out.torque_sat_nm, dtype=np.float64)
+        ctrl_cmd = ctrl if out is None else np.asarray(out.torque_cmd_nm, dtype=np.float64)
+        torque = ctrl_cmd.copy()
+        rec = modes == SafetyState.RECOVERING
+        blend = self._ramp_from + r[:, None] * (ctrl - self._ramp_from)
+        torque = np.where(rec[:, None], blend, torque)
+        if g_use is not None and stale.any():
+            rates = los_axis_rates(g_use, self._last_enc[:, 0])
+            fallback = -self._kd * rates
+            torque = np.where((modes == SafetyState.FALLBACK)[:, None], fallback, torque)
+        torque = np.where((modes == SafetyState.HOLDING)[:, None], self._last_torque, torque)
+        torque = np.where(self._gyro_out[:, None], 0.0, torque)
+        torque = np.where((modes == SafetyState.FAULT)[:, None], 0.0, torque)
+        bad = ~_rows(np.isfinite(torque))
+        if bad.any():  # never expected: the last line of defence against a NaN torque
+            self._latch(bad, "internal: non-finite torque replaced by zero")
+            torque = np.where(bad[:, None], 0.0, torque)
+            modes[bad] = int(SafetyState.FAULT)
+            for j in np.flatnonzero(bad):
+                reasons[j] = self._fault_reason[j]
+        sat = np.minimum(np.maximum(torque, -lim), lim)
+        self._last_torque = sat
+        if out is None:
+            signals = {name: np.zeros((n, 2)) for name in SIGNAL_NAMES}
+        else:
+            signals = dict(out.signals)
+        return ControlOutput(torque_cmd_nm=torque, torque_sat_nm=sat, signals=signals)

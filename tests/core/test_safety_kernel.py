@@ -1,0 +1,156 @@
+"""The compiled supervisor against its numpy oracle, step by step on random fault sequences.
+
+Every branch of the supervisor is driven: missing and non-finite gyro rows, out-of-range
+gyro and encoder, frozen and missing encoders, time jumps both ways, a non-finite time,
+a raising controller, saturation with a growing error, an NN weight norm beyond its
+bound, ``clear_fault`` and ``takeover`` at random steps. States, reasons, counters and
+torques must agree at every step (``tests/core/safety_oracle.py`` is the numpy
+implementation the kernels replaced).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from isp_core.controllers import SIGNAL_NAMES, ControlOutput
+from isp_core.safety import SafetyParams, SafetySupervisor
+from isp_core.trajectory import ReferenceSample
+from safety_oracle import OracleSupervisor
+
+from isp_core.config import load_node_params
+
+LIMIT_NM = 0.5
+
+
+class StubController:
+    """A deterministic controller whose output depends on its inputs (so any difference
+    in what the supervisor passes on shows), saturating and growing on some members."""
+
+    def __init__(self, n: int, seed: int) -> None:
+        self.n_batch = n
+        self.rng = np.random.default_rng(seed)
+        self.calls: list[tuple[Any, ...]] = []
+
+    def set_gains(self, flat: Any) -> None:
+        pass
+
+    def reset(self, los: np.ndarray, q: np.ndarray) -> None:
+        self.calls.append(("reset", los.copy(), q.copy()))
+        self.z = np.zeros(self.n_batch)
+
+    def step(self, t: float, gyro: np.ndarray, enc: Any, ref: Any) -> ControlOutput:
+        n = self.n_batch
+        self.calls.append(("step", t, gyro.copy(), None if enc is None else enc.copy()))
+        draw = self.rng.random(4)
+        if draw[0] < 0.01:
+            raise ValueError("stub: bad state")
+        # members 0 and 2 drift into a growing, saturated error; the others stay small
+        grow = np.array([0.0015 if i in (0, 2) else -0.001 for i in range(n)])
+        self.z = np.maximum(self.z + grow, 0.0)
+        t_c = 0.3 * gyro[:, :2] + np.where(self.z > 0.01, 2.0, 0.1)[:, None] * [[1.0, -0.5]]
+        sig = {name: np.zeros((n, 2)) for name in SIGNAL_NAMES}
+        sig["z1"] = np.stack([self.z, 0.1 * self.z], axis=1)
+        wn = np.full((n, 2), 1.0)
+        if draw[1] < 0.005:
+            wn[n - 1, 0] = 1e9  # beyond any bound
+        sig["nn_weight_norm"] = wn
+        sig["los_est_rad"] = np.tile([0.1, 0.0], (n, 1)) + 1e-3 * gyro[:, :2]
+        return ControlOutput(t_c, np.clip(t_c, -LIMIT_NM, LIMIT_NM), sig)
+
+
+def _flat() -> dict[str, Any]:
+    flat = load_node_params("isp_controller")
+    flat.update(
+        {
+            "safety.gyro_timeout_s": 0.004,
+            "safety.gyro_lost_latch_s": 0.03,
+            "safety.encoder_timeout_s": 0.03,
+            "safety.encoder_stale_s": 0.02,
+            "safety.encoder_stale_motion_rad": 0.004,
+            "safety.saturation_window_s": 0.05,
+            "safety.saturation_share": 0.6,
+            "safety.saturation_error_rad": 0.02,
+            "safety.takeover_ramp_s": 0.01,
+        }
+    )
+    return flat
+
+
+def _inputs(rng: np.random.Generator, n: int, k: int, t: float) -> tuple[Any, ...]:
+    """Time, gyro, encoder and an action for step ``k`` (random faults)."""
+    r = rng.random(8)
+    if r[0] < 0.01:
+        t = t - 0.005  # back
+    elif r[0] < 0.02:
+        t = t + 0.5  # forward
+    elif r[0] < 0.022:
+        t = float("nan")
+    gyro: Any = 0.05 * rng.normal(size=(n, 3))
+    if r[1] < 0.05:
+        gyro = None
+    elif r[1] < 0.15:
+        gyro[rng.integers(n)] = np.nan
+    elif r[1] < 0.16:
+        gyro[rng.integers(n), 1] = 1e3  # out of range
+    # a gyro silent for a while on member 1 (loss, then back)
+    if gyro is not None and 200 <= k % 400 < 240 and n > 1:
+        gyro[1] = np.nan
+    enc: Any = None
+    if k % 8 == 0 and r[2] > 0.1:
+        enc = 0.1 + 1e-3 * rng.normal(size=(n, 2))
+        if r[3] < 0.1:
+            enc[rng.integers(n)] = np.nan
+        elif r[3] < 0.12:
+            enc[rng.integers(n), 0] = 50.0  # out of range
+        if 500 <= k % 700 < 600:
+            enc[:] = 0.1  # frozen while the gyro moves
+    action = "clear" if r[4] < 0.01 else "takeover" if r[4] < 0.015 else ""
+    return t, gyro, enc, action
+
+
+@pytest.mark.parametrize(("n", "seed"), [(1, 0), (1, 1), (4, 2)])
+def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
+    flat = _flat()
+    params = SafetyParams.from_params(flat)
+    stubs = [StubController(n, seed), StubController(n, seed)]
+    sups = [
+        cls(stub, params, LIMIT_NM, 100.0)
+        for cls, stub in zip((SafetySupervisor, OracleSupervisor), stubs, strict=True)
+    ]
+    q0 = np.tile([0.1, 0.0], (n, 1))
+    for s in sups:
+        s.reset(q0.copy(), q0.copy())
+    rng = np.random.default_rng(100 + seed)
+    ref = ReferenceSample(np.tile([0.1, 0.0], (n, 1)), np.zeros((n, 2)), np.zeros((n, 2)))
+    seen: set[int] = set()
+    for k in range(2500):
+        t, gyro, enc, action = _inputs(rng, n, k, k * 1e-3)
+        outs = []
+        for s in sups:
+            if action == "clear":
+                s.clear_fault()
+            elif action == "takeover":
+                s.takeover()
+            g = None if gyro is None else gyro.copy()
+            e = None if enc is None else enc.copy()
+            outs.append(s.step(t, g, e, ref))
+        got, want = outs
+        where = f"step {k}"
+        np.testing.assert_allclose(got.torque_cmd_nm, want.torque_cmd_nm, rtol=1e-12, err_msg=where)
+        np.testing.assert_allclose(got.torque_sat_nm, want.torque_sat_nm, rtol=1e-12, err_msg=where)
+        assert np.all(np.abs(got.torque_sat_nm) <= LIMIT_NM), where
+        np.testing.assert_array_equal(got.signals["z1"], want.signals["z1"], err_msg=where)
+        a, b = sups[0].status, sups[1].status
+        assert a == b, where
+        seen.update(int(m) for m in sups[0].member_states)
+    # the controllers saw the same calls (inputs passed on, re-initialisations)
+    c0, c1 = (stub.calls for stub in stubs)
+    assert len(c0) == len(c1)
+    for x, y in zip(c0, c1, strict=True):
+        assert x[0] == y[0]
+        for u, v in zip(x[1:], y[1:], strict=True):
+            np.testing.assert_array_equal(u, v)
+    assert seen == {0, 1, 2, 3, 4}  # every state was visited
+    assert sups[0].faults_latched > 5 and sups[0].time_jumps > 5

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from isp_core.bag import BagWriter, make_qos
+from isp_core.bag import BagError, BagWriter, make_qos
 from isp_core.cli import report
 from isp_core.disturbances import isolation_specs
 from isp_core.simulation import Scenario, SimResult, simulate
@@ -99,11 +99,13 @@ def write_graph_bag(
     params: dict[str, object],
     skip: tuple[str, ...] = (),
     block: int = 0,
+    signals_missing: frozenset[int] | None = None,
 ) -> Path:
     """The topics the graph would publish for ``res`` (truth k = 0 .. n, torque of the
     period that ended at t_k, as the plant node stamps it). ``block > 0``: truth and
     reference in blocks of that many samples (``ros.block_steps``), else one sample per
-    message in the single-sample layout of older bags."""
+    message in the single-sample layout of older bags. ``signals_missing``: also the
+    controller's signals (commanded and sent torque, z1), without those samples."""
     dt_ns = 1_000_000
     n = res.t_s.shape[0]
     topics = {
@@ -113,6 +115,8 @@ def write_graph_bag(
         "/isp/base/imu": "sensor_msgs/msg/Imu",
         "/isp/gyro": "sensor_msgs/msg/Imu",
     }
+    if signals_missing is not None:
+        topics["/isp/controller/signals"] = "std_msgs/msg/Float64MultiArray"
     with BagWriter(path, compression="zstd") as w:
         w.add_metadata("isp_params", {k: json.dumps(v) for k, v in params.items()})
         for name, typ in topics.items():
@@ -191,6 +195,13 @@ def write_graph_bag(
             )
             put("/isp/base/imu", _imu(t_ns, res.base_rate_rad_s[0, k]), t_ns)
             put("/isp/gyro", _imu(t_ns, res.gyro_rad_s[0, k]), t_ns)
+            if signals_missing is not None and k not in signals_missing:
+                sig = {
+                    "torque_cmd_nm": res.torque_cmd_nm[0, k],
+                    "torque_sat_nm": res.torque_sent_nm[0, k],
+                    "z1": res.reference_rad[0, k] - res.los_angle_rad[0, k],
+                }
+                put("/isp/controller/signals", _multi(k * 1e-3, sig), t_ns)
     return path
 
 
@@ -313,3 +324,19 @@ def test_truncated_and_foreign_files_are_one_line(
     assert "not valid rosbag2 metadata" in _run_bad([str(junk)], capsys)
     assert "no such file" in _run_bad([str(tmp_path / "absent")], capsys)
     assert cut.read_bytes() == data[: len(data) // 2]
+
+
+def test_missing_commands_counted_once_per_sample(offline: SimResult, tmp_path: Path) -> None:
+    """A sample without controller signals is one missing command, whatever the number
+    of signals in a row (a 20 s real-time run reported 2871 = 11 x 261 before)."""
+    gone = frozenset({3, 4, 50, 51, 52, 200})
+    bag = write_graph_bag(tmp_path / "run", offline, _params(), signals_missing=gone)
+    run = report.read_bag(bag, hold_gaps=True)
+    assert run.missing["commands"] == len(gone)
+    assert run.missing["samples"] == offline.t_s.shape[0]
+    # the sample before is held in the designed torque (from the signals)
+    cmd = run.result.torque_cmd_nm[0]
+    np.testing.assert_array_equal(cmd[4], offline.torque_cmd_nm[0, 2])
+    np.testing.assert_array_equal(cmd[5], offline.torque_cmd_nm[0, 5])
+    with pytest.raises(BagError, match="controller signals has no sample"):
+        report.read_bag(bag)

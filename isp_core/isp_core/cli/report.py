@@ -346,9 +346,14 @@ def read_bag(
         return _on_grid(truth, field, grid, 2, tr, p)
 
     def held(
-        stream: Mapping[int, Mapping[str, FloatArray]], field: str, width: int, what: str
+        stream: Mapping[int, Mapping[str, FloatArray]],
+        field: str,
+        width: int,
+        what: str,
+        count: bool = True,
     ) -> FloatArray:
-        return _on_grid(stream, field, k_ns, width, what, p, hold_gaps, gaps)
+        # (a stream's gaps are counted once, not once per field read from it)
+        return _on_grid(stream, field, k_ns, width, what, p, hold_gaps, gaps if count else None)
 
     def n12(a: FloatArray) -> FloatArray:
         return a[None, :, :]
@@ -360,8 +365,8 @@ def read_bag(
     if streams.get("signals"):
         sig = streams["signals"]
         first = next(iter(sig.values()))
-        for name in first:
-            signals[name] = n12(held(sig, name, 2, "controller signals"))
+        for i, name in enumerate(first):
+            signals[name] = n12(held(sig, name, 2, "controller signals", count=i == 0))
     if streams.get("command"):
         sent = held(streams["command"], "effort", 2, cmd_what)
     elif "torque_sat_nm" in signals:

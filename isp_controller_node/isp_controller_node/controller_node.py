@@ -167,6 +167,8 @@ class ControllerNode(IspNode):
         self._last_los: np.ndarray | None = None
         self._reinit_bare = False  # no supervisor: re-initialise at the next step
         self._arrival = ArrivalClock(self.dt_s)
+        self._first_wait_wall: float | None = None  # inputs matched, no sample yet
+        self._first_wait_warned = False
         self.stale_steps = 0
         self.takeovers = 0
         self.time_jumps_seen = 0
@@ -595,7 +597,31 @@ class ControllerNode(IspNode):
             self.check_peer(now_s, what)
         elif self.next_k == 0:
             self.wait_note("start", "waiting for the first gyro, encoder and reference samples")
+            self._note_no_first_sample(now_s)
         return min(wait, 0.05)
+
+    def _note_no_first_sample(self, now_s: float) -> None:
+        """Warn once when the matched inputs sent nothing for ``ros.peer_timeout_s``.
+
+        Waiting for the first samples is no error (a driver may wait for its own start),
+        but a silent wait hid a restarted controller whose DDS readers had matched and
+        got nothing for a minute; this line says what is missing.
+        """
+        if self._first_wait_wall is None:
+            self._first_wait_wall = now_s
+            return
+        if self._first_wait_warned or now_s - self._first_wait_wall <= self.peer_timeout_s:
+            return
+        self._first_wait_warned = True
+        got = {"gyro": len(self.gyro), "encoder": len(self.encoder), "reference": len(self.refs)}
+        none = [name for name, count in got.items() if count == 0]
+        self.get_logger().warning(
+            f"no {', '.join(none) or 'complete first'} sample within ros.peer_timeout_s = "
+            f"{self.peer_timeout_s:g} s although the publishers are matched (received: "
+            + ", ".join(f"{name} {count}" for name, count in got.items())
+            + "): is the plant or driver started, or is DDS still delivering to this "
+            "restarted reader? still waiting"
+        )
 
     # ------------------------------------------------------------------ clear fault
     def _on_clear_fault(self, _request: Any, response: Any) -> Any:

@@ -263,6 +263,24 @@ def _normal(plant: FakePlant) -> bool:
 
 
 # ----------------------------------------------------------------------------- real time
+def test_matched_but_silent_inputs_are_named(launch: Any, ros_node: Any, tmp_path: Path) -> None:
+    """Inputs whose publishers matched but sent nothing for ros.peer_timeout_s: one
+    warning naming what is missing (a restarted controller waited silently for a minute
+    once); still waiting, and it starts when the samples come."""
+    over = write_params(tmp_path / "rt.yaml", {**RT, "ros.peer_timeout_s": 2.0})
+    ctrl = launch("isp_controller", SCENARIO, over)
+    plant = FakePlant(ros_node)  # the publishers match; nothing is sent yet
+    ctrl.wait_for(r"inputs matched", timeout_s=60.0)
+    ctrl.wait_for(
+        r"no gyro, encoder, reference sample within ros.peer_timeout_s = 2 s although the "
+        r"publishers are matched \(received: gyro 0, encoder 0, reference 0\)",
+        timeout_s=30.0,
+    )
+    assert ctrl.proc.poll() is None, ctrl.output()[-3000:]
+    plant.stream_until(0, lambda: len(plant.commands) > 20, 60.0, "no torque commands")
+    assert len(re.findall("no gyro, encoder, reference sample", ctrl.output())) == 1
+
+
 def test_gyro_dropout_latches_fault_and_zero_torque(fake: tuple[FakePlant, Any]) -> None:
     plant, ctrl = fake
     k = plant.stream_until(plant.next_k, lambda: _normal(plant), 30.0, "safety not NORMAL")

@@ -95,7 +95,13 @@ def _supervised_maker(backend: str) -> Any:
             assert spec is not None and spec.loader is not None
             sys.modules["safety_oracle"] = importlib.util.module_from_spec(spec)
             spec.loader.exec_module(sys.modules["safety_oracle"])
-        cls = sys.modules["safety_oracle"].OracleSupervisor
+        oracle = sys.modules["safety_oracle"].OracleSupervisor
+
+        def make(flat: Any, n: int) -> Any:
+            sup = SafetySupervisor.from_params(make_controller(flat, n), flat)
+            return oracle(sup.inner, sup.params, sup._lim, sup._max_wn)
+
+        return make
     return lambda flat, n: cls.from_params(make_controller(flat, n), flat)
 
 

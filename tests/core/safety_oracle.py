@@ -9,13 +9,10 @@ counters and torques on random fault sequences). Same constructor and ``step``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from typing import Any
 
 import numpy as np
 from isp_core.controllers.base import SIGNAL_NAMES, Controller, ControlOutput, Reference
 from isp_core.controllers.estimator import los_axis_rates
-from isp_core.motor import MotorParams
 from isp_core.safety import (
     SafetyParams,
     SafetyState,
@@ -38,22 +35,7 @@ def _any_rows(mask: NDArray[np.bool_]) -> BoolArray:
 
 
 class OracleSupervisor:
-    """Safety wrapper with the :class:`~isp_core.controllers.Controller` interface.
-
-    Parameters
-    ----------
-    controller : Controller
-        The wrapped controller (any type).
-    params : SafetyParams
-    torque_limit_nm : float
-        ``motor.torque_limit_nm``: the output is always within ``+-`` this.
-
-    Notes
-    -----
-    Call :meth:`reset` before the first :meth:`step` (as for a controller). When every
-    member is ``NORMAL`` the controller's own :class:`ControlOutput` is returned
-    unchanged, so a run without incidents is bit-identical to the bare controller.
-    """
+    """``SafetySupervisor`` in numpy (same constructor, ``reset``, ``step``, status)."""
 
     def __init__(
         self,
@@ -79,35 +61,11 @@ class OracleSupervisor:
         self.encoder_fallbacks = 0
         self._clear_state(np.zeros((n, 2)))
 
-    @classmethod
-    def from_params(cls, controller: Controller, flat: Mapping[str, Any]) -> OracleSupervisor:
-        """Wrap ``controller`` with ``safety.*``, ``motor.torque_limit_nm`` and, when
-        present, ``bsmc_nn.max_weight_norm`` (the NN weight bound) from ``flat``."""
-        return cls(
-            controller,
-            SafetyParams.from_params(flat),
-            MotorParams.from_params(flat).torque_limit_nm,
-            float(flat.get("bsmc_nn.max_weight_norm", math.inf)),
-        )
-
-    @staticmethod
-    def enabled_in(flat: Mapping[str, Any], realtime: bool = False) -> bool:
-        """Whether a parameter set runs the supervisor (validated with the rest of ``safety.*``).
-
-        ``safety.enabled``, or ``safety.enabled_in_realtime`` when ``realtime``.
-        """
-        p = SafetyParams.from_params(flat)
-        return p.enabled or (realtime and p.enabled_in_realtime)
-
     # ------------------------------------------------------------------ protocol
     @property
     def n_batch(self) -> int:
         """Batch size N."""
         return self._n
-
-    def set_gains(self, flat_params: Mapping[str, Any]) -> None:
-        """Forwarded to the wrapped controller (the supervisor's own params are fixed)."""
-        self.inner.set_gains(flat_params)
 
     def reset(self, initial_los_rad: FloatArray, initial_joint_angles_rad: FloatArray) -> None:
         """Reset the controller and the supervisor (faults cleared, no ramp: a clean start)."""
@@ -211,28 +169,7 @@ class OracleSupervisor:
         encoder_rad: FloatArray | None,
         reference: Reference,
     ) -> ControlOutput:
-        """One supervised control step (same contract as ``Controller.step``).
-
-        Parameters
-        ----------
-        t_s : float
-            Sample time [s] (a non-increasing or jumping time is handled, not raised).
-        gyro_rad_s : ndarray, shape (N, 3), or None
-            Gyro sample; None or a non-finite row = no sample for that member.
-        encoder_rad : ndarray, shape (N, 2), or None
-            Encoder sample on encoder steps; a non-finite row = no sample.
-        reference : Reference
-
-        Returns
-        -------
-        ControlOutput
-            Finite torques within the limit, always.
-
-        Raises
-        ------
-        ValueError
-            Only for mis-shaped arrays (a programming error, not a sensor fault).
-        """
+        """``SafetySupervisor.step`` (same contract)."""
         n = self._n
         p = self.params
         t = float(t_s)

@@ -41,6 +41,9 @@ FAKE = Path(__file__).resolve().parent / "fake_driver.py"
 WATCHDOG_MS = 400.0
 #: below this the skeleton did not keep its pace (a stalled machine): a skip, not a failure
 MIN_DRIVER_RATE_HZ = 900.0
+#: the controller's tracking-error estimate after the transient on the skeleton's gimbal
+#: (measured here: elevation RMS 0.38 mrad, peak 5.5; azimuth 0.02) [mrad]
+MAX_SKELETON_Z1_RMS_MRAD = 2.0
 
 #: Checker options every test uses (see the module docstring for why).
 LOOSE = [
@@ -74,14 +77,19 @@ HARDWARE_MD = REPO / "docs" / "HARDWARE.md"
 #: above the checker's 0.05 N m test torque, as the precondition of --test-torque-nm).
 SKELETON_RUNNER = textwrap.dedent(
     """
-    import math, re, sys, time
+    import math, os, re, sys, time
     from pathlib import Path
 
     doc = Path(sys.argv[1]).read_text()
     section = doc[doc.index("## A minimal driver skeleton"):]
     src = re.search(r"```python\\n(.*?)```", section, re.S).group(1)
 
-    J, FS, FC, B = 0.2, 0.08, 0.06, 0.2  # [kg m^2], static, Coulomb [N m], [N m s/rad]
+    # [kg m^2] per axis, static, Coulomb [N m], viscous [N m s/rad]: a heavy test load
+    # for the checker, or (SKELETON_PHYSICS=gimbal) this project's gimbal, whose
+    # inertias the controller's nominal model assumes (config/gimbal.yaml)
+    J, FS, FC, B = (0.2, 0.2), 0.08, 0.06, 0.2
+    if os.environ.get("SKELETON_PHYSICS") == "gimbal":
+        J, FS, FC, B = (4.0e-3, 4.9e-3 + 9.8e-3), 0.06, 0.03, 0.057
 
 
     class Physics:
@@ -100,7 +108,7 @@ SKELETON_RUNNER = textwrap.dedent(
                         self.v[i] = 0.0  # stuck
                         continue
                     s = math.copysign(1.0, v if abs(v) >= 1e-3 else u)
-                    self.v[i] = v + h * (u - FC * s - B * v) / J
+                    self.v[i] = v + h * (u - FC * s - B * v) / J[i]
                     self.q[i] += h * self.v[i]
 
         def read(self):  # the stub read_sensors(): (omega_P xyz, joint angles)
@@ -351,9 +359,15 @@ def test_best_effort_gyro_is_named(
     assert "applied-torque feedback" not in items["topics"]["detail"], _table(report)
 
 
-def _no_plant_run(env: dict[str, str], tmp_path: Path, driver: list[str], procs: list[Any]) -> Any:
+def _no_plant_run(
+    env: dict[str, str],
+    tmp_path: Path,
+    driver: list[str],
+    procs: list[Any],
+    driver_env: dict[str, str] | None = None,
+) -> Any:
     """``isp-graph --no-plant`` for 2 s against ``driver`` (started first)."""
-    procs.append(_start(driver, env, tmp_path / "driver.log"))
+    procs.append(_start(driver, {**env, **(driver_env or {})}, tmp_path / "driver.log"))
     exe = find_executable("isp_bringup", "isp-graph", env)
     graph = [str(exe), "--mode", "realtime", "--no-plant", "--scenario", str(SCENARIO)]
     graph += ["--duration", "2", "--external-driver-timeout", "40", "--out", str(tmp_path / "g")]
@@ -371,12 +385,17 @@ def _fake(fault: str) -> list[str]:
 def test_launcher_runs_the_skeleton_driver(
     ros_env: dict[str, str], tmp_path: Path, procs: list[Any]
 ) -> None:
-    """The skeleton follows the controller's side of the start rule: the run completes."""
+    """The skeleton follows the controller's side of the start rule: the run completes,
+    and the default controller, joining the running driver, holds its gimbal."""
     runner = tmp_path / "skeleton_runner.py"
     runner.write_text(SKELETON_RUNNER)
     driver = [sys.executable, str(runner), str(HARDWARE_MD)]
     driver += ["--ros-args", "-p", f"watchdog_ms:={WATCHDOG_MS}"]
-    proc = _no_plant_run(ros_env, tmp_path, driver, procs)
+    # this project's gimbal behind the skeleton (the checker's heavy test load is 40x
+    # the inertia the controller's nominal model assumes: BSMC-NN saturated on it and
+    # rightly latched "gimbal lost")
+    gimbal = {"SKELETON_PHYSICS": "gimbal"}
+    proc = _no_plant_run(ros_env, tmp_path, driver, procs, driver_env=gimbal)
     out = proc.stdout + proc.stderr
     if proc.returncode != 0:
         # the device itself did not deliver the run's samples at 1 kHz (the launcher's
@@ -393,6 +412,18 @@ def test_launcher_runs_the_skeleton_driver(
     assert proc.returncode == 0, out + (tmp_path / "driver.log").read_text(errors="replace")
     m = re.search(r"run complete: .*?(\d+) commands", out)
     assert m is not None and int(m.group(1)) > 0, out
+    # the gimbal held (the controller's own estimate: no ground truth from a driver)
+    state = re.search(r"safety state at the end: (\w+)", out)
+    assert state is not None and state[1] == "NORMAL", out + _controller_log(tmp_path)
+    z1 = re.search(r"\[mrad\]: elevation RMS (\S+) peak (\S+), azimuth RMS (\S+)", out)
+    assert z1 is not None, out
+    assert float(z1[1]) < MAX_SKELETON_Z1_RMS_MRAD, out
+    assert float(z1[3]) < MAX_SKELETON_Z1_RMS_MRAD, out
+
+
+def _controller_log(tmp_path: Path) -> str:
+    log = tmp_path / "g" / "isp_controller.log"
+    return "\n--- isp_controller.log ---\n" + log.read_text(errors="replace")[-3000:]
 
 
 def test_launcher_names_a_best_effort_gyro(

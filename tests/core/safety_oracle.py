@@ -190,7 +190,7 @@ class OracleSupervisor:
         if self._t_prev is not None:
             dt = t - self._t_prev
             if not dt > 0.0:
-                jump = f"time jump back by {-dt:.6g} s (t {self._t_prev:.6g} -> {t:.6g})"
+                jump = f"time jump back by {0.0 - dt:.6g} s (t {self._t_prev:.6g} -> {t:.6g})"
             elif dt > p.max_time_step_s:
                 jump = f"time jump forward by {dt:.6g} s (t {self._t_prev:.6g} -> {t:.6g})"
         if jump:

@@ -233,6 +233,20 @@ class SafetyStatus(NamedTuple):
     gyro_dropouts: int
     encoder_fallbacks: int
 
+    @classmethod
+    def of_members(
+        cls, modes: Any, reasons: list[str], counters: tuple[int, int, int, int]
+    ) -> SafetyStatus:
+        """The status of per-member state codes ``modes`` (N,) and ``reasons`` (N), with
+        the counters ``(time_jumps, faults_latched, gyro_dropouts, encoder_fallbacks)``."""
+        states = tuple(SafetyState(int(m)) for m in modes)
+        worst = max(states)
+        reason = ""
+        if worst != SafetyState.NORMAL:
+            i = states.index(worst)
+            reason = reasons[i] if len(states) == 1 else f"member {i}: {reasons[i]}"
+        return cls(worst, reason, states, *counters)
+
 
 @dataclass(frozen=True)
 class SafetyParams:
@@ -480,21 +494,13 @@ class SafetySupervisor:
     @property
     def status(self) -> SafetyStatus:
         """Current state and reason (worst member), counters (for ``/diagnostics``)."""
-        states = tuple(SafetyState(int(m)) for m in self._fl[:, _K.L_MODE])
-        worst = max(states)
-        reason = ""
-        if worst != SafetyState.NORMAL:
-            i = states.index(worst)
-            reason = self._reasons[i] if self._n == 1 else f"member {i}: {self._reasons[i]}"
-        return SafetyStatus(
-            worst,
-            reason,
-            states,
+        counters = (
             self.time_jumps,
             self.faults_latched,
             self.gyro_dropouts,
             self.encoder_fallbacks,
         )
+        return SafetyStatus.of_members(self._fl[:, _K.L_MODE], self._reasons, counters)
 
     @property
     def state(self) -> SafetyState:

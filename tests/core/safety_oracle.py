@@ -127,21 +127,13 @@ class OracleSupervisor:
     @property
     def status(self) -> SafetyStatus:
         """Current state and reason (worst member), counters (for ``/diagnostics``)."""
-        states = tuple(SafetyState(int(m)) for m in self._modes)
-        worst = max(states)
-        reason = ""
-        if worst != SafetyState.NORMAL:
-            i = states.index(worst)
-            reason = self._reasons[i] if self._n == 1 else f"member {i}: {self._reasons[i]}"
-        return SafetyStatus(
-            worst,
-            reason,
-            states,
+        counters = (
             self.time_jumps,
             self.faults_latched,
             self.gyro_dropouts,
             self.encoder_fallbacks,
         )
+        return SafetyStatus.of_members(self._modes, self._reasons, counters)
 
     @property
     def state(self) -> SafetyState:

@@ -107,6 +107,12 @@ isp_controller:
       saturation_window_s: 0.2
       saturation_share: 0.8
       saturation_error_rad: 0.002
+      # ... or a tracking error above 50 mrad on some axis for 0.5 s without a break,
+      # saturated or not (a run held 79 mrad at 1.3 % saturation and nothing latched;
+      # Case 1 peaks at 0.4 mrad after the first second, a step of the reference is
+      # caught in well under 0.5 s).
+      tracking_error_max_rad: 0.05
+      tracking_error_time_s: 0.5
       # Gyro dropout: hold the last torque up to 50 ms (the disturbance torque of a 1 Hz
       # base changes little in that time: holding costs far less tracking error than
       # zero torque, docs/SAFETY.md); longer, a stale torque would drive the gimbal: zero

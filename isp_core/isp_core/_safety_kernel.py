@@ -37,6 +37,7 @@ __all__ = [
     "CAUSE_INTERNAL",
     "CAUSE_LOST",
     "CAUSE_NN",
+    "CAUSE_TRACKING",
     "NC",
     "NF",
     "NL",
@@ -65,7 +66,10 @@ F_LOST_SHARE = 17  # the saturated share when the lost rule fired [-]
 F_LOST_ERR = 18  # ... and the error [rad]
 F_WN = 19  # NN weight norm of this step
 F_RAMP = 20  # ramp factor of this step [-]
-NF = 21
+F_ERR_SINCE = 21  # since when |z1| is beyond tracking_error_max_rad [s] (NaN: it is not)
+F_TRACK_ERR = 22  # |z1| when the tracking-error rule fired [rad]
+F_TRACK_FOR = 23  # ... and how long it had been beyond the bound [s]
+NF = 24
 
 # ---- int state columns (0/1 flags, the mode)
 L_FAULT = 0  # latched fault
@@ -92,12 +96,13 @@ CAUSE_ENC_RANGE = 3
 CAUSE_LOST = 4
 CAUSE_NN = 5
 CAUSE_INTERNAL = 6
-CAUSE_OTHER = 7  # latched from Python (time, controller error)
+CAUSE_TRACKING = 7
 
 # ---- event bits (L_EVENT)
 EV_GYRO_LATCH = 1  # gyro lost beyond gyro_lost_latch_s
 EV_LOST = 2  # the lost-gimbal rule fired
 EV_NN = 4  # the weight norm beyond its bound
+EV_TRACK = 8  # the tracking error beyond its bound for too long
 
 # ---- parameters
 P_GYRO_MAX = 0
@@ -114,7 +119,9 @@ P_MAX_WN = 10
 P_ENC_LO = 11  # 2
 P_ENC_HI = 13  # 2
 P_KD = 15  # 2
-NP = 17
+P_TRACK_MAX = 17
+P_TRACK_TIME = 18
+NP = 19
 
 # ---- modes (SafetyState values)
 NORMAL = 0
@@ -142,6 +149,8 @@ def pack_params(
     encoder_min_rad: tuple[float, float],
     encoder_max_rad: tuple[float, float],
     fallback_damping_nm_s_rad: tuple[float, float],
+    tracking_error_max_rad: float,
+    tracking_error_time_s: float,
 ) -> FloatArray:
     """The parameter vector ``par`` of the kernels (``P_*`` order)."""
     par = np.empty(NP)
@@ -159,6 +168,8 @@ def pack_params(
     par[P_ENC_LO : P_ENC_LO + 2] = encoder_min_rad
     par[P_ENC_HI : P_ENC_HI + 2] = encoder_max_rad
     par[P_KD : P_KD + 2] = fallback_damping_nm_s_rad
+    par[P_TRACK_MAX] = tracking_error_max_rad
+    par[P_TRACK_TIME] = tracking_error_time_s
     return par
 
 
@@ -170,6 +181,7 @@ def new_state(encoder_rad: FloatArray) -> tuple[FloatArray, IntArray, IntArray]:
     fs[:, F_RAMP_START] = -np.inf
     fs[:, F_ENC : F_ENC + 2] = encoder_rad
     fs[:, F_RAMP] = 1.0
+    fs[:, F_ERR_SINCE] = np.nan
     return fs, np.zeros((n, NL), dtype=np.int64), np.zeros(NC, dtype=np.int64)
 
 
@@ -282,11 +294,13 @@ def pre_step(t, dt, has_gyro, gyro, has_enc, enc, par, fs, fl, cnt, g_use, e_use
 
 
 @jit
-def check_lost(a, t_c, z1, wn, in_control, par, fs, fl, cnt):  # type: ignore[no-untyped-def]
-    """The lost-gimbal rule on one step's output, every member (``SafetySupervisor``).
+def check_lost(t, a, t_c, z1, wn, in_control, par, fs, fl, cnt):  # type: ignore[no-untyped-def]
+    """The lost-gimbal rules on one step's output, every member (``SafetySupervisor``).
 
     Parameters
     ----------
+    t : float
+        Sample time [s] (the tracking-error rule's dwell).
     a : float
         Weight of this step in the exponential window, ``-expm1(-dt / window)`` (0
         when ``dt`` is 0: the averages stay).
@@ -323,6 +337,18 @@ def check_lost(a, t_c, z1, wn, in_control, par, fs, fl, cnt):  # type: ignore[no
             fs[i, F_LOST_SHARE] = fs[i, F_SAT_SHARE]
             fs[i, F_LOST_ERR] = err
             _latch(fl, cnt, i, CAUSE_LOST)
+        # a tracking error held beyond its bound, saturated or not (a loop that
+        # oscillates or sticks far off the reference within the torque limit)
+        if in_control[i] and err > par[P_TRACK_MAX]:
+            if math.isnan(fs[i, F_ERR_SINCE]):
+                fs[i, F_ERR_SINCE] = t
+            elif t - fs[i, F_ERR_SINCE] >= par[P_TRACK_TIME]:
+                fl[i, L_EVENT] |= EV_TRACK
+                fs[i, F_TRACK_ERR] = err
+                fs[i, F_TRACK_FOR] = t - fs[i, F_ERR_SINCE]
+                _latch(fl, cnt, i, CAUSE_TRACKING)
+        else:
+            fs[i, F_ERR_SINCE] = math.nan
         w = wn[i, 0]
         for j in range(1, wn.shape[1]):
             if math.isnan(wn[i, j]) or wn[i, j] > w:
@@ -363,7 +389,7 @@ def post_step(t, a, has_out, t_cmd, t_sat, z1, wn, par, fs, fl, cnt, torque, sat
         in_control = np.empty(n, dtype=np.bool_)
         for i in range(n):
             in_control[i] = fl[i, L_HOLDING] == 0 and fl[i, L_STALE] == 0 and fl[i, L_FAULT] == 0
-        check_lost(a, t_cmd, z1, wn, in_control, par, fs, fl, cnt)
+        check_lost(t, a, t_cmd, z1, wn, in_control, par, fs, fl, cnt)
     lim = par[P_LIMIT]
     ramp_s = par[P_RAMP_S]
     all_normal = True
@@ -449,7 +475,7 @@ def load() -> None:
     for a compilation (about a minute) or a cache load (a fraction of a second).
     """
     par = pack_params(
-        1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.1, 0.1, 1.0, 1.0, (-1, -1), (1, 1), (0, 0)
+        1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.1, 0.1, 1.0, 1.0, (-1, -1), (1, 1), (0, 0), 1.0, 1.0
     )
     fs, fl, cnt = new_state(np.zeros((1, 2)))
     g, e, z = np.zeros((1, 3)), np.zeros((1, 2)), np.zeros((1, 2))

@@ -28,7 +28,9 @@ time jump              ``t`` not increasing, or a step above       re-init the c
 lost gimbal            ``T_c`` saturated ``saturation_share`` of   zero torque, latched
                        ``saturation_window_s`` with ``|z1| >=``    (``FAULT``)
                        ``saturation_error_rad`` and growing; or
-                       ``||W_hat|| > bsmc_nn.max_weight_norm``
+                       ``|z1| > tracking_error_max_rad`` for
+                       ``tracking_error_time_s`` without a break;
+                       or ``||W_hat|| > bsmc_nn.max_weight_norm``
 non-finite ``t``       ``t`` NaN / Inf                             zero torque, latched
 controller error       the wrapped controller raises ValueError    zero torque, latched
 =====================  ==========================================  =========================
@@ -110,6 +112,20 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         "lost gimbal: ... while the tracking error |z1| on some axis is at least this [rad]",
         0.0,
         10.0,
+    ),
+    ParamSpec(
+        "safety.tracking_error_max_rad",
+        "double",
+        "lost gimbal: a tracking error |z1| on some axis above this ... [rad]",
+        1e-6,
+        10.0,
+    ),
+    ParamSpec(
+        "safety.tracking_error_time_s",
+        "double",
+        "... held this long without a break, saturated or not, latches a fault [s]",
+        1e-3,
+        100.0,
     ),
     ParamSpec(
         "safety.gyro_timeout_s",
@@ -257,6 +273,8 @@ class SafetyParams:
     saturation_window_s: float
     saturation_share: float
     saturation_error_rad: float
+    tracking_error_max_rad: float
+    tracking_error_time_s: float
     gyro_timeout_s: float
     gyro_lost_latch_s: float
     gyro_max_rad_s: float
@@ -387,6 +405,8 @@ class SafetySupervisor:
             params.encoder_min_rad,
             params.encoder_max_rad,
             params.fallback_damping_nm_s_rad,
+            params.tracking_error_max_rad,
+            params.tracking_error_time_s,
         )
         _sk.load()
         self.time_jumps = 0
@@ -544,6 +564,13 @@ class SafetySupervisor:
                     f"last {p.saturation_window_s:g} s with a tracking error of "
                     f"{fs[j, _K.F_LOST_ERR] * 1e3:.3g} mrad"
                 )
+            elif cause == _K.CAUSE_TRACKING:
+                j = int(np.flatnonzero(ev & _K.EV_TRACK)[0])
+                why = (
+                    f"gimbal lost: tracking error {fs[j, _K.F_TRACK_ERR] * 1e3:.3g} mrad beyond "
+                    f"safety.tracking_error_max_rad = {p.tracking_error_max_rad:g} rad for "
+                    f"{fs[j, _K.F_TRACK_FOR]:.3g} s"
+                )
             elif cause == _K.CAUSE_NN:
                 j = int(np.flatnonzero(ev & _K.EV_NN)[0])
                 why = (
@@ -660,19 +687,23 @@ class SafetySupervisor:
         return -math.expm1(-dt / self.params.saturation_window_s) if dt > 0.0 else 0.0
 
     def _check_lost(self, out: ControlOutput, dt: float, in_control: BoolArray) -> None:
-        """Latch a lost gimbal: sustained saturation with an error, or NN weights too large.
+        """Latch a lost gimbal: sustained saturation with an error, a tracking error held
+        beyond its bound, or NN weights too large.
 
         The saturated share is an exponential average of "some axis of ``T_c`` beyond the
         limit" with time constant ``saturation_window_s``; with ``saturation_share`` of
         it, ``|z1| >= saturation_error_rad`` on some axis and ``|z1|`` above its own
         average over the window (growing, not being brought back) the controller has lost
         the gimbal (a healthy loop saturates only in the first catch of a moving base).
-        Members whose torque is not the controller's this step (``in_control`` False:
-        holding, fallback, fault) start the share anew.
+        A ``|z1|`` above ``tracking_error_max_rad`` for ``tracking_error_time_s`` without
+        a break is lost too, saturated or not (a loop oscillating or stuck far off the
+        reference within the limit). Members whose torque is not the controller's this
+        step (``in_control`` False: holding, fallback, fault) start both anew.
         """
         self._fl[:, _K.L_CAUSE] = 0
         self._fl[:, _K.L_EVENT] = 0
         _sk.check_lost(
+            self._t_prev if self._t_prev is not None else 0.0,
             self._window_weight(dt),
             _as_rows(out.torque_cmd_nm, self._n, 2, "torque_cmd_nm"),
             _as_rows(out.signals["z1"], self._n, 2, "z1"),

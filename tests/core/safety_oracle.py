@@ -94,6 +94,7 @@ class OracleSupervisor:
         self._reinit_pending = False
         self._sat_share = np.zeros(n)  # saturated-time share, exponential window
         self._err_avg = np.zeros(n)  # |z1| over the same window
+        self._err_since = np.full(n, np.nan)  # |z1| beyond tracking_error_max_rad since
         self._gyro_out = np.zeros(n, dtype=bool)  # lost beyond gyro_timeout_s, not latched
 
     # ------------------------------------------------------------------ commands
@@ -318,6 +319,19 @@ class OracleSupervisor:
                 lost,
                 f"gimbal lost: drive saturated {self._sat_share[i] * 100:.0f} % of the last "
                 f"{p.saturation_window_s:g} s with a tracking error of {err[i] * 1e3:.3g} mrad",
+            )
+        t = self._t_prev if self._t_prev is not None else 0.0
+        beyond = in_control & (err > p.tracking_error_max_rad)
+        self._err_since = np.where(beyond & np.isnan(self._err_since), t, self._err_since)
+        held = beyond & (t - self._err_since >= p.tracking_error_time_s)
+        self._err_since = np.where(beyond, self._err_since, np.nan)
+        if held.any():
+            i = int(np.flatnonzero(held)[0])
+            self._latch(
+                held,
+                f"gimbal lost: tracking error {err[i] * 1e3:.3g} mrad beyond "
+                f"safety.tracking_error_max_rad = {p.tracking_error_max_rad:g} rad for "
+                f"{t - self._err_since[i]:.3g} s",
             )
         wn = np.max(np.asarray(out.signals["nn_weight_norm"], dtype=np.float64), axis=1)
         over = in_control & (wn > self._max_wn * (1.0 + 1e-9))

@@ -10,6 +10,7 @@ implementation the kernels replaced).
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -46,10 +47,12 @@ class StubController:
         draw = self.rng.random(4)
         if draw[0] < 0.01:
             raise ValueError("stub: bad state")
-        # members 0 and 2 drift into a growing, saturated error; the others stay small
-        grow = np.array([0.0015 if i in (0, 2) else -0.001 for i in range(n)])
+        # members 0 and 2 drift into a growing, saturated error, member 3 into a slowly
+        # growing one within the limit; the others stay small
+        grow = np.array([0.0015 if i in (0, 2) else 4e-4 if i == 3 else -0.001 for i in range(n)])
         self.z = np.maximum(self.z + grow, 0.0)
-        t_c = 0.3 * gyro[:, :2] + np.where(self.z > 0.01, 2.0, 0.1)[:, None] * [[1.0, -0.5]]
+        hard = np.isin(np.arange(n), (0, 2)) & (self.z > 0.01)
+        t_c = 0.3 * gyro[:, :2] + np.where(hard, 2.0, 0.1)[:, None] * [[1.0, -0.5]]
         sig = {name: np.zeros((n, 2)) for name in SIGNAL_NAMES}
         sig["z1"] = np.stack([self.z, 0.1 * self.z], axis=1)
         wn = np.full((n, 2), 1.0)
@@ -73,6 +76,8 @@ def _flat() -> dict[str, Any]:
             "safety.saturation_share": 0.6,
             "safety.saturation_error_rad": 0.02,
             "safety.takeover_ramp_s": 0.01,
+            "safety.tracking_error_max_rad": 0.03,
+            "safety.tracking_error_time_s": 0.02,
         }
     )
     return flat
@@ -125,6 +130,7 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
     rng = np.random.default_rng(100 + seed)
     ref = ReferenceSample(np.tile([0.1, 0.0], (n, 1)), np.zeros((n, 2)), np.zeros((n, 2)))
     seen: set[int] = set()
+    causes: set[str] = set()
     for k in range(2500):
         t, gyro, enc, action = _inputs(rng, n, k, k * 1e-3)
         outs = []
@@ -145,6 +151,7 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
         a, b = sups[0].status, sups[1].status
         assert a == b, where
         seen.update(int(m) for m in sups[0].member_states)
+        causes.update(r for r in sups[0]._fault_reason if r)
     # the controllers saw the same calls (inputs passed on, re-initialisations)
     c0, c1 = (stub.calls for stub in stubs)
     assert len(c0) == len(c1)
@@ -154,3 +161,52 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
             np.testing.assert_array_equal(u, v)
     assert seen == {0, 1, 2, 3, 4}  # every state was visited
     assert sups[0].faults_latched > 5 and sups[0].time_jumps > 5
+    if n > 3:  # both lost-gimbal rules fired (members 0 and 2, member 3)
+        for cause in ("gimbal lost: drive saturated", "gimbal lost: tracking error"):
+            assert any(r.startswith(cause) for r in causes), causes
+
+
+class FixedErrorController(StubController):
+    """A controller whose tracking error follows ``errors`` (one per step), torque small."""
+
+    def __init__(self, errors: list[float]) -> None:
+        super().__init__(1, 0)
+        self.errors = list(errors)
+
+    def step(self, t: float, gyro: np.ndarray, enc: Any, ref: Any) -> ControlOutput:
+        sig = {name: np.zeros((1, 2)) for name in SIGNAL_NAMES}
+        sig["z1"] = np.array([[0.0, self.errors.pop(0)]])
+        t_c = np.full((1, 2), 0.05)
+        return ControlOutput(t_c, t_c.copy(), sig)
+
+
+@pytest.mark.parametrize("cls", [SafetySupervisor, OracleSupervisor])
+def test_tracking_error_held_beyond_its_bound_latches(cls: Any) -> None:
+    """|z1| above safety.tracking_error_max_rad for tracking_error_time_s without a break
+    latches, unsaturated; a shorter excursion, or one with a break, does not."""
+    flat = load_node_params("isp_controller")
+    params = SafetyParams.from_params(flat)
+    bound, dwell = params.tracking_error_max_rad, params.tracking_error_time_s
+    steps = round(dwell / 1e-3)
+    big = 2.0 * bound
+    # beyond for dwell - 1 ms, a break, beyond again for the whole dwell
+    errors = [big] * steps + [0.0] + [big] * (steps + 2)
+    sup = cls(FixedErrorController(errors), params, LIMIT_NM)
+    sup.reset(np.zeros((1, 2)), np.zeros((1, 2)))
+    ref = ReferenceSample(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
+    states = []
+    for k in range(len(errors)):
+        out = sup.step(k * 1e-3, np.zeros((1, 3)), np.zeros((1, 2)) if k % 8 == 0 else None, ref)
+        states.append(int(sup.member_states[0]))
+    first = states.index(4)  # FAULT
+    # the dwell counts from the break, not before it (one step of float rounding at the end)
+    assert first in (2 * steps + 1, 2 * steps + 2), (first, steps)
+    np.testing.assert_array_equal(out.torque_sat_nm, 0.0)
+    reason = sup.status.reason
+    m = re.fullmatch(
+        r"gimbal lost: tracking error 100 mrad beyond safety.tracking_error_max_rad = "
+        r"\S+ rad for (\S+) s",
+        reason,
+    )
+    assert m is not None, reason
+    assert dwell <= float(m[1]) <= dwell + 2e-3, reason

@@ -558,25 +558,23 @@ class SafetySupervisor:
             elif cause == _K.CAUSE_ENC_RANGE:
                 why = "encoder out of range (outside safety.encoder_min/max_rad)"
             elif cause == _K.CAUSE_LOST:
-                j = int(np.flatnonzero(ev & _K.EV_LOST)[0])
+                f = fs[int(np.flatnonzero(ev & _K.EV_LOST)[0])]  # the first member's figures
                 why = (
-                    f"gimbal lost: drive saturated {fs[j, _K.F_LOST_SHARE] * 100:.0f} % of the "
+                    f"gimbal lost: drive saturated {f[_K.F_LOST_SHARE] * 100:.0f} % of the "
                     f"last {p.saturation_window_s:g} s with a tracking error of "
-                    f"{fs[j, _K.F_LOST_ERR] * 1e3:.3g} mrad"
+                    f"{f[_K.F_LOST_ERR] * 1e3:.3g} mrad"
                 )
             elif cause == _K.CAUSE_TRACKING:
-                j = int(np.flatnonzero(ev & _K.EV_TRACK)[0])
+                f = fs[int(np.flatnonzero(ev & _K.EV_TRACK)[0])]
                 why = (
-                    f"gimbal lost: tracking error {fs[j, _K.F_TRACK_ERR] * 1e3:.3g} mrad beyond "
+                    f"gimbal lost: tracking error {f[_K.F_TRACK_ERR] * 1e3:.3g} mrad beyond "
                     f"safety.tracking_error_max_rad = {p.tracking_error_max_rad:g} rad for "
-                    f"{fs[j, _K.F_TRACK_FOR]:.3g} s"
+                    f"{f[_K.F_TRACK_FOR]:.3g} s"
                 )
             elif cause == _K.CAUSE_NN:
-                j = int(np.flatnonzero(ev & _K.EV_NN)[0])
-                why = (
-                    f"NN weight norm {fs[j, _K.F_WN]:.4g} beyond its bound "
-                    f"bsmc_nn.max_weight_norm = {self._max_wn:g}"
-                )
+                f = fs[int(np.flatnonzero(ev & _K.EV_NN)[0])]
+                why = f"NN weight norm {f[_K.F_WN]:.4g} beyond its bound "
+                why += f"bsmc_nn.max_weight_norm = {self._max_wn:g}"
             else:
                 why = "internal: non-finite torque replaced by zero"
             self._fault_reason[i] = why

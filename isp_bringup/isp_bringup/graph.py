@@ -481,6 +481,14 @@ DRAIN_QUIET_S = 4.0
 RECORDER_CLOSE_S = 20.0
 
 
+def _stop_node(name: str, proc: subprocess.Popen[Any]) -> int:
+    """:func:`stop_process` for a node of the graph; SIGINT makes ``isp_record`` close the
+    bag, the run's data, so it gets ``RECORDER_CLOSE_S`` for that on a slow machine."""
+    if name == "isp_record":
+        return stop_process(proc, grace_s=RECORDER_CLOSE_S)
+    return stop_process(proc)
+
+
 def _scenario_params(files: Sequence[Path], scenario: Path | None) -> dict[str, Any]:
     """Merged parameters of all three nodes (for run length, limits and metrics).
 
@@ -678,8 +686,7 @@ def run_graph(
                 break
             if relay is not None and t_done is not None:
                 if time.monotonic() - t_done >= DRAIN_QUIET_S:
-                    # SIGINT closes the bag: its data, given time on a slow machine
-                    codes["isp_record"] = stop_process(recorder, grace_s=RECORDER_CLOSE_S)
+                    codes["isp_record"] = _stop_node("isp_record", recorder)
                     ok, message = codes["isp_record"] == 0, "run complete"
                     break
             elif relay is not None:
@@ -711,8 +718,7 @@ def run_graph(
             cpu[name] = cpu_seconds(proc.pid)
         for name, proc in procs.items():
             if name not in codes:
-                grace = RECORDER_CLOSE_S if name == "isp_record" else 3.0
-                codes[name] = stop_process(proc, grace_s=grace)
+                codes[name] = _stop_node(name, proc)
         for log in logs:
             log.close()
         if relay is not None:

@@ -469,16 +469,15 @@ class ControllerNode(IspNode):
         if self.supervisor.state == self._last_safety:
             return  # (every step: the full status, with its reason, only on a change)
         st = self.supervisor.status
-        if st.state != self._last_safety:
-            self._last_safety = st.state
-            log = self.get_logger()
-            text = f"safety: {st.state.name}" + (f": {st.reason}" if st.reason else "")
-            if st.state.level >= 2:
-                log.error(text)
-            elif st.state.level == 1:
-                log.warning(text)
-            else:
-                log.info(text)
+        self._last_safety = st.state
+        log = self.get_logger()
+        text = f"safety: {st.state.name}" + (f": {st.reason}" if st.reason else "")
+        if st.state.level >= 2:
+            log.error(text)
+        elif st.state.level == 1:
+            log.warning(text)
+        else:
+            log.info(text)
 
     def _gyro_timeout_check(self, now_s: float) -> float:
         """Real time: step with ``gyro=None`` when no sample came for gyro_timeout_s.

@@ -350,9 +350,6 @@ def bumpless_reset(
     controller.reset(np.array(los, dtype=np.float64), np.array(encoder_rad, dtype=np.float64))
 
 
-_K = _sk  # (short for the column names below)
-
-
 class SafetySupervisor:
     """Safety wrapper with the :class:`~isp_core.controllers.Controller` interface.
 
@@ -465,22 +462,22 @@ class SafetySupervisor:
     @property
     def faults_latched(self) -> int:
         """Faults latched since construction (members counted one by one)."""
-        return int(self._cnt[_K.C_FAULTS])
+        return int(self._cnt[_sk.C_FAULTS])
 
     @property
     def gyro_dropouts(self) -> int:
         """Entries into ``HOLDING`` since construction."""
-        return int(self._cnt[_K.C_DROPOUTS])
+        return int(self._cnt[_sk.C_DROPOUTS])
 
     @property
     def encoder_fallbacks(self) -> int:
         """Entries into ``FALLBACK`` since construction."""
-        return int(self._cnt[_K.C_FALLBACKS])
+        return int(self._cnt[_sk.C_FALLBACKS])
 
     @property
     def _fault(self) -> BoolArray:
         """Latched fault per member (N,)."""
-        return np.asarray(self._fl[:, _K.L_FAULT] != 0)
+        return np.asarray(self._fl[:, _sk.L_FAULT] != 0)
 
     # ------------------------------------------------------------------ commands
     def clear_fault(self) -> None:
@@ -490,10 +487,10 @@ class SafetySupervisor:
         the last valid encoder reading; the torque ramps from zero over
         ``safety.takeover_ramp_s``. A condition that is still present faults again.
         """
-        self._fl[:, _K.L_FAULT] = 0
+        self._fl[:, _sk.L_FAULT] = 0
         self._fault_reason = [""] * self._n
-        self._fs[:, _K.F_SAT_SHARE] = 0.0
-        self._fs[:, _K.F_ERR_AVG] = 0.0
+        self._fs[:, _sk.F_SAT_SHARE] = 0.0
+        self._fs[:, _sk.F_ERR_AVG] = 0.0
         self._takeover_next(np.ones(self._n, dtype=bool), np.zeros((self._n, 2)))
 
     def takeover(self) -> None:
@@ -507,8 +504,8 @@ class SafetySupervisor:
     def _takeover_next(self, members: BoolArray, start_torque: FloatArray) -> None:
         self._pending_los = self._last_los
         self._reinit_pending = True
-        self._fl[members, _K.L_RAMP_PENDING] = 1
-        cols = slice(_K.F_RAMP_FROM, _K.F_RAMP_FROM + 2)
+        self._fl[members, _sk.L_RAMP_PENDING] = 1
+        cols = slice(_sk.F_RAMP_FROM, _sk.F_RAMP_FROM + 2)
         self._fs[:, cols] = np.where(members[:, None], start_torque, self._fs[:, cols])
 
     @property
@@ -520,65 +517,65 @@ class SafetySupervisor:
             self.gyro_dropouts,
             self.encoder_fallbacks,
         )
-        return SafetyStatus.of_members(self._fl[:, _K.L_MODE], self._reasons, counters)
+        return SafetyStatus.of_members(self._fl[:, _sk.L_MODE], self._reasons, counters)
 
     @property
     def state(self) -> SafetyState:
         """Worst member state."""
-        return SafetyState(int(self._fl[:, _K.L_MODE].max()))
+        return SafetyState(int(self._fl[:, _sk.L_MODE].max()))
 
     @property
     def member_states(self) -> NDArray[np.int64]:
         """Per-member state codes (N,) (:class:`SafetyState` values)."""
-        return self._fl[:, _K.L_MODE].copy()
+        return self._fl[:, _sk.L_MODE].copy()
 
     # ------------------------------------------------------------------ step
     def _latch(self, members: BoolArray, reason: str) -> None:
         """Latch ``members`` from Python (time, controller error) with ``reason``."""
-        new = members & (self._fl[:, _K.L_FAULT] == 0)
-        self._cnt[_K.C_FAULTS] += int(new.sum())
+        new = members & (self._fl[:, _sk.L_FAULT] == 0)
+        self._cnt[_sk.C_FAULTS] += int(new.sum())
         for i in np.flatnonzero(new):
             self._fault_reason[i] = reason
-        self._fl[members, _K.L_FAULT] = 1
+        self._fl[members, _sk.L_FAULT] = 1
 
     def _name_new_faults(self) -> None:
         """The reasons of the faults a kernel latched in this step (``L_CAUSE``)."""
         p = self.params
         fs, fl = self._fs, self._fl
-        ev = fl[:, _K.L_EVENT]
-        for i in np.flatnonzero(fl[:, _K.L_CAUSE]):
-            cause = int(fl[i, _K.L_CAUSE])
+        ev = fl[:, _sk.L_EVENT]
+        for i in np.flatnonzero(fl[:, _sk.L_CAUSE]):
+            cause = int(fl[i, _sk.L_CAUSE])
             if self._fault_reason[i]:
                 continue  # named already (a Python latch of the same step)
-            if cause == _K.CAUSE_GYRO_RANGE:
+            if cause == _sk.CAUSE_GYRO_RANGE:
                 why = f"gyro out of range (|w| > {p.gyro_max_rad_s:g} rad/s)"
-            elif cause == _K.CAUSE_GYRO_LOST:
-                gap = np.max(fs[(ev & _K.EV_GYRO_LATCH) != 0, _K.F_GAP])
+            elif cause == _sk.CAUSE_GYRO_LOST:
+                gap = np.max(fs[(ev & _sk.EV_GYRO_LATCH) != 0, _sk.F_GAP])
                 why = f"gyro lost (no valid sample for {gap:.4g} s)"
-            elif cause == _K.CAUSE_ENC_RANGE:
+            elif cause == _sk.CAUSE_ENC_RANGE:
                 why = "encoder out of range (outside safety.encoder_min/max_rad)"
-            elif cause == _K.CAUSE_LOST:
-                f = fs[int(np.flatnonzero(ev & _K.EV_LOST)[0])]  # the first member's figures
+            elif cause == _sk.CAUSE_LOST:
+                f = fs[int(np.flatnonzero(ev & _sk.EV_LOST)[0])]  # the first member's figures
                 why = (
-                    f"gimbal lost: drive saturated {f[_K.F_LOST_SHARE] * 100:.0f} % of the "
+                    f"gimbal lost: drive saturated {f[_sk.F_LOST_SHARE] * 100:.0f} % of the "
                     f"last {p.saturation_window_s:g} s with a tracking error of "
-                    f"{f[_K.F_LOST_ERR] * 1e3:.3g} mrad"
+                    f"{f[_sk.F_LOST_ERR] * 1e3:.3g} mrad"
                 )
-            elif cause == _K.CAUSE_TRACKING:
-                f = fs[int(np.flatnonzero(ev & _K.EV_TRACK)[0])]
+            elif cause == _sk.CAUSE_TRACKING:
+                f = fs[int(np.flatnonzero(ev & _sk.EV_TRACK)[0])]
                 why = (
-                    f"gimbal lost: tracking error {f[_K.F_TRACK_ERR] * 1e3:.3g} mrad beyond "
+                    f"gimbal lost: tracking error {f[_sk.F_TRACK_ERR] * 1e3:.3g} mrad beyond "
                     f"safety.tracking_error_max_rad = {p.tracking_error_max_rad:g} rad for "
-                    f"{f[_K.F_TRACK_FOR]:.3g} s"
+                    f"{f[_sk.F_TRACK_FOR]:.3g} s"
                 )
-            elif cause == _K.CAUSE_NN:
-                f = fs[int(np.flatnonzero(ev & _K.EV_NN)[0])]
-                why = f"NN weight norm {f[_K.F_WN]:.4g} beyond its bound "
+            elif cause == _sk.CAUSE_NN:
+                f = fs[int(np.flatnonzero(ev & _sk.EV_NN)[0])]
+                why = f"NN weight norm {f[_sk.F_WN]:.4g} beyond its bound "
                 why += f"bsmc_nn.max_weight_norm = {self._max_wn:g}"
             else:
                 why = "internal: non-finite torque replaced by zero"
             self._fault_reason[i] = why
-        fl[:, _K.L_CAUSE] = 0
+        fl[:, _sk.L_CAUSE] = 0
 
     def step(
         self,
@@ -619,8 +616,8 @@ class SafetySupervisor:
         # ---- time
         if not math.isfinite(t):
             self._latch(np.ones(n, dtype=bool), f"time: non-finite t = {t_s!r}")
-            self._fl[:, _K.L_HOLDING] = 0
-            self._fl[:, _K.L_STALE] = 0
+            self._fl[:, _sk.L_HOLDING] = 0
+            self._fl[:, _sk.L_STALE] = 0
             return self._output(t, 0.0, None, "", faults)
         dt = 0.0
         jump = ""
@@ -633,10 +630,10 @@ class SafetySupervisor:
         if jump:
             self.time_jumps += 1
             dt = 0.0
-            self._fs[:, _K.F_T_GYRO : _K.F_T_ENC_CHANGE + 1] = t
-            self._fs[:, _K.F_MOTION] = 0.0
-            torque = self._fs[:, _K.F_TORQUE : _K.F_TORQUE + 2].copy()
-            self._takeover_next(self._fl[:, _K.L_FAULT] == 0, torque)
+            self._fs[:, _sk.F_T_GYRO : _sk.F_T_ENC_CHANGE + 1] = t
+            self._fs[:, _sk.F_MOTION] = 0.0
+            torque = self._fs[:, _sk.F_TORQUE : _sk.F_TORQUE + 2].copy()
+            self._takeover_next(self._fl[:, _sk.L_FAULT] == 0, torque)
         self._t_prev = t
 
         # ---- inputs (compiled): the gyro and encoder the controller gets
@@ -668,7 +665,7 @@ class SafetySupervisor:
                 bumpless_reset(
                     self.inner,
                     reference,
-                    self._fs[:, _K.F_ENC : _K.F_ENC + 2].copy(),
+                    self._fs[:, _sk.F_ENC : _sk.F_ENC + 2].copy(),
                     self._pending_los,
                 )
             out = self.inner.step(t, g_use, e_use, reference)
@@ -698,14 +695,15 @@ class SafetySupervisor:
         reference within the limit). Members whose torque is not the controller's this
         step (``in_control`` False: holding, fallback, fault) start both anew.
         """
-        self._fl[:, _K.L_CAUSE] = 0
-        self._fl[:, _K.L_EVENT] = 0
+        self._fl[:, _sk.L_CAUSE] = 0
+        self._fl[:, _sk.L_EVENT] = 0
+        t_cmd, _, z1, wn = self._output_arrays(out)
         _sk.check_lost(
             self._t_prev if self._t_prev is not None else 0.0,
             self._window_weight(dt),
-            _as_rows(out.torque_cmd_nm, self._n, 2, "torque_cmd_nm"),
-            _as_rows(out.signals["z1"], self._n, 2, "z1"),
-            _as_rows(out.signals["nn_weight_norm"], self._n, -1, "nn_weight_norm"),
+            t_cmd,
+            z1,
+            wn,
             np.ascontiguousarray(in_control, dtype=np.bool_),
             self._par,
             self._fs,
@@ -720,13 +718,7 @@ class SafetySupervisor:
         n = self._n
         torque = np.empty((n, 2))
         sat = np.empty((n, 2))
-        if out is None:
-            t_cmd = t_sat = z1 = wn = self._no_enc
-        else:
-            t_cmd = _as_rows(out.torque_cmd_nm, n, 2, "torque_cmd_nm")
-            t_sat = _as_rows(out.torque_sat_nm, n, 2, "torque_sat_nm")
-            z1 = _as_rows(out.signals["z1"], n, 2, "z1")
-            wn = _as_rows(out.signals["nn_weight_norm"], n, -1, "nn_weight_norm")
+        t_cmd, t_sat, z1, wn = self._output_arrays(out)
         untouched = _sk.post_step(
             t,
             self._window_weight(dt),
@@ -754,17 +746,33 @@ class SafetySupervisor:
         )
         return ControlOutput(torque_cmd_nm=torque, torque_sat_nm=sat, signals=signals)
 
+    def _output_arrays(
+        self, out: ControlOutput | None
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """What the kernels read of the controller's output: ``T_c``, its saturated value,
+        ``z1`` (N, 2) and the NN weight norms (N, k), C-contiguous (zeros without one)."""
+        if out is None:
+            z = self._no_enc
+            return z, z, z, z
+        n = self._n
+        return (
+            _as_rows(out.torque_cmd_nm, n, 2, "torque_cmd_nm"),
+            _as_rows(out.torque_sat_nm, n, 2, "torque_sat_nm"),
+            _as_rows(out.signals["z1"], n, 2, "z1"),
+            _as_rows(out.signals["nn_weight_norm"], n, -1, "nn_weight_norm"),
+        )
+
     def _reason(self, i: int, jump: str) -> str:
         """Why member ``i`` is in its state ("" when NORMAL)."""
         p = self.params
         fs, fl = self._fs, self._fl
-        mode = int(fl[i, _K.L_MODE])
+        mode = int(fl[i, _sk.L_MODE])
         t = self._t_prev if self._t_prev is not None else math.nan
         if mode == SafetyState.FAULT:
             return self._fault_reason[i]
         if mode == SafetyState.HOLDING:
-            gap = fs[i, _K.F_GAP]
-            if fl[i, _K.L_GYRO_OUT]:
+            gap = fs[i, _sk.F_GAP]
+            if fl[i, _sk.L_GYRO_OUT]:
                 return (
                     f"gyro lost ({gap * 1e3:.3g} ms): zero torque until it returns (a fault "
                     f"after {p.gyro_lost_latch_s:g} s)"
@@ -772,15 +780,15 @@ class SafetySupervisor:
             return f"gyro dropout ({gap * 1e3:.3g} ms): holding last torque"
         if mode == SafetyState.FALLBACK:
             why = (
-                f"no encoder sample for {t - fs[i, _K.F_T_ENC]:.4g} s"
-                if fl[i, _K.L_MISSING]
-                else f"encoder frozen for {t - fs[i, _K.F_T_ENC_CHANGE]:.4g} s while moving"
+                f"no encoder sample for {t - fs[i, _sk.F_T_ENC]:.4g} s"
+                if fl[i, _sk.L_MISSING]
+                else f"encoder frozen for {t - fs[i, _sk.F_T_ENC_CHANGE]:.4g} s while moving"
             )
             return f"{why}: rate-damping fallback"
         if mode == SafetyState.RECOVERING:
             if jump:
                 return f"{jump}: controller re-initialised"
-            return f"ramping in the controller torque ({fs[i, _K.F_RAMP] * 100:.0f} %)"
+            return f"ramping in the controller torque ({fs[i, _sk.F_RAMP] * 100:.0f} %)"
         return ""
 
 

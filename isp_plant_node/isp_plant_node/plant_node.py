@@ -457,7 +457,7 @@ class PlantNode(IspNode):
             )
             self._start_clock(now)
         if self.phase == "running":
-            due = self._t0_wall + (self.k + 1) * self.dt_s
+            due = self._due_wall()
             if now < due:
                 return due - now
             late = now - due
@@ -505,9 +505,12 @@ class PlantNode(IspNode):
             self._publish_sample()
             # wait for the next period taking events as they come; 0 (the loop drains
             # what is queued first) only when that period is already due
-            nxt = self._t0_wall + (self.k + 1) * self.dt_s
-            return max(nxt - time.monotonic(), 0.0)
+            return max(self._due_wall() - time.monotonic(), 0.0)
         return 0.05
+
+    def _due_wall(self) -> float:
+        """Steady-clock time at which the period of sample ``k`` ends (real time) [s]."""
+        return self._t0_wall + (self.k + 1) * self.dt_s
 
     def tick(self, now_s: float) -> float:
         if self.phase == "waiting":

@@ -72,6 +72,11 @@ STALE_PERIODS = 2.0
 #: scheduling delay, a freeze); the gyro timeout is not judged on the first check after
 #: it, so that samples queued meanwhile are taken first instead of stood in for [s].
 SELF_STARVED_S = 0.01
+#: Real time: after such a gap the gyro timeout is judged only this long after the node
+#: runs again. A stall of the whole machine (real-time throttling, a VM freeze) stops
+#: the gyro's source too, and its next sample comes a period or two after the resume:
+#: without the grace a stall longer than safety.gyro_timeout_s read as a dropout [s].
+RESUME_GRACE_S = 0.005
 #: Real time: while catching up on stale samples, publish a command at least this often
 #: (half of the plant's default watchdog, ros.watchdog_ms = 10 ms) [s].
 STALE_PUBLISH_S = 0.005
@@ -161,6 +166,7 @@ class ControllerNode(IspNode):
         self._last_real_k = -1  # newest gyro sample received (virtual steps excluded)
         self._last_gyro_wall = 0.0
         self._last_tick_wall = math.inf  # the gyro-timeout check's own last run
+        self._judge_gyro_from = -math.inf  # no gyro-timeout verdict before (a resume's grace)
         self._last_publish_wall = -math.inf  # real time: last command published
         self._standin_from: int | None = None  # first gyro-timeout stand-in step
         self._last_enc = np.zeros((1, 2))  # newest finite encoder sample used
@@ -368,10 +374,16 @@ class ControllerNode(IspNode):
                 stale = late > STALE_PERIODS * self.dt_s
                 self.stale_steps += int(stale)
                 self.inner.hold_adaptation(stale)
-                # a stale sample's command acts on nothing and the newer ones follow at
-                # once: catching up costs no publications (~0.1 ms each), but a command
-                # still goes out at least every STALE_PUBLISH_S (the plant's watchdog)
-                publish = not stale or now - self._last_publish_wall >= STALE_PUBLISH_S
+                # A stale sample's command inside a backlog burst acts on nothing and the
+                # newer ones follow at once: catching up costs no publications (~0.1 ms
+                # each), but a command still goes out at least every STALE_PUBLISH_S (the
+                # plant's watchdog). A late sample that came on its own (the source paused,
+                # or the whole machine stalled) is the newest there is: its command goes out.
+                publish = (
+                    not stale
+                    or self._arrival.last_spaced
+                    or now - self._last_publish_wall >= STALE_PUBLISH_S
+                )
                 if publish:
                     self._last_publish_wall = now
             self._control(k, gyro, enc, ref, publish=publish)
@@ -493,8 +505,11 @@ class ControllerNode(IspNode):
         self._last_tick_wall = now_s
         if starved:
             # this process itself did not run for a while: the samples of that time may
-            # be queued, not missing; let the executor deliver them before judging
-            return 0.0
+            # be queued, not missing, or (the whole machine stalled) their source is
+            # only resuming too; let them come before judging
+            self._judge_gyro_from = now_s + RESUME_GRACE_S
+        if now_s < self._judge_gyro_from:
+            return min(self._judge_gyro_from - now_s, self.dt_s)
         elapsed = now_s - self._last_gyro_wall
         if elapsed <= self.gyro_timeout_s:
             return max(self.gyro_timeout_s - elapsed, 0.0) + 1e-4

@@ -468,6 +468,9 @@ class PlantNode(IspNode):
                 self.slips += 1
                 self.slipped_s += late
                 self._t0_wall += late
+                # the watchdog counts emulated time without a command: a controller
+                # frozen with the emulator (a whole-machine stall) did not miss anything
+                self._last_cmd_wall = min(now, self._last_cmd_wall + late)
                 if self.slips == 1 or self.slips % 100 == 0:
                     self.get_logger().warning(
                         f"plant overran by {late * 1e3:.1f} ms at sample {self.k}: emulated "

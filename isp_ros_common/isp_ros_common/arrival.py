@@ -35,6 +35,9 @@ class ArrivalClock:
         self._offset: float | None = None
         self._last_now: float | None = None
         self._late_run = 0
+        #: Whether the last sample was processed at least half a period after the one
+        #: before (not inside a backlog burst): nothing newer is waiting behind it.
+        self.last_spaced = True
 
     def lateness(self, stamp_s: float, now_s: float, late_s: float) -> float:
         """Lateness of the sample stamped ``stamp_s`` processed at ``now_s`` [s].
@@ -44,6 +47,7 @@ class ArrivalClock:
         d = now_s - stamp_s
         spaced = self._last_now is None or now_s - self._last_now >= 0.5 * self.period_s
         self._last_now = now_s
+        self.last_spaced = spaced
         if self._offset is None or d < self._offset:
             self._offset = d
             self._late_run = 0

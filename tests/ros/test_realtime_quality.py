@@ -8,11 +8,20 @@ scenario, with under 1 % of the run saturated, and the launcher's table must be 
 A run whose figures are off on a machine that did not keep real time in it (a plant
 overrun slip, command latency p99 above 5 ms) skips with the figures that show why; a
 run that held the gimbal through such stalls passes.
+
+A stall of the whole machine (Linux real-time throttling, a VM freeze) is injected in
+:func:`test_realtime_holds_through_machine_stalls`: every node is stopped for 50 ms
+once a second, as the throttling freezes every SCHED_FIFO process; the plant pauses its
+emulated time, and the loop must come back without a watchdog trip or a stand-in step.
 """
 
 from __future__ import annotations
 
+import os
 import re
+import signal
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -94,3 +103,105 @@ def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFa
     assert abs(ratio - 1.0) <= TOLERANCE, detail
     assert rt.saturation_pct is not None and rt.saturation_pct < 1.0, detail
     assert "Angle velocity, RMS" in metrics_table(run)
+
+
+STALL_S = 0.05
+STALL_EVERY_S = 1.0
+STALL_DURATION_S = 10.0
+
+
+def _children(parent: int) -> list[int]:
+    """Pids of the direct children of ``parent`` (the launched nodes and recorder)."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        if int(stat[stat.rindex(")") + 2 :].split()[1]) == parent:
+            pids.append(int(entry))
+    return pids
+
+
+class _Stalls(threading.Thread):
+    """Stop every child process for ``STALL_S`` once every ``STALL_EVERY_S`` until stopped."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.done = threading.Event()
+        self.count = 0
+
+    def run(self) -> None:
+        me = os.getpid()
+        while not self.done.wait(STALL_EVERY_S):
+            pids = _children(me)
+            stopped = []
+            try:
+                for pid in pids:
+                    try:
+                        os.kill(pid, signal.SIGSTOP)
+                        stopped.append(pid)
+                    except ProcessLookupError:
+                        pass
+                # the stall itself (fault injection, not synchronisation)
+                time.sleep(STALL_S)
+            finally:
+                for pid in stopped:
+                    try:
+                        os.kill(pid, signal.SIGCONT)
+                    except ProcessLookupError:
+                        pass
+            self.count += int(bool(stopped))
+
+
+def test_realtime_holds_through_machine_stalls(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """BSMC-NN, Case 1, 10 s real time with a 50 ms stall of every node once a second."""
+    from conftest import graph_env
+    from isp_bringup.graph import graph_figures, run_graph
+    from isp_core.simulation import Scenario, simulate
+
+    log_dir = tmp_path_factory.mktemp("rt-stalls")
+    stalls = _Stalls()
+    stalls.start()
+    try:
+        run = run_graph(
+            SCENARIO,
+            mode="realtime",
+            controller="bsmc_nn",
+            duration_s=STALL_DURATION_S,
+            log_dir=log_dir,
+            timeout_s=240.0,
+            env=graph_env(51),
+        )
+    finally:
+        stalls.done.set()
+        stalls.join(timeout=5.0)
+    assert run.ok, run.message
+    figures, missing = graph_figures(run)
+    rt = figures["elevation"]
+    off = simulate(
+        Scenario.load([SCENARIO])
+        .with_overrides("/**", {"scenario.duration_s": STALL_DURATION_S})
+        .with_controller("bsmc_nn")
+    ).metrics(axis=0, transient_s=1.0)[0]
+    ratio = rt.los_rate_rms_mrad_s / off.los_rate_rms_mrad_s
+    plant = run.summary.diagnostics.get("isp_plant", {})
+    ctrl = run.summary.diagnostics.get("isp_controller", {})
+    slips = int(float(plant.get("overrun_slips", "0")))
+    p99_ms = float(plant.get("command_latency_run_p99_ms", "nan"))
+    detail = (
+        f"real time {rt.los_rate_rms_mrad_s:.3f} mrad/s, offline "
+        f"{off.los_rate_rms_mrad_s:.3f} mrad/s (ratio {ratio:.3f}), peak error "
+        f"{rt.tracking_error_peak_mrad:.3g} mrad, saturated {rt.saturation_pct:.3g} %, "
+        f"missing {missing}; {stalls.count} stalls injected; the plant: {slips} overrun "
+        f"slips, watchdog trips {plant.get('watchdog_trips')}, command latency p99 "
+        f"{p99_ms:.3g} ms; the controller: gyro timeouts {ctrl.get('gyro_timeouts')}"
+    )
+    # the stalls reached the run: the plant paused its emulated time for them
+    assert slips >= STALL_DURATION_S / STALL_EVERY_S / 2, detail
+    assert plant.get("watchdog_trips") == "0", detail
+    assert ctrl.get("gyro_timeouts") == "0", detail
+    assert abs(ratio - 1.0) <= TOLERANCE, detail
+    assert rt.saturation_pct is not None and rt.saturation_pct < 1.0, detail

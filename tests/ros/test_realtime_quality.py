@@ -26,6 +26,7 @@ import signal
 import threading
 import time
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import pytest
 from conftest import REPO
@@ -47,43 +48,67 @@ def _kept_real_time(plant: dict[str, str]) -> tuple[bool, int, float]:
     return trips == 0 and p99_ms <= MAX_P99_MS, trips, p99_ms
 
 
-@pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
-def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+class _Case1(NamedTuple):
+    run: Any
+    rt: Any  # Metrics of the real-time run's elevation axis
+    ratio: float  # its RMS LOS rate after 1 s over isp-sim's on the same scenario
+    missing: dict[str, int]
+    plant: dict[str, str]  # the plant's last diagnostics
+
+    def detail(self) -> str:
+        """The figures, for an assertion's or a skip's message."""
+        slips = int(float(self.plant.get("overrun_slips", "0")))
+        _, trips, p99_ms = _kept_real_time(self.plant)
+        return (
+            f"real time {self.rt.los_rate_rms_mrad_s:.3f} mrad/s (ratio to offline "
+            f"{self.ratio:.3f}), peak error {self.rt.tracking_error_peak_mrad:.3g} mrad, "
+            f"saturated {self.rt.saturation_pct:.3g} %, missing {self.missing}; the plant: "
+            f"{slips} overrun slips, {trips} watchdog trips, command latency p99 "
+            f"{p99_ms:.3g} ms"
+        )
+
+
+def _run_case1(kind: str, duration_s: float, log_dir: Path, env_offset: int) -> _Case1:
+    """Case 1 on the real-time graph against ``simulate`` of the same scenario."""
     from conftest import graph_env
-    from isp_bringup.graph import graph_figures, metrics_table, run_graph
+    from isp_bringup.graph import graph_figures, run_graph
     from isp_core.simulation import Scenario, simulate
 
-    log_dir = tmp_path_factory.mktemp(f"rt-{kind}")
     run = run_graph(
         SCENARIO,
         mode="realtime",
         controller=kind,
-        duration_s=DURATION_S,
+        duration_s=duration_s,
         log_dir=log_dir,
         timeout_s=240.0,
-        env=graph_env(50),
+        env=graph_env(env_offset),
     )
     assert run.ok, run.message
     figures, missing = graph_figures(run)
     rt = figures["elevation"]
     off = simulate(
         Scenario.load([SCENARIO])
-        .with_overrides("/**", {"scenario.duration_s": DURATION_S})
+        .with_overrides("/**", {"scenario.duration_s": duration_s})
         .with_controller(kind)
     ).metrics(axis=0, transient_s=1.0)[0]
     ratio = rt.los_rate_rms_mrad_s / off.los_rate_rms_mrad_s
-    plant = run.summary.diagnostics.get("isp_plant", {})
-    slips = int(float(plant.get("overrun_slips", "0")))
-    kept, trips, p99_ms = _kept_real_time(plant)
-    detail = (
-        f"{kind}: real time {rt.los_rate_rms_mrad_s:.3f} mrad/s, offline "
-        f"{off.los_rate_rms_mrad_s:.3f} mrad/s (ratio {ratio:.3f}), saturated "
-        f"{rt.saturation_pct:.3g} %, missing {missing}; the plant: {slips} overrun slips, "
-        f"{trips} watchdog trips, command latency p99 {p99_ms:.3g} ms"
-    )
-    held = abs(ratio - 1.0) <= TOLERANCE
-    held = held and rt.saturation_pct is not None and rt.saturation_pct < 1.0
-    if not held and not kept:
+    return _Case1(run, rt, ratio, missing, run.summary.diagnostics.get("isp_plant", {}))
+
+
+def _held(case: _Case1) -> bool:
+    """Within TOLERANCE of offline and under 1 % of the run saturated."""
+    sat = case.rt.saturation_pct
+    return abs(case.ratio - 1.0) <= TOLERANCE and sat is not None and sat < 1.0
+
+
+@pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
+def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+    from isp_bringup.graph import metrics_table
+
+    case = _run_case1(kind, DURATION_S, tmp_path_factory.mktemp(f"rt-{kind}"), 50)
+    kept, _, _ = _kept_real_time(case.plant)
+    detail = f"{kind}: {case.detail()}"
+    if not _held(case) and not kept:
         # Precondition of a failure: the machine kept real time in this run (the plant's
         # own figures). A core that stalls on its own, or a host far off real time,
         # makes the closed-loop figures meaningless; the test then says so instead of
@@ -92,9 +117,9 @@ def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFa
             f"the machine did not keep real time in this run (needs no watchdog trip and "
             f"p99 <= {MAX_P99_MS} ms) and the figures are off: {detail}"
         )
-    assert abs(ratio - 1.0) <= TOLERANCE, detail
-    assert rt.saturation_pct is not None and rt.saturation_pct < 1.0, detail
-    assert "Angle velocity, RMS" in metrics_table(run)
+    assert abs(case.ratio - 1.0) <= TOLERANCE, detail
+    assert case.rt.saturation_pct is not None and case.rt.saturation_pct < 1.0, detail
+    assert "Angle velocity, RMS" in metrics_table(case.run)
 
 
 STALL_S = 0.05
@@ -150,57 +175,29 @@ class _Stalls(threading.Thread):
 
 def test_realtime_holds_through_machine_stalls(tmp_path_factory: pytest.TempPathFactory) -> None:
     """BSMC-NN, Case 1, 10 s real time with a 50 ms stall of every node once a second."""
-    from conftest import graph_env
-    from isp_bringup.graph import graph_figures, run_graph
-    from isp_core.simulation import Scenario, simulate
-
     log_dir = tmp_path_factory.mktemp("rt-stalls")
     stalls = _Stalls()
     stalls.start()
     try:
-        run = run_graph(
-            SCENARIO,
-            mode="realtime",
-            controller="bsmc_nn",
-            duration_s=STALL_DURATION_S,
-            log_dir=log_dir,
-            timeout_s=240.0,
-            env=graph_env(51),
-        )
+        case = _run_case1("bsmc_nn", STALL_DURATION_S, log_dir, 51)
     finally:
         stalls.done.set()
         stalls.join(timeout=5.0)
-    assert run.ok, run.message
-    figures, missing = graph_figures(run)
-    rt = figures["elevation"]
-    off = simulate(
-        Scenario.load([SCENARIO])
-        .with_overrides("/**", {"scenario.duration_s": STALL_DURATION_S})
-        .with_controller("bsmc_nn")
-    ).metrics(axis=0, transient_s=1.0)[0]
-    ratio = rt.los_rate_rms_mrad_s / off.los_rate_rms_mrad_s
-    plant = run.summary.diagnostics.get("isp_plant", {})
-    ctrl = run.summary.diagnostics.get("isp_controller", {})
-    slips = int(float(plant.get("overrun_slips", "0")))
-    kept, trips, p99_ms = _kept_real_time(plant)
+    ctrl = case.run.summary.diagnostics.get("isp_controller", {})
+    slips = int(float(case.plant.get("overrun_slips", "0")))
+    kept, trips, _ = _kept_real_time(case.plant)
     detail = (
-        f"real time {rt.los_rate_rms_mrad_s:.3f} mrad/s, offline "
-        f"{off.los_rate_rms_mrad_s:.3f} mrad/s (ratio {ratio:.3f}), peak error "
-        f"{rt.tracking_error_peak_mrad:.3g} mrad, saturated {rt.saturation_pct:.3g} %, "
-        f"missing {missing}; {stalls.count} stalls injected; the plant: {slips} overrun "
-        f"slips, {trips} watchdog trips, command latency p99 {p99_ms:.3g} ms; the "
-        f"controller: gyro timeouts {ctrl.get('gyro_timeouts')}"
+        f"{case.detail()}; {stalls.count} stalls injected; the controller: gyro timeouts "
+        f"{ctrl.get('gyro_timeouts')}"
     )
     # the stalls reached the run: the plant paused its emulated time for them
     assert slips >= STALL_DURATION_S / STALL_EVERY_S / 2, detail
     # none of them read as a gyro dropout (the resume grace)
     assert ctrl.get("gyro_timeouts") == "0", detail
-    held = abs(ratio - 1.0) <= TOLERANCE
-    held = held and rt.saturation_pct is not None and rt.saturation_pct < 1.0
-    if not held and not kept:
+    if not _held(case) and not kept:
         # a stall of the whole machine cannot trip the watchdog (it counts emulated
         # time); a trip is a core that stalled on its own, as in the test above
         pytest.skip(f"a core stalled on its own in this run and the figures are off: {detail}")
     assert trips == 0, detail
-    assert abs(ratio - 1.0) <= TOLERANCE, detail
-    assert rt.saturation_pct is not None and rt.saturation_pct < 1.0, detail
+    assert abs(case.ratio - 1.0) <= TOLERANCE, detail
+    assert case.rt.saturation_pct is not None and case.rt.saturation_pct < 1.0, detail

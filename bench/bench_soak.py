@@ -23,7 +23,9 @@ seconds it prints:
 * **the gimbal held**: the elevation RMS LOS rate (the plant's ground truth) over each
   ``--window`` s of the run after the first second, the worst window against the
   offline run of the same scenario (``isp-sim``'s ``simulate``, the baseline, 21 s)
-  times ``1 + --rate-tolerance``; and the plant's overrun slips.
+  times ``1 + --rate-tolerance``; the plant's overrun slips, and how many of its
+  watchdog trips fall within 60 ms of one phase of the wall-clock second (a core taken
+  off the controller once a second; a stall of the whole machine trips nothing).
 
 The observer runs at the support priority (ten below the nodes' SCHED_FIFO), as the
 launcher's recorder does: at normal scheduling beside SCHED_FIFO nodes it starved and
@@ -37,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import struct
 import subprocess
 import sys
@@ -78,6 +81,27 @@ def stamp_ns(raw: bytes) -> int:
     """Header stamp of a raw CDR message whose first field is std_msgs/Header."""
     sec, nsec = struct.unpack_from("<iI", raw, 4)
     return sec * 1_000_000_000 + nsec
+
+
+def watchdog_phases(plant_log: Path) -> np.ndarray:
+    """Fractional wall-clock second [s] of each watchdog trip the plant logged, sorted."""
+    try:
+        text = plant_log.read_text(errors="replace")
+    except OSError:
+        return np.zeros(0)
+    stamps = re.findall(r"\[(\d+\.\d+)\] \[[^]]*\]: watchdog: no command", text)
+    return np.sort(np.array([float(t) % 1.0 for t in stamps]))
+
+
+def densest_arc(phases: np.ndarray, arc_s: float = 0.06) -> tuple[int, float]:
+    """Most phases within one ``arc_s`` of the 1 s circle, and where that arc starts [s]."""
+    if phases.size == 0:
+        return 0, float("nan")
+    p = np.sort(phases % 1.0)
+    ext = np.concatenate([p, p + 1.0])
+    counts = np.searchsorted(ext, p + arc_s, side="right") - np.arange(p.size)
+    i = int(np.argmax(counts))
+    return int(counts[i]), float(p[i])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -353,6 +377,16 @@ def main(argv: list[str] | None = None) -> int:
         f"  plant overrun slips {p.get('overrun_slips', '?')} "
         f"({p.get('overrun_slipped_ms', '?')} ms)"
     )
+    phases = watchdog_phases(out / "isp_plant.log")
+    if phases.size:
+        # a stall of the whole machine pauses the plant (a slip) and cannot trip the
+        # watchdog; trips locked to one phase of the wall-clock second are one core
+        # taken off the controller once a second (docs/STATUS.md)
+        n_arc, start = densest_arc(phases)
+        print(
+            f"  plant watchdog trips {phases.size}: {n_arc} of them within 60 ms of the "
+            f"wall-clock second's phase {start:.3f} s"
+        )
     try:
         on_time = float(p.get("on_time_share", "nan"))
     except ValueError:

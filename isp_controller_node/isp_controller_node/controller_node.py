@@ -69,8 +69,8 @@ __all__ = ["CLEAR_FAULT_SERVICE", "STALE_PERIODS", "ControllerNode", "main"]
 #: takes it, the adaptation does not (docs/CONTROLLERS.md "Adaptation under real sampling").
 STALE_PERIODS = 2.0
 #: Real time: a gap this long in the node's own loop means the process was starved (a
-#: scheduling delay, a freeze); the gyro timeout is not judged on the first check after
-#: it, so that samples queued meanwhile are taken first instead of stood in for [s].
+#: scheduling delay, a freeze); the gyro timeout is not judged right after it, so that
+#: samples queued meanwhile are taken first instead of stood in for [s].
 SELF_STARVED_S = 0.01
 #: Real time: after such a gap the gyro timeout is judged only this long after the node
 #: runs again. A stall of the whole machine (real-time throttling, a VM freeze) stops

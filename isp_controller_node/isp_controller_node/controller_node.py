@@ -210,7 +210,7 @@ class ControllerNode(IspNode):
 
     def _bad(self, what: str) -> None:
         self.bad_inputs += 1
-        self.get_logger().warning(f"ignored {what}", throttle_duration_sec=1.0)
+        self.log_throttled("ignored", f"ignored {what}")
 
     def _on_gyro(self, raw: bytes) -> None:
         try:
@@ -367,7 +367,7 @@ class ControllerNode(IspNode):
             gyro, enc, ref = inputs
             if self.n_stepped == 0:
                 self._first_step(k, enc, ref)
-            publish = True
+            publish, stale, late = True, False, 0.0
             if not self.lockstep:
                 now = time.monotonic()
                 late = self._arrival.lateness(self.t_s(k), now, STALE_PERIODS * self.dt_s)
@@ -387,6 +387,16 @@ class ControllerNode(IspNode):
                 if publish:
                     self._last_publish_wall = now
             self._control(k, gyro, enc, ref, publish=publish)
+            if stale:
+                # (after the command went out) the loop has that much more delay than
+                # the gains were tuned for (docs/STATUS.md: 10 ms of it made BSMC-NN
+                # oscillate into saturation): said, at most once a second
+                self.log_throttled(
+                    "stale",
+                    f"behind the gyro: sample {k} processed {late * 1e3:.1f} ms after its "
+                    f"on-time arrival (stale beyond {STALE_PERIODS:g} periods): adaptation "
+                    f"held, its command late ({self.stale_steps} stale steps so far)",
+                )
             rx = self.gyro_wall.pop(k, None)
             if rx is not None:
                 self.compute.add(time.monotonic() - rx)
@@ -443,10 +453,11 @@ class ControllerNode(IspNode):
         elif gyro is None or not np.isfinite(gyro).all():
             # nothing can use a missing gyro sample without the supervisor: zero torque
             self.nonfinite_gyro_unsupervised += 1
-            self.get_logger().error(
+            self.log_throttled(
+                "gyro-unsupervised",
                 f"gyro sample {k} missing or not finite and safety.enabled is false: "
                 "zero torque sent",
-                throttle_duration_sec=1.0,
+                "error",
             )
             zero = np.zeros((1, 2))
             out = controllers.ControlOutput(
@@ -466,9 +477,10 @@ class ControllerNode(IspNode):
         if not np.isfinite(torque).all():
             # belt and braces: the supervisor never returns one, a bare controller might
             self.nonfinite_torques += 1
-            self.get_logger().error(
+            self.log_throttled(
+                "nonfinite-torque",
                 f"non-finite torque {torque.tolist()} at sample {k}: zero torque sent instead",
-                throttle_duration_sec=1.0,
+                "error",
             )
             torque = np.zeros((1, 2))
         if publish:

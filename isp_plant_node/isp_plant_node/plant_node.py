@@ -318,7 +318,7 @@ class PlantNode(IspNode):
     def _refuse(self, why: str) -> None:
         self.refused += 1
         self.last_refusal = why
-        self.get_logger().warning(why, throttle_duration_sec=1.0)
+        self.log_throttled("refused", why)
 
     # ------------------------------------------------------------------ stepping
     def _peers_ready(self) -> bool:

@@ -8,6 +8,7 @@ the run length, reports on ``/diagnostics``, and has a ``tick(now)`` hook that
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -60,6 +61,10 @@ TIMING_SPECS: tuple[ParamSpec, ...] = (
 
 #: Longest a node waits for a known reader of its topic to match its writer [s].
 UNMATCHED_GRACE_S = 5.0
+
+
+#: Shortest interval between two lines of one :meth:`IspNode.log_throttled` key [s].
+THROTTLE_S = 1.0
 
 
 class IspNode(Node):
@@ -141,6 +146,7 @@ class IspNode(Node):
         #: Set to an int to make run_node exit with that code.
         self.exit_code: int | None = None
         self._waiting_logged: set[str] = set()
+        self._throttled_logged: dict[str, float] = {}  # log_throttled: key -> last
         self._unmatched_since: dict[str, float] = {}
         self._last_progress = time.monotonic()
         self.diagnostics: DiagnosticsReporter | None = None
@@ -236,6 +242,17 @@ class IspNode(Node):
         if key not in self._waiting_logged:
             self._waiting_logged.add(key)
             self.get_logger().info(text)
+
+    def log_throttled(self, key: str, text: str, level: str = "warning") -> None:
+        """Log ``text`` at most once every THROTTLE_S per ``key`` (``level``: warning, error).
+
+        rclpy's own ``throttle_duration_sec`` inspects the caller's frame on every call,
+        logged or not: about 0.4 ms here, most of a period in a flood of bad input.
+        """
+        now = time.monotonic()
+        if now - self._throttled_logged.get(key, -math.inf) >= THROTTLE_S:
+            self._throttled_logged[key] = now
+            getattr(self.get_logger(), level)(text)
 
     def progressed(self) -> None:
         """Mark that the run moved on (resets the peer timeout)."""

@@ -101,7 +101,7 @@ class SwingTableNode(IspNode):
         try:
             k = wire.read_clock(msg) // self.dt_ns
         except ValueError as exc:
-            self.get_logger().error(f"malformed /clock ignored: {exc}", throttle_duration_sec=1.0)
+            self.log_throttled("clock", f"malformed /clock ignored: {exc}", "error")
             return
         self.clock_seen = True
         if self._own_clock:

@@ -144,3 +144,37 @@ def test_a_node_driving_its_own_clock_has_no_clock_subscription(
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_log_throttled_says_each_key_once_a_second(ros_env: dict[str, str]) -> None:
+    """IspNode.log_throttled: the first line of a key at once, the next ones after THROTTLE_S."""
+    import rclpy
+    from isp_ros_common.node_base import THROTTLE_S, IspNode
+
+    rclpy.init(args=["exe", "--ros-args", "-p", "ros.realtime_priority:=0"])
+    try:
+        node = IspNode("isp_swing_table", ())
+        lines: list[tuple[str, str]] = []
+
+        class _Logger:
+            def warning(self, text: str) -> None:
+                lines.append(("warning", text))
+
+            def error(self, text: str) -> None:
+                lines.append(("error", text))
+
+        node.get_logger = lambda: _Logger()  # type: ignore[method-assign]
+        node.log_throttled("a", "first")
+        node.log_throttled("a", "again at once")
+        node.log_throttled("b", "another key", "error")
+        # as if THROTTLE_S had passed since key a's line
+        node._throttled_logged["a"] -= THROTTLE_S
+        node.log_throttled("a", "a second later")
+        assert lines == [
+            ("warning", "first"),
+            ("error", "another key"),
+            ("warning", "a second later"),
+        ]
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -70,6 +70,22 @@ def graph_env(offset: int = 0) -> dict[str, str]:
     return env
 
 
+def processes_in_domain(domain: str) -> list[int]:
+    """Pids of live processes started with ROS_DOMAIN_ID=domain (from /proc)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            environ = (entry / "environ").read_bytes().split(b"\0")
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        if f"ROS_DOMAIN_ID={domain}".encode() in environ and ") Z " not in stat:
+            pids.append(int(entry.name))
+    return pids
+
+
 @pytest.fixture
 def ros_env(monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
     """Environment of a sourced workspace in a fresh, isolated ROS domain (this process's

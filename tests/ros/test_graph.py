@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, bag_arrays, write_params
+from conftest import REPO, bag_arrays, processes_in_domain, write_params
 
 pytestmark = pytest.mark.ros
 
@@ -108,22 +108,6 @@ def test_controller_killed_mid_run_gives_bounded_error(launch: object, tmp_path:
     assert table.wait_exit(timeout_s=15.0) == 3
 
 
-def _processes_in_domain(domain: str) -> list[int]:
-    """Pids of live processes started with ROS_DOMAIN_ID=domain (from /proc)."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            environ = (entry / "environ").read_bytes().split(b"\0")
-            stat = (entry / "stat").read_text()
-        except OSError:
-            continue
-        if f"ROS_DOMAIN_ID={domain}".encode() in environ and ") Z " not in stat:
-            pids.append(int(entry.name))
-    return pids
-
-
 def test_launcher_ctrl_c_stops_everything(ros_env: dict[str, str], tmp_path: Path) -> None:
     import os
     import subprocess
@@ -159,13 +143,13 @@ def test_launcher_ctrl_c_stops_everything(ros_env: dict[str, str], tmp_path: Pat
             time.sleep(0.1)  # polling an observable condition
         else:
             pytest.fail("the graph did not start running:\n" + log.read_text())
-        assert len(_processes_in_domain(ros_env["ROS_DOMAIN_ID"])) >= 4
+        assert len(processes_in_domain(ros_env["ROS_DOMAIN_ID"])) >= 4
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20.0) == 130, log.read_text()
-        assert _processes_in_domain(ros_env["ROS_DOMAIN_ID"]) == [], "children left running"
+        assert processes_in_domain(ros_env["ROS_DOMAIN_ID"]) == [], "children left running"
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=5)
-        for pid in _processes_in_domain(ros_env["ROS_DOMAIN_ID"]):
+        for pid in processes_in_domain(ros_env["ROS_DOMAIN_ID"]):
             os.kill(pid, signal.SIGKILL)

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import pytest
-from conftest import REPO
+from conftest import REPO, graph_env, processes_in_domain
 
 pytestmark = pytest.mark.ros
 
@@ -68,9 +68,9 @@ class _Case1(NamedTuple):
         )
 
 
-def _run_case1(kind: str, duration_s: float, log_dir: Path, env_offset: int) -> _Case1:
-    """Case 1 on the real-time graph against ``simulate`` of the same scenario."""
-    from conftest import graph_env
+def _run_case1(kind: str, duration_s: float, log_dir: Path, env: dict[str, str]) -> _Case1:
+    """Case 1 on the real-time graph (environment ``env``) against ``simulate`` of the
+    same scenario."""
     from isp_bringup.graph import graph_figures, run_graph
     from isp_core.simulation import Scenario, simulate
 
@@ -81,7 +81,7 @@ def _run_case1(kind: str, duration_s: float, log_dir: Path, env_offset: int) -> 
         duration_s=duration_s,
         log_dir=log_dir,
         timeout_s=240.0,
-        env=graph_env(env_offset),
+        env=env,
     )
     assert run.ok, run.message
     figures, missing = graph_figures(run)
@@ -105,7 +105,7 @@ def _held(case: _Case1) -> bool:
 def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFactory) -> None:
     from isp_bringup.graph import metrics_table
 
-    case = _run_case1(kind, DURATION_S, tmp_path_factory.mktemp(f"rt-{kind}"), 50)
+    case = _run_case1(kind, DURATION_S, tmp_path_factory.mktemp(f"rt-{kind}"), graph_env(50))
     kept, _, _ = _kept_real_time(case.plant)
     detail = f"{kind}: {case.detail()}"
     if not _held(case) and not kept:
@@ -127,33 +127,20 @@ STALL_EVERY_S = 1.0
 STALL_DURATION_S = 10.0
 
 
-def _children(parent: int) -> list[int]:
-    """Pids of the direct children of ``parent`` (the launched nodes and recorder)."""
-    pids = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            stat = Path(f"/proc/{entry}/stat").read_text()
-        except OSError:
-            continue
-        if int(stat[stat.rindex(")") + 2 :].split()[1]) == parent:
-            pids.append(int(entry))
-    return pids
-
-
 class _Stalls(threading.Thread):
-    """Stop every child process for ``STALL_S`` once every ``STALL_EVERY_S`` until stopped."""
+    """Stop every process of ROS domain ``domain`` (the graph's nodes and recorder) for
+    ``STALL_S`` once every ``STALL_EVERY_S`` until stopped."""
 
-    def __init__(self) -> None:
+    def __init__(self, domain: str) -> None:
         super().__init__(daemon=True)
+        self.domain = domain
         self.done = threading.Event()
         self.count = 0
 
     def run(self) -> None:
         me = os.getpid()
         while not self.done.wait(STALL_EVERY_S):
-            pids = _children(me)
+            pids = [pid for pid in processes_in_domain(self.domain) if pid != me]
             stopped = []
             try:
                 for pid in pids:
@@ -176,10 +163,11 @@ class _Stalls(threading.Thread):
 def test_realtime_holds_through_machine_stalls(tmp_path_factory: pytest.TempPathFactory) -> None:
     """BSMC-NN, Case 1, 10 s real time with a 50 ms stall of every node once a second."""
     log_dir = tmp_path_factory.mktemp("rt-stalls")
-    stalls = _Stalls()
+    env = graph_env(51)
+    stalls = _Stalls(env["ROS_DOMAIN_ID"])
     stalls.start()
     try:
-        case = _run_case1("bsmc_nn", STALL_DURATION_S, log_dir, 51)
+        case = _run_case1("bsmc_nn", STALL_DURATION_S, log_dir, env)
     finally:
         stalls.done.set()
         stalls.join(timeout=5.0)

@@ -3,8 +3,9 @@
     .venv/bin/python bench/bench_record.py [--seconds 10] [--compression zstd lz4 none]
 
 A load process publishes the graph's traffic on the real topic names and types at
-the control rate, paced on the wall clock: gyro, torque command, base IMU, reference,
-truth, controller signals and /clock at 1 kHz, encoder at 125 Hz. isp_record records
+the control rate, paced on the wall clock: gyro, torque command, base motion,
+reference, truth, controller signals and /clock at 1 kHz (a harder load than the
+graph's, which sends the last five in blocks of ``ros.block_steps``), encoder at 125 Hz. isp_record records
 it (default topics). Printed per compression: messages published vs recorded, the
 recorder's CPU time per wall second, bag bytes per simulated second, and the ratio
 recorded / published (1.0 = kept up, nothing lost). Needs the built workspace.
@@ -29,7 +30,9 @@ LOAD = textwrap.dedent(
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
     from std_msgs.msg import Float64MultiArray
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint,
+                                     MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint)
+    from geometry_msgs.msg import Transform, Twist
     from rosgraph_msgs.msg import Clock
     seconds = float(sys.argv[1])
     rclpy.init()
@@ -41,7 +44,11 @@ LOAD = textwrap.dedent(
                 JointState(name=["e", "a"], position=[0.0, 0.0])),
         "cmd": (n.create_publisher(JointState, "isp/torque_command", q),
                 JointState(name=["e", "a"], effort=[0.0, 0.0])),
-        "base": (n.create_publisher(Imu, "isp/base/imu", q), Imu()),
+        "base": (n.create_publisher(MultiDOFJointTrajectory, "isp/base/motion", q),
+                 MultiDOFJointTrajectory(joint_names=["base_link"], points=[
+                     MultiDOFJointTrajectoryPoint(transforms=[Transform()],
+                                                  velocities=[Twist()],
+                                                  accelerations=[Twist()])])),
         "ref": (n.create_publisher(JointTrajectory, "isp/reference", q),
                 JointTrajectory(joint_names=["e", "a"], points=[JointTrajectoryPoint(
                     positions=[0.0, 0.0], velocities=[0.0, 0.0], accelerations=[0.0, 0.0])])),
@@ -99,7 +106,7 @@ def main() -> int:
                 "isp/gyro",
                 "isp/joint_states",
                 "isp/torque_command",
-                "isp/base/imu",
+                "isp/base/motion",
                 "isp/reference",
                 "isp/truth",
                 "isp/controller/signals",

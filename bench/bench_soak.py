@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
     from std_msgs.msg import Empty, Float64MultiArray
-    from trajectory_msgs.msg import JointTrajectory
+    from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
     from isp_core.config import default_files, load_node_params
     from isp_ros_common import wire
@@ -213,6 +213,19 @@ def main(argv: list[str] | None = None) -> int:
 
         return cb
 
+    def base_cb(topic: str) -> Any:
+        store = _store(topic)
+
+        def cb(raw: bytes) -> None:
+            now = time.monotonic()
+            d = wire.read_base_motion(raw)
+            for p in d.points:  # a block of samples
+                k = (d.stamp_ns + p[0]) // dt_ns
+                if 0 <= k < n_cap:
+                    store[k] = now
+
+        return cb
+
     def on_diag(msg: Any) -> None:
         for st in msg.status:
             diag[st.name.split(":")[0]] = {kv.key: kv.value for kv in st.values}
@@ -221,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         "isp/gyro": (Imu, header_cb),
         "isp/joint_states": (JointState, header_cb),
         "isp/torque_command": (JointState, header_cb),
-        "isp/base/imu": (Imu, header_cb),
+        "isp/base/motion": (MultiDOFJointTrajectory, base_cb),
         "isp/reference": (JointTrajectory, reference_cb),
         "isp/truth": (Float64MultiArray, array_cb),
         "isp/controller/signals": (Float64MultiArray, array_cb),
@@ -294,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         "isp/gyro": range(0, k_end + 1),
         "isp/joint_states": range(0, k_end + 1, 8),
         "isp/torque_command": range(0, k_end + 1),
-        "isp/base/imu": range(0, k_end + 1),
+        "isp/base/motion": range(0, k_end + 1),
         "isp/reference": range(0, k_end + 1),
         "isp/truth": range(0, k_end + 1),
         "isp/controller/signals": range(0, k_end + 1),

@@ -1,8 +1,8 @@
 """Per-step message codecs: hand-written CDR vs rclpy's own serialisation (prints only).
 
-The graph moves ~4 messages per control step at 1 kHz (gyro, torque command, base IMU
-each step; encoder every 8th; /clock, reference, truth and controller signals in blocks
-of ``ros.block_steps``). For each of them, side by side in one run, microseconds per
+The graph moves ~2.5 messages per control step at 1 kHz (gyro and torque command each
+step; encoder every 8th; /clock, base motion, reference, truth and controller signals
+in blocks of ``ros.block_steps``). For each of them, side by side in one run, microseconds per
 message of:
 
 * **write**: turning a sample into what ``publish`` takes -- ``cdr``: the
@@ -60,7 +60,7 @@ class Case:
 
 def _cases() -> list[Case]:
     from builtin_interfaces.msg import Duration, Time
-    from geometry_msgs.msg import Quaternion, Vector3
+    from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
     from isp_core.kinematics import JOINT_NAMES
     from isp_ros_common.convert import (
         SIGNALS_LAYOUT,
@@ -72,7 +72,12 @@ def _cases() -> list[Case]:
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu, JointState
     from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from trajectory_msgs.msg import (
+        JointTrajectory,
+        JointTrajectoryPoint,
+        MultiDOFJointTrajectory,
+        MultiDOFJointTrajectoryPoint,
+    )
 
     from isp_ros_common import wire
 
@@ -175,43 +180,69 @@ def _cases() -> list[Case]:
         set_stamp(clock_msg.clock, k * DT_NS)
         return clock_msg
 
-    # ---------------------------------------------------------------- base (Imu)
-    base_c = wire.BaseImuWriter()
-    base_msg = Imu(header=Header(frame_id="base_link"))
-
-    def base_refill(k: int) -> Imu:
-        s = bases[k % 64]
-        set_stamp(base_msg.header.stamp, k * DT_NS)
-        q = s.quat_gb_xyzw.reshape(-1)
-        o = base_msg.orientation
-        o.x, o.y, o.z, o.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-        set3(base_msg.angular_velocity, s.omega_b_rad_s.reshape(-1))
-        set3(base_msg.linear_acceleration, s.specific_force_b_m_s2.reshape(-1))
-        return base_msg
-
-    def base_new(k: int) -> Imu:
-        s = bases[k % 64]
+    # ------------------------------------------------- base motion (MultiDOF blocks)
+    def base_point(k: int, j: int) -> MultiDOFJointTrajectoryPoint:
+        s = bases[(k + j) % 64]
         q = s.quat_gb_xyzw.reshape(-1)
         w = s.omega_b_rad_s.reshape(-1)
         f = s.specific_force_b_m_s2.reshape(-1)
-        return Imu(
-            header=Header(stamp=stamp(k * DT_NS), frame_id="base_link"),
-            orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
-            angular_velocity=Vector3(x=float(w[0]), y=float(w[1]), z=float(w[2])),
-            linear_acceleration=Vector3(x=float(f[0]), y=float(f[1]), z=float(f[2])),
+        return MultiDOFJointTrajectoryPoint(
+            transforms=[
+                Transform(
+                    rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
+                )
+            ],
+            velocities=[Twist(angular=Vector3(x=float(w[0]), y=float(w[1]), z=float(w[2])))],
+            accelerations=[Twist(linear=Vector3(x=float(f[0]), y=float(f[1]), z=float(f[2])))],
+            time_from_start=Duration(sec=0, nanosec=j * DT_NS),
+        )
+
+    base_refill_msg = MultiDOFJointTrajectory(
+        header=Header(frame_id="world"),
+        joint_names=["base_link"],
+        points=[base_point(0, j) for j in range(BLOCK)],
+    )
+
+    def base_refill(k: int) -> MultiDOFJointTrajectory:
+        msg = base_refill_msg
+        set_stamp(msg.header.stamp, k * DT_NS)
+        for j, p in enumerate(msg.points):
+            s = bases[(k + j) % 64]
+            q = s.quat_gb_xyzw.reshape(-1)
+            o = p.transforms[0].rotation
+            o.x, o.y, o.z, o.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+            set3(p.velocities[0].angular, s.omega_b_rad_s.reshape(-1))
+            set3(p.accelerations[0].linear, s.specific_force_b_m_s2.reshape(-1))
+        return msg
+
+    def base_new(k: int) -> MultiDOFJointTrajectory:
+        return MultiDOFJointTrajectory(
+            header=Header(stamp=stamp(k * DT_NS), frame_id="world"),
+            joint_names=["base_link"],
+            points=[base_point(k, j) for j in range(BLOCK)],
         )
 
     def base_read_c(raw: bytes) -> Any:
-        d = wire.read_imu(raw)
-        return d.stamp_ns, wire.base_imu_arrays(d)
+        return wire.read_base_block(raw)  # the plant's reader
 
-    def base_read_m(msg: Imu) -> Any:
-        o, w, f = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-        d = wire.ImuData(
-            ns_of(msg.header.stamp), "", (o.x, o.y, o.z, o.w), (), (w.x, w.y, w.z), (),
-            (f.x, f.y, f.z), (),
+    def base_read_m(msg: MultiDOFJointTrajectory) -> Any:
+        t0 = ns_of(msg.header.stamp)
+        points = tuple(
+            (
+                ns_of(p.time_from_start),
+                tuple((0.0, 0.0, 0.0, t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w)
+                      for t in p.transforms),
+                tuple((0.0, 0.0, 0.0, v.angular.x, v.angular.y, v.angular.z)
+                      for v in p.velocities),
+                tuple((a.linear.x, a.linear.y, a.linear.z, 0.0, 0.0, 0.0)
+                      for a in p.accelerations),
+            )
+            for p in msg.points
         )  # fmt: skip
-        return d.stamp_ns, wire.base_imu_arrays(d)
+        return wire.base_motion_samples(wire.BaseMotionData(t0, "", tuple(msg.joint_names), points))
+
+    def base_sample(k: int) -> tuple[Any, ...]:
+        return k * DT_NS, bases[k % 64]
 
     # ------------------------------------------------- block writers: the same staging,
     # the message built (refilled where rclpy allows) instead of the bytes
@@ -307,7 +338,8 @@ def _cases() -> list[Case]:
         Case("gyro Imu", 1.0, Imu, lambda k: gyro_c.fill(k * DT_NS, vec3[k % 64]),
              gyro_refill, gyro_new, gyro_read_c, gyro_read_m),
         joint_case("torque_command JointState", "effort", 1.0),
-        Case("base/imu Imu", 1.0, Imu, lambda k: base_c.fill(k * DT_NS, bases[k % 64]),
+        Case(f"base/motion MultiDOFJointTrajectory x{BLOCK}", 1.0 / BLOCK,
+             MultiDOFJointTrajectory, blocks(wire.BaseMotionWriter(BLOCK), base_sample),
              base_refill, base_new, base_read_c, base_read_m),
         joint_case("joint_states JointState", "position", 1.0 / ENCODER_EVERY),
         Case("/clock Clock", 1.0 / CLOCK_EVERY, Clock, lambda k: clock_c.fill(k * DT_NS),

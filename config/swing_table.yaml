@@ -100,12 +100,13 @@ isp_swing_table:
         # Base-attitude CSV (t_s, roll/pitch/yaw _rad or _deg, optional accel_z_m_s2).
         path: ""
       bag:
-        # Replay the base IMU of a rosbag2 MCAP bag (isp_record, or any bag with a
+        # Replay the base motion of a rosbag2 MCAP bag (isp_record, or any bag with a
         # sensor_msgs/Imu stream of a real swing table / vehicle): docs/BAGS.md.
         # Bag directory (or .mcap file); relative to the working directory.
         path: ""
-        # sensor_msgs/Imu topic in the bag (the graph's base motion).
-        topic: "/isp/base/imu"
+        # Base-motion topic in the bag: the graph's (trajectory_msgs/MultiDOFJointTrajectory
+        # blocks) or a sensor_msgs/Imu stream.
+        topic: "/isp/base/motion"
         # Bag time after the topic's first stamp played at run time 0 [s].
         start_time_s: 0.0
         # Start over after the last sample (periodic recordings); false: a bag shorter

@@ -512,7 +512,7 @@ def _record_topics(full: bool, record_all: bool) -> list[str] | None:
 
     if full:
         return None
-    names = [topics.TRUTH, topics.REFERENCE, topics.BASE_IMU, topics.CONTROLLER_SIGNALS]
+    names = [topics.TRUTH, topics.REFERENCE, topics.BASE_MOTION, topics.CONTROLLER_SIGNALS]
     names.append(topics.DIAGNOSTICS)
     if record_all:
         names += [topics.TORQUE_COMMAND, topics.GYRO, topics.ENCODER]

@@ -1,16 +1,18 @@
-"""Recorded base motion: a rosbag2 base-IMU stream or a CSV of base rates as a profile.
+"""Recorded base motion: a rosbag2 base-motion stream or a CSV of base rates as a profile.
 
 Two :class:`~isp_core.disturbances.BaseMotionProfile` subclasses that give the
 recorded samples themselves instead of analytic Euler angles, so the swing-table node
 (``profile.type: bag`` / ``csv_rates``) and the offline ``isp-sim`` replay the same
 motion:
 
-* :class:`BagMotionProfile` reads ``sensor_msgs/msg/Imu`` messages of a bag
-  (``profile.bag.topic``, default the graph's ``/isp/base/imu``) with
-  :class:`isp_core.bag.BagReader` (pure Python, no rclpy). A sample at a recorded
-  stamp is that message **exactly** (orientation, angular velocity, linear
-  acceleration); between stamps rate and specific force are interpolated linearly
-  and the attitude by slerp. Run time ``t`` reads the bag at
+* :class:`BagMotionProfile` reads a bag's base motion (``profile.bag.topic``, default
+  the graph's ``/isp/base/motion``) with :class:`isp_core.bag.BagReader` (pure Python,
+  no rclpy): the graph's ``trajectory_msgs/msg/MultiDOFJointTrajectory`` blocks, or
+  one ``sensor_msgs/msg/Imu`` per sample (a vehicle IMU, bags of this graph before
+  the base motion went in blocks). A sample at a recorded stamp is that sample
+  **exactly** (attitude, inertial rate, specific force); between stamps rate and
+  specific force are interpolated linearly and the attitude by slerp. Run time ``t``
+  reads the bag at
   ``t_first + profile.bag.start_time_s + t`` (``t_first``: first stamp of the topic).
 * :class:`CsvRatesProfile` reads ``t_s, omega_{x,y,z}_rad_s`` (base inertial rate in
   B; or ``_deg_s``) and optional ``accel_z_m_s2``. The rate is linear between rows
@@ -54,6 +56,7 @@ from .config import ParamSpec
 
 __all__ = [
     "BASE_IMU_TYPE",
+    "BASE_MOTION_TYPE",
     "PARAM_SPECS",
     "BagMotionProfile",
     "CsvRatesProfile",
@@ -66,8 +69,10 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Message type a recorded base-motion topic must have.
+#: The two message types a recorded base-motion topic may have: one IMU sample per
+#: message, or the graph's blocks (docs/INTERFACES.md "Base motion").
 BASE_IMU_TYPE = "sensor_msgs/msg/Imu"
+BASE_MOTION_TYPE = "trajectory_msgs/msg/MultiDOFJointTrajectory"
 
 #: The parameters of the two recorded profiles (``profile.type`` and the others'
 #: parameters: :data:`isp_core.disturbances.PARAM_SPECS`, which includes these).
@@ -75,13 +80,14 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "profile.bag.path",
         "string",
-        "rosbag2 MCAP directory (or .mcap file) whose base IMU is replayed; relative to cwd",
+        "rosbag2 MCAP directory (or .mcap file) whose base motion is replayed; relative to cwd",
         read_only=True,
     ),
     ParamSpec(
         "profile.bag.topic",
         "string",
-        "fully qualified sensor_msgs/Imu topic of the base motion in the bag",
+        "fully qualified topic of the base motion in the bag (the graph's "
+        "MultiDOFJointTrajectory blocks, or sensor_msgs/Imu)",
         read_only=True,
     ),
     ParamSpec(
@@ -187,14 +193,15 @@ def _broadcast(series: tuple[FloatArray, ...], t: FloatArray, n_batch: int) -> B
 
 # ----------------------------------------------------------------------------- bag
 class BagMotionProfile(BaseMotionProfile):
-    """Base motion replayed from a rosbag2 (MCAP) ``sensor_msgs/Imu`` stream.
+    """Base motion replayed from a rosbag2 (MCAP) bag's base-motion or IMU stream.
 
     Parameters
     ----------
     path : path
         Bag directory (or ``.mcap`` file).
     topic : str
-        Fully qualified topic of the base IMU (``/isp/base/imu``).
+        Fully qualified topic of the base motion (``/isp/base/motion``), of type
+        ``BASE_MOTION_TYPE`` or ``BASE_IMU_TYPE``.
     start_time_s : float
         Bag time, after the topic's first stamp, played at run time 0 [s].
     loop : bool
@@ -240,15 +247,31 @@ class BagMotionProfile(BaseMotionProfile):
         stamps: list[int] = []
         rows: list[list[float]] = []
         with BagReader(self.path) as reader:
-            reader.require(topic, BASE_IMU_TYPE)
+            kind = reader.require(topic).type
+            if kind not in (BASE_IMU_TYPE, BASE_MOTION_TYPE):
+                raise BagError(
+                    f"{self.path}: topic {topic} has type {kind}, expected "
+                    f"{BASE_MOTION_TYPE} or {BASE_IMU_TYPE}"
+                )
             try:
                 for _t, _log, msg in reader.decoded([topic]):
                     st = msg.header.stamp
-                    stamps.append(int(st.sec) * 1_000_000_000 + int(st.nanosec))
-                    o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-                    rows.append([o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z])
-            except (AttributeError, TypeError) as exc:
-                raise BagError(f"{self.path}: {topic}: malformed Imu message ({exc})") from None
+                    t0 = int(st.sec) * 1_000_000_000 + int(st.nanosec)
+                    if kind == BASE_IMU_TYPE:
+                        o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
+                        stamps.append(t0)
+                        rows.append([o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z])
+                        continue
+                    for p in msg.points:
+                        o = p.transforms[0].rotation
+                        w = p.velocities[0].angular
+                        a = p.accelerations[0].linear
+                        d = p.time_from_start
+                        stamps.append(t0 + int(d.sec) * 1_000_000_000 + int(d.nanosec))
+                        rows.append([o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z])
+            except (AttributeError, TypeError, IndexError) as exc:
+                what = kind.rsplit("/", 1)[-1]
+                raise BagError(f"{self.path}: {topic}: malformed {what} message ({exc})") from None
         where = f"{self.path}: {topic}"
         if len(stamps) < 2:
             raise ValueError(f"{where}: {len(stamps)} base samples, need at least 2")

@@ -11,7 +11,8 @@ Per control sample ``k`` (stamp ``k * dt``) it publishes, in this order:
 
 It applies the ``torque_command`` (sensor_msgs/JointState effort) stamped with the
 sample it was computed from; a NaN/Inf/wrong-size command is refused and the last
-safe torque is kept (a diagnostic counts it). Base motion comes from ``base/imu``.
+safe torque is kept (a diagnostic counts it). Base motion comes from ``base/motion``
+(blocks of samples).
 
 Lock-step (``ros.time_mode: lockstep``): the plant advances ``t_k -> t_{k+1}`` only
 when it holds the command of sample ``k`` and the base samples ``k`` and ``k+1``,
@@ -43,6 +44,7 @@ from isp_ros_common.spin import run_node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from isp_core import faults as core_faults
 from isp_core import plant as core_plant
@@ -200,7 +202,11 @@ class PlantNode(IspNode):
             JointState, topics.TORQUE_COMMAND, self._on_command, sq, raw=True
         )
         self._base_sub = self.create_subscription(
-            Imu, topics.BASE_IMU, self._on_base, reliable_qos(self.stream_depth), raw=True
+            MultiDOFJointTrajectory,
+            topics.BASE_MOTION,
+            self._on_base,
+            reliable_qos(self.stream_depth),
+            raw=True,
         )
         # the plant is the /clock source: its own sim-time clock is set directly
         self._own_clock = self.lockstep and self.drive_own_clock()
@@ -252,22 +258,23 @@ class PlantNode(IspNode):
     # ------------------------------------------------------------------ inputs
     def _on_base(self, msg: bytes) -> None:
         try:
-            data = wire.read_imu(msg)
+            samples = wire.read_base_block(msg)
         except ValueError as exc:
-            self.get_logger().error(f"malformed base motion sample ignored: {exc}")
+            self.get_logger().error(f"malformed base motion block ignored: {exc}")
             return
-        k = data.stamp_ns // self.dt_ns
-        parsed = wire.base_imu_arrays(data)
-        if parsed is None:
-            self.get_logger().error(f"base motion sample {k} is not finite: ignored")
+        if isinstance(samples, str):
+            k0 = wire.stamp_ns(msg) // self.dt_ns
+            self.get_logger().error(f"base motion block from sample {k0} ignored: {samples}")
             return
-        q, w, f = parsed
-        if k < self.k:
-            # late (real time): that period is already integrated; keeping it would grow
-            # the buffer for the rest of the run (the soak benchmark caught it).
-            self.base_stale += 1
-            return
-        self.base[k] = BaseSample(self.t_s(k), q, w, f)
+        q, w, f = samples.quat_gb_xyzw, samples.omega_b_rad_s, samples.specific_force_b_m_s2
+        for i, t_ns in enumerate(samples.stamps_ns):
+            k = t_ns // self.dt_ns
+            if k < self.k:
+                # late (real time): that period is already integrated; keeping it would
+                # grow the buffer for the rest of the run (the soak benchmark caught it).
+                self.base_stale += 1
+                continue
+            self.base[k] = BaseSample(self.t_s(k), q[i : i + 1], w[i : i + 1], f[i : i + 1])
         if self.lockstep:
             self._advance_lockstep()
 

@@ -7,7 +7,7 @@
     isp_record info BAG
 
 Records the graph's topics (``isp_ros_common.topics``: gyro, encoder, torque command,
-base IMU, reference, truth, controller signals, /clock, /diagnostics) by default, or
+base motion, reference, truth, controller signals, /clock, /diagnostics) by default, or
 the ``--topics`` given, or (``--all``) every topic that appears. Subscriptions are raw
 (serialized CDR goes to the bag as received, no decode/encode), RELIABLE when every
 publisher offers it, depth ``ros.qos.record_depth`` of the params files. The log time
@@ -61,7 +61,7 @@ def _default_topics() -> tuple[str, ...]:
         t.GYRO,
         t.ENCODER,
         t.TORQUE_COMMAND,
-        t.BASE_IMU,
+        t.BASE_MOTION,
         t.REFERENCE,
         t.TRUTH,
         t.CONTROLLER_SIGNALS,

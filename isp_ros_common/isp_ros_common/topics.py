@@ -12,7 +12,7 @@ from __future__ import annotations
 
 __all__ = [
     "BASE_FRAME",
-    "BASE_IMU",
+    "BASE_MOTION",
     "CLOCK",
     "CONTROLLER_SIGNALS",
     "DEFAULT_NAMESPACE",
@@ -36,7 +36,8 @@ TOPIC_PREFIX = "isp"
 GYRO = "isp/gyro"  # sensor_msgs/Imu, plant -> controller, 1 kHz
 ENCODER = "isp/joint_states"  # sensor_msgs/JointState, plant -> controller, 125 Hz
 TORQUE_COMMAND = "isp/torque_command"  # sensor_msgs/JointState (effort), controller -> plant
-BASE_IMU = "isp/base/imu"  # sensor_msgs/Imu of the base, swing table -> plant
+# trajectory_msgs/MultiDOFJointTrajectory, blocks of base-motion samples, swing table -> plant
+BASE_MOTION = "isp/base/motion"
 REFERENCE = "isp/reference"  # trajectory_msgs/JointTrajectory, swing table -> controller
 TRUTH = "isp/truth"  # std_msgs/Float64MultiArray, plant -> analysis
 CONTROLLER_SIGNALS = "isp/controller/signals"  # std_msgs/Float64MultiArray, controller -> analysis

@@ -38,11 +38,14 @@ from isp_core.layout import SAMPLE_LABEL
 from numpy.typing import NDArray
 
 from isp_ros_common import convert as _cv
-from isp_ros_common.topics import BASE_FRAME, GYRO_FRAME
+from isp_ros_common.topics import BASE_FRAME, GYRO_FRAME, WORLD_FRAME
 
 __all__ = [
     "ENCAPSULATION_LE",
-    "BaseImuWriter",
+    "BaseBlock",
+    "BaseMotionData",
+    "BaseMotionWriter",
+    "BaseSampleT",
     "CdrError",
     "ClockWriter",
     "GyroWriter",
@@ -53,7 +56,9 @@ __all__ = [
     "MultiArrayWriter",
     "ReferenceWriter",
     "TrajectoryPointData",
-    "base_imu_arrays",
+    "base_motion_samples",
+    "read_base_block",
+    "read_base_motion",
     "read_clock",
     "read_imu",
     "read_joint_state",
@@ -74,6 +79,8 @@ _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time and Duration (int32, uint32)
 _D3 = struct.Struct("<3d")
 _D4 = struct.Struct("<4d")
+_D7 = struct.Struct("<7d")  # geometry_msgs/Transform: translation, rotation (x, y, z, w)
+_D6 = struct.Struct("<6d")  # geometry_msgs/Twist: linear, angular
 _D37 = struct.Struct("<37d")  # the doubles of sensor_msgs/Imu, orientation .. covariance
 _DIM_TAIL = struct.Struct("<II")  # MultiArrayDimension size, stride
 _UNKNOWN_COV = (-1.0,) + (0.0,) * 8  # REP 145 / Imu docs: this field is not provided
@@ -210,26 +217,161 @@ class GyroWriter(_ImuTemplate):
         return bytes(self.buf)
 
 
-class BaseImuWriter(_ImuTemplate):
-    """Base motion as sensor_msgs/Imu: exactly the fields of ``BaseSample``.
+#: One base-motion sample: (stamp [ns], quat (4,), omega (3,), specific force (3,)).
+BaseSampleT = tuple[int, FloatArray, FloatArray, FloatArray]
 
-    ``orientation`` = attitude of B in G (x, y, z, w); ``angular_velocity`` = inertial
-    rate of B in B; ``linear_acceleration`` = specific force in B (reads +9.81 z at
-    rest, as an accelerometer). Covariances zero: the swing table's motion is exact.
+
+class _MultiDofLayout(NamedTuple):
+    """Where the fields of ``n`` one-joint MultiDOFJointTrajectory points lie.
+
+    ``ints``: (n, 5) indices into the message's ``<i4`` view from byte 0: the transform,
+    velocity and acceleration counts, time_from_start sec and nanosec. ``doubles``:
+    (n, 10) indices into its ``<f8`` view from byte 4 (CDR aligns from after the
+    header): rotation x y z w, the velocity's angular x y z, the acceleration's linear
+    x y z (the fields of one ``BaseSample``).
     """
 
-    def __init__(self, frame_id: str = BASE_FRAME) -> None:
-        zero = (0.0,) * 9
-        super().__init__(frame_id, zero, zero, zero)
+    ints: NDArray[np.intp]
+    doubles: NDArray[np.intp]
+    end: int  # byte offset after the last point
+
+
+_LAYOUTS: dict[tuple[int, int], _MultiDofLayout] = {}
+
+
+def _multidof_layout(pos: int, n: int) -> _MultiDofLayout:
+    """The layout of ``n`` points whose sequence starts at byte ``pos`` (after its count)."""
+    key = (pos, n)
+    got = _LAYOUTS.get(key)
+    if got is not None:
+        return got
+
+    def aligned(p: int, a: int) -> int:
+        return p + (-(p - _HDR) % a)
+
+    ints, doubles = [], []
+    for _ in range(n):
+        counts, vals = [], []
+        p = pos
+        for first, size in ((3, 4), (3, 3), (0, 3)):  # rotation; angular; linear
+            p = aligned(p, 4)
+            counts.append(p // 4)
+            p = aligned(p + 4, 8)
+            vals += [(p - _HDR) // 8 + first + i for i in range(size)]
+            p += 56 if size == 4 else 48  # Transform 7 doubles, Twist 6
+        p = aligned(p, 4)
+        ints.append([*counts, p // 4, p // 4 + 1])
+        doubles.append(vals)
+        pos = p + 8
+    out = _MultiDofLayout(
+        np.array(ints, dtype=np.intp).reshape(n, 5),
+        np.array(doubles, dtype=np.intp).reshape(n, 10),
+        pos,
+    )
+    if len(_LAYOUTS) < 64:  # a block length or two per stream
+        _LAYOUTS[key] = out
+    return out
+
+
+class _MultiDofTemplate:
+    """trajectory_msgs/MultiDOFJointTrajectory of ``n_points`` points with one joint:
+    one transform, one velocity twist and one acceleration twist per point."""
+
+    def __init__(self, joint_name: str, n_points: int, frame_id: str) -> None:
+        t = _Template()
+        self._stamp = t.put_header(frame_id)
+        t.put_strings([joint_name])
+        t.put_u32(n_points)
+        self.layout = _multidof_layout(len(t.buf), n_points)
+        for _ in range(n_points):
+            t.put_u32(1)
+            t.put_f64s((0.0,) * 6 + (1.0,))
+            t.put_u32(1)
+            t.put_f64s((0.0,) * 6)
+            t.put_u32(1)
+            t.put_f64s((0.0,) * 6)
+            t.put_stamp()
+        assert len(t.buf) == self.layout.end
+        self.buf, self.padding = t.buf, t.padding
+        self._f8 = np.frombuffer(self.buf, dtype="<f8", offset=_HDR, count=(len(t.buf) - _HDR) // 8)
+        self._i4 = np.frombuffer(self.buf, dtype="<i4", count=len(t.buf) // 4)
+
+    def fill(
+        self, t_ns: NDArray[np.int64], quat: FloatArray, omega: FloatArray, force: FloatArray
+    ) -> bytes:
+        """Samples ``(n,)`` stamps [ns], ``(n, 4)``, ``(n, 3)``, ``(n, 3)``."""
+        lay = self.layout
+        t0 = int(t_ns[0])
+        _pack_stamp(self.buf, self._stamp, t0)
+        d = lay.doubles
+        self._f8[d[:, 0:4]] = quat
+        self._f8[d[:, 4:7]] = omega
+        self._f8[d[:, 7:10]] = force
+        sec, nsec = np.divmod(t_ns - t0, _NS)
+        self._i4[lay.ints[:, 3]] = sec
+        self._i4[lay.ints[:, 4]] = nsec
+        return bytes(self.buf)
+
+
+class BaseMotionWriter:
+    """Base motion as trajectory_msgs/MultiDOFJointTrajectory: a block of samples.
+
+    The swing table's motion is known ahead (a profile), so it travels as a trajectory
+    of ``block`` points, each exactly the fields of one ``BaseSample``:
+    ``transforms[0].rotation`` = attitude of B in G (x, y, z, w; translation zero),
+    ``velocities[0].angular`` = inertial rate of B, **in B** [rad/s],
+    ``accelerations[0].linear`` = specific force in B [m/s^2] (+9.81 z at rest, as an
+    accelerometer reads); the other halves of the twists are zero. Header frame
+    ``world`` (G), joint name ``base_link`` (B); point ``i`` at header stamp + its
+    ``time_from_start``. ``add`` collects samples and returns a message when ``block``
+    are in (else None); ``flush`` returns the rest.
+    """
+
+    def __init__(
+        self, block: int = 1, frame_id: str = WORLD_FRAME, joint_name: str = BASE_FRAME
+    ) -> None:
+        if block < 1:
+            raise ValueError(f"block = {block} samples must be >= 1")
+        self.block = int(block)
+        self.frame_id = frame_id
+        self.joint_name = joint_name
+        # samples collect here (copied: the caller's arrays may be live state)
+        self._t = np.zeros(self.block, dtype=np.int64)
+        self._q = np.zeros((self.block, 4))
+        self._w = np.zeros((self.block, 3))
+        self._f = np.zeros((self.block, 3))
+        self._n = 0
+        self._templates: dict[int, _MultiDofTemplate] = {}
+        #: (offset, length) of the alignment gaps of the last message written.
+        self.padding: list[tuple[int, int]] = []
+
+    def add(self, t_ns: int, sample: Any) -> bytes | None:
+        """``sample``: an ``isp_core.disturbances.BaseSample`` with N = 1."""
+        j = self._n
+        self._t[j] = t_ns
+        self._q[j] = sample.quat_gb_xyzw.reshape(-1)
+        self._w[j] = sample.omega_b_rad_s.reshape(-1)
+        self._f[j] = sample.specific_force_b_m_s2.reshape(-1)
+        self._n = j + 1
+        return self.flush() if self._n == self.block else None
 
     def fill(self, t_ns: int, sample: Any) -> bytes:
-        """``sample`` is an ``isp_core.disturbances.BaseSample`` with N = 1."""
-        buf = self.buf
-        _pack_stamp(buf, self._stamp, t_ns)
-        _D4.pack_into(buf, self._q, *sample.quat_gb_xyzw.reshape(-1))
-        _D3.pack_into(buf, self._w, *sample.omega_b_rad_s.reshape(-1))
-        _D3.pack_into(buf, self._a, *sample.specific_force_b_m_s2.reshape(-1))
-        return bytes(buf)
+        """One sample as a message of one point (samples added before stay pending)."""
+        one = BaseMotionWriter(1, self.frame_id, self.joint_name)
+        out = one.add(t_ns, sample)
+        assert out is not None
+        self.padding = one.padding
+        return out
+
+    def flush(self) -> bytes | None:
+        n, self._n = self._n, 0
+        if n == 0:
+            return None
+        tpl = self._templates.get(n)
+        if tpl is None:  # one template per block length (the last block may be short)
+            tpl = self._templates[n] = _MultiDofTemplate(self.joint_name, n, self.frame_id)
+        self.padding = tpl.padding
+        return tpl.fill(self._t[:n], self._q[:n], self._w[:n], self._f[:n])
 
 
 class JointStateWriter:
@@ -459,6 +601,25 @@ class JointTrajectoryData(NamedTuple):
     points: tuple[TrajectoryPointData, ...]
 
 
+_Rows = tuple[tuple[float, ...], ...]
+#: (time_from_start [ns], transforms, velocities, accelerations) of one point.
+_MultiDofPoint = tuple[int, _Rows, _Rows, _Rows]
+
+
+class BaseMotionData(NamedTuple):
+    """A decoded trajectory_msgs/MultiDOFJointTrajectory of base motion.
+
+    ``points``: per point ``(time_from_start [ns], transforms, velocities,
+    accelerations)``, each a tuple of 7-double transforms (translation, rotation x y z
+    w) or 6-double twists (linear, angular).
+    """
+
+    stamp_ns: int
+    frame_id: str
+    joint_names: tuple[str, ...]
+    points: tuple[_MultiDofPoint, ...]
+
+
 class _Reader:
     """Cursor over one CDR payload (offsets counted from after the header)."""
 
@@ -579,6 +740,29 @@ def read_joint_trajectory(raw: bytes) -> JointTrajectoryData:
     return JointTrajectoryData(stamp, frame, names, tuple(points))
 
 
+def read_base_motion(raw: bytes) -> BaseMotionData:
+    """trajectory_msgs/MultiDOFJointTrajectory, every point (any number of joints)."""
+    r = _Reader(raw, "trajectory_msgs/MultiDOFJointTrajectory")
+    stamp = r.stamp_ns()
+    frame = r.string()
+    names = r.strings()
+    n_points = r.u32()
+    r.fits(n_points, 20, "point sequence")  # 3 counts + duration at least
+    points = []
+    for _ in range(n_points):
+        n = r.u32()
+        r.fits(n, 56, "transform sequence")
+        tfs = tuple(r.f64s(7) for _ in range(n))
+        n = r.u32()
+        r.fits(n, 48, "velocity sequence")
+        vel = tuple(r.f64s(6) for _ in range(n))
+        n = r.u32()
+        r.fits(n, 48, "acceleration sequence")
+        acc = tuple(r.f64s(6) for _ in range(n))
+        points.append((r.stamp_ns(), tfs, vel, acc))
+    return BaseMotionData(stamp, frame, names, tuple(points))
+
+
 def read_multiarray(x: Any) -> list[tuple[float, dict[str, FloatArray]]]:
     """Samples of a Float64MultiArray block: [(t_s, {quantity: row})].
 
@@ -615,14 +799,69 @@ def read_multiarray(x: Any) -> list[tuple[float, dict[str, FloatArray]]]:
         raise CdrError(str(exc)) from None
 
 
-def base_imu_arrays(d: ImuData) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-    """(quat (1,4), omega (1,3), specific force (1,3)) of a base Imu, None if not finite."""
-    q = np.array([d.orientation])
-    om = np.array([d.angular_velocity])
-    sf = np.array([d.linear_acceleration])
-    if not (np.isfinite(q).all() and np.isfinite(om).all() and np.isfinite(sf).all()):
-        return None
-    return q, om, sf
+class BaseBlock(NamedTuple):
+    """The samples of a base-motion block: ``n`` stamps and (n, ...) arrays."""
+
+    stamps_ns: tuple[int, ...]
+    quat_gb_xyzw: FloatArray  # (n, 4), attitude of B in G
+    omega_b_rad_s: FloatArray  # (n, 3), inertial rate of B in B
+    specific_force_b_m_s2: FloatArray  # (n, 3)
+
+
+def read_base_block(raw: bytes) -> BaseBlock | str:
+    """A base-motion block's samples straight from its bytes, or what is wrong (a str).
+
+    The layout :class:`BaseMotionWriter` writes (one joint; one transform, velocity and
+    acceleration per point) is read by index; anything else goes through
+    :func:`read_base_motion` and :func:`base_motion_samples`, which accept the same
+    messages and name what is wrong. CdrError if the bytes are not the message at all.
+    """
+    r = _Reader(raw, "trajectory_msgs/MultiDOFJointTrajectory")
+    stamp = r.stamp_ns()
+    r.string()
+    if r.u32() == 1:
+        r.string()
+        n = r.u32()
+        if 0 < n <= (len(raw) - r.pos) // 180:  # a point takes 180 bytes at least
+            lay = _multidof_layout(r.pos, n)
+            if lay.end <= len(raw):  # (a serializer may leave slack after the end)
+                ints = np.frombuffer(raw, dtype="<i4", count=lay.end // 4)[lay.ints]
+                nsec = ints[:, 4]
+                if (ints[:, 0:3] == 1).all() and 0 <= nsec.min() and nsec.max() < _NS:
+                    f8 = np.frombuffer(raw, dtype="<f8", offset=_HDR, count=(lay.end - _HDR) // 8)
+                    vals = f8[lay.doubles]
+                    if np.isfinite(vals).all():
+                        dt = ints[:, 3].astype(np.int64) * _NS + nsec
+                        return BaseBlock(
+                            tuple((stamp + dt).tolist()), vals[:, 0:4], vals[:, 4:7], vals[:, 7:10]
+                        )
+    return base_motion_samples(read_base_motion(raw))
+
+
+def base_motion_samples(d: BaseMotionData) -> BaseBlock | str:
+    """The samples of a decoded base-motion block, or what is wrong with it (a str).
+
+    Wrong: no point, other than one joint, a point without exactly one transform,
+    velocity and acceleration, or a value that is not finite.
+    """
+    if len(d.joint_names) != 1:
+        return f"{len(d.joint_names)} joints {list(d.joint_names)}, need one (the base)"
+    if not d.points:
+        return "no point"
+    rows = []
+    for _dt, tfs, vel, acc in d.points:
+        if len(tfs) != 1 or len(vel) != 1 or len(acc) != 1:
+            return (
+                f"a point with {len(tfs)} transforms, {len(vel)} velocities, "
+                f"{len(acc)} accelerations (need one each)"
+            )
+        rows.append(tfs[0][3:7] + vel[0][3:6] + acc[0][0:3])
+    data = np.array(rows, dtype=np.float64)
+    stamps = tuple(d.stamp_ns + p[0] for p in d.points)
+    if not np.isfinite(data).all():
+        i = int(np.argmax(~np.isfinite(data).all(axis=1)))
+        return f"sample at {stamps[i] * 1e-9:.6f} s is not finite"
+    return BaseBlock(stamps, data[:, 0:4], data[:, 4:7], data[:, 7:10])
 
 
 def reference_samples(

@@ -2,8 +2,9 @@
 
 Publishes, for every control sample ``k = 0 .. n_steps`` (stamp ``k * dt``):
 
-* ``base/imu`` (sensor_msgs/Imu): the base-motion sample of the core profile
-  (``isp_core.disturbances.make_profile``), exactly the ``BaseSample`` fields;
+* ``base/motion`` (trajectory_msgs/MultiDOFJointTrajectory): the base-motion samples
+  of the core profile (``isp_core.disturbances.make_profile``), exactly the
+  ``BaseSample`` fields, ``ros.block_steps`` samples per message (one point each);
 * ``reference`` (trajectory_msgs/JointTrajectory): the reference
   (``isp_core.trajectory.QuarticReference``) at ``t_k``, ``ros.block_steps`` samples
   per message (one point each, stamp of the first + ``time_from_start``).
@@ -26,8 +27,7 @@ from isp_ros_common.node_base import IspNode
 from isp_ros_common.qos import clock_qos, reliable_qos
 from isp_ros_common.spin import run_node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from isp_core import trajectory
 from isp_ros_common import topics, wire
@@ -59,7 +59,7 @@ class SwingTableNode(IspNode):
         self.ref_series = self.reference.evaluate(t_all)
         # Writer history of record_depth: a lagging recorder loses nothing (see plant_node).
         self._base_pub = self.create_publisher(
-            Imu, topics.BASE_IMU, reliable_qos(self.record_depth)
+            MultiDOFJointTrajectory, topics.BASE_MOTION, reliable_qos(self.record_depth)
         )
         self._ref_pub = self.create_publisher(
             JointTrajectory, topics.REFERENCE, reliable_qos(self.record_depth)
@@ -70,7 +70,7 @@ class SwingTableNode(IspNode):
         )
         # this subscription also drives the node's sim-time clock (no second /clock take)
         self._own_clock = self.drive_own_clock()
-        self._base_writer = wire.BaseImuWriter()
+        self._base_writer = wire.BaseMotionWriter(self.block)
         self._ref_writer = wire.ReferenceWriter(JOINT_NAMES, self.block)
         self.started = False
         self.clock_seen = False
@@ -85,7 +85,11 @@ class SwingTableNode(IspNode):
         while self.next_k <= last:
             k = self.next_k
             t_ns = self.t_ns(k)
-            self._base_pub.publish(self._base_writer.fill(t_ns, self.base_series[k]))
+            base = self._base_writer.add(t_ns, self.base_series[k])
+            if base is None and k == self.n_steps:
+                base = self._base_writer.flush()
+            if base is not None:
+                self._base_pub.publish(base)
             ref = self.ref_series
             block = self._ref_writer.add(
                 t_ns, ref.angle_rad[k], ref.rate_rad_s[k], ref.accel_rad_s2[k]
@@ -117,7 +121,7 @@ class SwingTableNode(IspNode):
             missing = [
                 name
                 for name, pub in (
-                    ("plant (base/imu)", self._base_pub),
+                    ("plant (base/motion)", self._base_pub),
                     ("controller (reference)", self._ref_pub),
                 )
                 if not self.readers_matched(pub, 2 if self.wait_for_recorder else 1)

@@ -41,8 +41,8 @@ def _stamp(t_ns: int) -> object:
     return T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
 
 
-def _header(t_ns: int) -> object:
-    return T["std_msgs/msg/Header"](stamp=_stamp(t_ns), frame_id="base_link")
+def _header(t_ns: int, frame_id: str = "base_link") -> object:
+    return T["std_msgs/msg/Header"](stamp=_stamp(t_ns), frame_id=frame_id)
 
 
 def _multi(t_s: float, rows: dict[str, np.ndarray]) -> object:
@@ -103,8 +103,9 @@ def write_graph_bag(
 ) -> Path:
     """The topics the graph would publish for ``res`` (truth k = 0 .. n, torque of the
     period that ended at t_k, as the plant node stamps it). ``block > 0``: truth and
-    reference in blocks of that many samples (``ros.block_steps``), else one sample per
-    message in the single-sample layout of older bags. ``signals_missing``: also the
+    reference and base motion in blocks of that many samples (``ros.block_steps``), else
+    one sample per message in the single-sample layout of older bags (the base motion
+    then as ``/isp/base/imu`` Imu messages, as older bags have it). ``signals_missing``: also the
     controller's signals (commanded and sent torque, z1), without those samples."""
     dt_ns = 1_000_000
     n = res.t_s.shape[0]
@@ -112,9 +113,12 @@ def write_graph_bag(
         "/isp/truth": "std_msgs/msg/Float64MultiArray",
         "/isp/reference": "trajectory_msgs/msg/JointTrajectory",
         "/isp/torque_command": "sensor_msgs/msg/JointState",
-        "/isp/base/imu": "sensor_msgs/msg/Imu",
         "/isp/gyro": "sensor_msgs/msg/Imu",
     }
+    if block:
+        topics["/isp/base/motion"] = "trajectory_msgs/msg/MultiDOFJointTrajectory"
+    else:
+        topics["/isp/base/imu"] = "sensor_msgs/msg/Imu"
     if signals_missing is not None:
         topics["/isp/controller/signals"] = "std_msgs/msg/Float64MultiArray"
     with BagWriter(path, compression="zstd") as w:
@@ -132,6 +136,46 @@ def write_graph_bag(
         truth_block: list[tuple[float, dict[str, np.ndarray]]] = []
         ref_block: list[object] = []
         ref_t0 = [0]
+        base_block: list[object] = []
+        base_t0 = [0]
+
+        def put_base(k: int, t_ns: int, last: bool) -> None:
+            w = res.base_rate_rad_s[0, k]
+            if not block:
+                put("/isp/base/imu", _imu(t_ns, w), t_ns)
+                return
+            if not base_block:
+                base_t0[0] = t_ns
+            dt = t_ns - base_t0[0]
+            v3 = T["geometry_msgs/msg/Vector3"]
+            twist = T["geometry_msgs/msg/Twist"]
+            base_block.append(
+                T["trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"](
+                    transforms=[
+                        T["geometry_msgs/msg/Transform"](
+                            translation=v3(x=0.0, y=0.0, z=0.0),
+                            rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                        )
+                    ],
+                    velocities=[
+                        twist(linear=v3(x=0.0, y=0.0, z=0.0), angular=v3(x=w[0], y=w[1], z=w[2]))
+                    ],
+                    accelerations=[
+                        twist(linear=v3(x=0.0, y=0.0, z=9.8), angular=v3(x=0.0, y=0.0, z=0.0))
+                    ],
+                    time_from_start=T["builtin_interfaces/msg/Duration"](
+                        sec=dt // 1_000_000_000, nanosec=dt % 1_000_000_000
+                    ),
+                )
+            )
+            if len(base_block) == block or last:
+                msg = T["trajectory_msgs/msg/MultiDOFJointTrajectory"](
+                    header=_header(base_t0[0], "world"),
+                    joint_names=["base_link"],
+                    points=list(base_block),
+                )
+                put("/isp/base/motion", msg, t_ns)
+                base_block.clear()
 
         def put_truth(t_s: float, rows: dict[str, np.ndarray], t_ns: int, last: bool) -> None:
             if not block:
@@ -193,7 +237,7 @@ def write_graph_bag(
                 ),
                 t_ns,
             )
-            put("/isp/base/imu", _imu(t_ns, res.base_rate_rad_s[0, k]), t_ns)
+            put_base(k, t_ns, k == n - 1)
             put("/isp/gyro", _imu(t_ns, res.gyro_rad_s[0, k]), t_ns)
             if signals_missing is not None and k not in signals_missing:
                 sig = {
@@ -300,7 +344,7 @@ def test_missing_topic_is_one_line(
     path = write_graph_bag(tmp_path / "nobase", offline, _params(), skip=("/isp/base/imu",))
     before = _sha(path)
     err = _run_bad([str(path), "--no-plots"], capsys)
-    assert "/isp/base/imu is not in the bag" in err
+    assert "/isp/base/motion is not in the bag" in err
     assert _sha(path) == before
 
 

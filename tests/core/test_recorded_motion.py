@@ -1,4 +1,5 @@
-"""isp_core.recorded_motion: base motion from a bag (Imu stream) and from a CSV of rates."""
+"""isp_core.recorded_motion: base motion from a bag (the graph's blocks or an Imu stream)
+and from a CSV of rates."""
 
 from __future__ import annotations
 
@@ -19,7 +20,9 @@ from isp_core.config import ConfigError, default_files, load_node_params
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 DT = 1e-3
-TOPIC = "/isp/base/imu"
+TOPIC = "/isp/base/motion"  # the graph's: MultiDOFJointTrajectory blocks
+IMU_TOPIC = "/isp/base/imu"  # a vehicle IMU: one sensor_msgs/Imu per sample
+BLOCK = 10
 
 
 def _flat(**over: Any) -> dict[str, Any]:
@@ -52,26 +55,77 @@ def _imu(t_ns: int, q: np.ndarray, w: np.ndarray, f: np.ndarray) -> bytes:
     return bytes(TS.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
 
 
-def _write_bag(path: Path, series: BaseSeries, t0_ns: int = 0, keep: Any = None) -> Path:
+def _block(items: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]) -> bytes:
+    """The graph's base-motion message: points at header stamp + time_from_start."""
+    t = TS.types
+    v3, twist = t["geometry_msgs/msg/Vector3"], t["geometry_msgs/msg/Twist"]
+    zero = v3(x=0.0, y=0.0, z=0.0)
+    t0 = items[0][0]
+    points = []
+    for t_ns, q, w, f in items:
+        dt = t_ns - t0
+        points.append(
+            t["trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"](
+                transforms=[
+                    t["geometry_msgs/msg/Transform"](
+                        translation=zero,
+                        rotation=t["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+                    )
+                ],
+                velocities=[twist(linear=zero, angular=v3(x=w[0], y=w[1], z=w[2]))],
+                accelerations=[twist(linear=v3(x=f[0], y=f[1], z=f[2]), angular=zero)],
+                time_from_start=t["builtin_interfaces/msg/Duration"](
+                    sec=dt // 10**9, nanosec=dt % 10**9
+                ),
+            )
+        )
+    msg = t["trajectory_msgs/msg/MultiDOFJointTrajectory"](
+        header=t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](sec=t0 // 10**9, nanosec=t0 % 10**9),
+            frame_id="world",
+        ),
+        joint_names=["base_link"],
+        points=points,
+    )
+    return bytes(TS.serialize_cdr(msg, "trajectory_msgs/msg/MultiDOFJointTrajectory"))
+
+
+def _write_bag(
+    path: Path, series: BaseSeries, t0_ns: int = 0, keep: Any = None, kind: str = "blocks"
+) -> Path:
+    """The series as the graph records it (``blocks`` of BLOCK on TOPIC) or as a vehicle
+    IMU (``imu``: one Imu per sample on IMU_TOPIC)."""
+    topic = TOPIC if kind == "blocks" else IMU_TOPIC
+    typ = (
+        "trajectory_msgs/msg/MultiDOFJointTrajectory" if kind == "blocks" else "sensor_msgs/msg/Imu"
+    )
+    pending: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
     with BagWriter(path, compression="none") as w:
-        w.add_topic(TOPIC, "sensor_msgs/msg/Imu", [make_qos(100)])
+        w.add_topic(topic, typ, [make_qos(100)])
         for k in range(len(series)):
             if keep is not None and not keep(k):
                 continue
             s = series[k]
             t_ns = t0_ns + round(float(series.t_s[k]) * 1e9)
-            w.write(
-                TOPIC,
-                _imu(t_ns, s.quat_gb_xyzw[0], s.omega_b_rad_s[0], s.specific_force_b_m_s2[0]),
-                t_ns,
-            )
+            item = (t_ns, s.quat_gb_xyzw[0], s.omega_b_rad_s[0], s.specific_force_b_m_s2[0])
+            if kind == "imu":
+                w.write(topic, _imu(*item), t_ns)
+                continue
+            pending.append(item)
+            if len(pending) == BLOCK:
+                w.write(topic, _block(pending), pending[0][0])
+                pending = []
+        if pending:
+            w.write(topic, _block(pending), pending[0][0])
     return path
 
 
-def test_bag_samples_on_grid_are_the_recorded_ones(tmp_path: Path) -> None:
-    src = _source().samples(401, DT, 1)
-    bag = _write_bag(tmp_path / "b", src, t0_ns=7 * 10**9)  # stamps need not start at 0
-    p = make_profile(_flat(type="bag", bag__path=str(bag)))
+@pytest.mark.parametrize("kind", ["blocks", "imu"])
+def test_bag_samples_on_grid_are_the_recorded_ones(tmp_path: Path, kind: str) -> None:
+    src = _source().samples(401, DT, 1)  # 401: a short last block
+    bag = _write_bag(tmp_path / "b", src, t0_ns=7 * 10**9, kind=kind)  # stamps need not start at 0
+    over = {} if kind == "blocks" else {"bag__topic": IMU_TOPIC}
+    p = make_profile(_flat(type="bag", bag__path=str(bag), **over))
     assert isinstance(p, BagMotionProfile) and p.n_samples == 401
     got = p.samples(401, DT, 3)
     for name in ("quat_gb_xyzw", "omega_b_rad_s", "specific_force_b_m_s2"):
@@ -129,7 +183,7 @@ def test_bag_start_offset_and_loop(tmp_path: Path) -> None:
 def _float_bag(path: Path) -> Path:
     t = TS.types
     with BagWriter(path) as w:
-        w.add_topic(TOPIC, "std_msgs/msg/Float64MultiArray", [make_qos(10)])
+        w.add_topic(TOPIC, "std_msgs/msg/Float64MultiArray", [make_qos(10)])  # no base motion
         msg = t["std_msgs/msg/Float64MultiArray"](
             layout=t["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0), data=np.zeros(1)
         )
@@ -149,7 +203,10 @@ def test_bad_bags_are_refused_with_a_reason(tmp_path: Path) -> None:
     cases = [
         ({"bag__path": str(tmp_path / "absent")}, "no such file"),
         ({"bag__path": ""}, "profile.bag.path is empty"),
-        ({"bag__path": str(_float_bag(tmp_path / "f"))}, "expected sensor_msgs/msg/Imu"),
+        (
+            {"bag__path": str(_float_bag(tmp_path / "f"))},
+            "expected trajectory_msgs/msg/MultiDOFJointTrajectory or sensor_msgs/msg/Imu",
+        ),
         ({"bag__path": str(good), "bag__topic": "/other/imu"}, "not in the bag"),
         ({"bag__path": str(gap)}, "gap of 0.002000 s after 0.019"),
         ({"bag__path": str(bad_q)}, "not a unit quaternion"),
@@ -245,7 +302,7 @@ def test_isp_sim_from_bag_reruns_the_stored_parameters(
     merged.update({"scenario.duration_s": 0.25, "type": "smc"})
     bag = tmp_path / "run"
     with BagWriter(bag) as w:
-        w.add_topic(TOPIC, "sensor_msgs/msg/Imu", [make_qos(10)])
+        w.add_topic(TOPIC, "trajectory_msgs/msg/MultiDOFJointTrajectory", [make_qos(10)])
         w.add_metadata("isp_params", {k: json.dumps(v) for k, v in merged.items()})
     out = tmp_path / "out"
     argv = [
@@ -265,7 +322,7 @@ def test_isp_sim_from_bag_reruns_the_stored_parameters(
     np.testing.assert_array_equal(got["los_angle_rad"], off.los_angle_rad[0])
     capsys.readouterr()
     with BagWriter(tmp_path / "bare") as w:
-        w.add_topic(TOPIC, "sensor_msgs/msg/Imu", [make_qos(10)])
+        w.add_topic(TOPIC, "trajectory_msgs/msg/MultiDOFJointTrajectory", [make_qos(10)])
     assert main(["--from-bag", str(tmp_path / "bare"), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no isp_params metadata" in err[0]

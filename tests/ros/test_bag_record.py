@@ -257,7 +257,8 @@ def test_graph_lockstep_bag_equals_offline(
     # every per-step topic complete (a recorder below the nodes' priority once lost the
     # last encoder samples and some /clock)
     assert counts["/isp/joint_states"] == (n - 1) // enc_every + 1, counts
-    assert counts["/isp/base/imu"] == n, counts
+    assert counts["/isp/base/motion"] == n_msgs, counts  # blocks, as truth
+    assert types["/isp/base/motion"] == "trajectory_msgs/msg/MultiDOFJointTrajectory"
     assert counts["/clock"] == (n - 1) // clock_every + 1, counts
     assert types["/isp/reference"] == "trajectory_msgs/msg/JointTrajectory"
     assert "/clock" in counts and "/diagnostics" in counts

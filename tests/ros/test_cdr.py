@@ -18,12 +18,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration
-from isp_ros_common.topics import BASE_FRAME, GYRO_FRAME
+from geometry_msgs.msg import Transform, Twist
+from isp_ros_common.topics import BASE_FRAME, GYRO_FRAME, WORLD_FRAME
 from rclpy import serialization as rclpy_ser
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import (
+    JointTrajectory,
+    JointTrajectoryPoint,
+    MultiDOFJointTrajectory,
+    MultiDOFJointTrajectoryPoint,
+)
 
 from isp_ros_common import wire
 
@@ -125,27 +131,124 @@ def test_gyro_writer_matches_rclpy() -> None:
             assert deserialize(mine, Imu) == msg
 
 
-def test_base_imu_writer_matches_rclpy() -> None:
+def _base_motion_msg(
+    rng: np.random.Generator, frame: str, joint: str, n: int
+) -> tuple[MultiDOFJointTrajectory, list[tuple[int, list[float], list[float], list[float]]]]:
+    """A MultiDOFJointTrajectory of ``n`` base samples as the writer lays them out."""
+    msg = MultiDOFJointTrajectory()
+    msg.header.frame_id = frame
+    msg.joint_names = [joint]
+    t0 = _stamp_ns(rng)
+    _set_stamp(msg.header.stamp, t0)
+    samples = []
+    for i in range(n):
+        t_ns = t0 + i * int(rng.integers(1, 10_000_000))
+        q, om, f = _floats(rng, 4), _floats(rng, 3), _floats(rng, 3)
+        pt = MultiDOFJointTrajectoryPoint()
+        tf, vel, acc = Transform(), Twist(), Twist()
+        r = tf.rotation
+        r.x, r.y, r.z, r.w = q
+        vel.angular.x, vel.angular.y, vel.angular.z = om
+        acc.linear.x, acc.linear.y, acc.linear.z = f
+        pt.transforms, pt.velocities, pt.accelerations = [tf], [vel], [acc]
+        pt.time_from_start = Duration(sec=(t_ns - t0) // 10**9, nanosec=(t_ns - t0) % 10**9)
+        msg.points.append(pt)
+        samples.append((t_ns, q, om, f))
+    return msg, samples
+
+
+def test_base_motion_writer_matches_rclpy() -> None:
     from isp_core.disturbances import BaseSample
 
     rng = _rng(12)
     for i in range(CASES):
-        frame = BASE_FRAME if i == 0 else _text(rng)
-        w = wire.BaseImuWriter() if i == 0 else wire.BaseImuWriter(frame)
-        msg = Imu()
-        msg.header.frame_id = frame
-        for _ in range(3):
-            t_ns = _stamp_ns(rng)
-            q, om, f = _floats(rng, 4), _floats(rng, 3), _floats(rng, 3)
-            _set_stamp(msg.header.stamp, t_ns)
-            o, av, la = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-            o.x, o.y, o.z, o.w = q
-            av.x, av.y, av.z = om
-            la.x, la.y, la.z = f
+        frame = WORLD_FRAME if i == 0 else _text(rng)
+        joint = BASE_FRAME if i == 0 else _text(rng)
+        block = int(rng.integers(1, 12))
+        w = (
+            wire.BaseMotionWriter(block)
+            if i == 0
+            else wire.BaseMotionWriter(block, frame_id=frame, joint_name=joint)
+        )
+        n = block if rng.random() < 0.7 else int(rng.integers(1, block + 1))  # a short last one
+        msg, samples = _base_motion_msg(rng, frame, joint, n)
+        out = None
+        for t_ns, q, om, f in samples:
             sample = BaseSample(0.0, np.array([q]), np.array([om]), np.array([f]))
-            mine = w.fill(t_ns, sample)
-            _assert_wire_equal(mine, serialize(msg), w.padding)
-            assert deserialize(mine, Imu) == msg
+            assert out is None
+            out = w.add(t_ns, sample)
+        if n < block:
+            assert out is None
+            out = w.flush()
+        assert out is not None and w.flush() is None
+        _assert_wire_equal(out, serialize(msg), w.padding)
+        assert deserialize(out, MultiDOFJointTrajectory) == msg
+        one = w.fill(*samples[0][:1], BaseSample(0.0, *(np.array([v]) for v in samples[0][1:])))
+        first = deserialize(one, MultiDOFJointTrajectory)
+        assert first.points == msg.points[:1] and first.header == msg.header
+
+
+def test_base_motion_reader_inverts_rclpy() -> None:
+    rng = _rng(13)
+    for _ in range(CASES):
+        msg, samples = _base_motion_msg(rng, _text(rng), _text(rng), int(rng.integers(1, 12)))
+        pt = msg.points[0]
+        pt.transforms[0].translation.x = 1.5  # every field read, not only the writer's
+        pt.velocities[0].linear.y = -2.0
+        d = wire.read_base_motion(serialize(msg))
+        assert d.stamp_ns == samples[0][0] and d.frame_id == msg.header.frame_id
+        assert d.joint_names == tuple(msg.joint_names) and len(d.points) == len(samples)
+        assert d.points[0][1][0][0] == 1.5 and d.points[0][2][0][1] == -2.0
+        for (dt, tfs, vel, acc), (t_ns, q, om, f) in zip(d.points, samples, strict=True):
+            assert d.stamp_ns + dt == t_ns
+            assert _same_floats(tfs[0][3:7], q) and _same_floats(vel[0][3:6], om)
+            assert _same_floats(acc[0][0:3], f)
+        # the plant's reader (by index) gives what the generic one does, or the same reason
+        fast = wire.read_base_block(serialize(msg))
+        slow = wire.base_motion_samples(d)
+        if isinstance(slow, str):  # a random inf or nan among the values
+            assert fast == slow
+            continue
+        assert isinstance(fast, wire.BaseBlock) and fast.stamps_ns == slow.stamps_ns
+        for got, want in zip(fast[1:], slow[1:], strict=True):
+            assert _same_floats(got.reshape(-1), want.reshape(-1))
+
+
+def test_base_motion_samples_refuse_malformed_blocks() -> None:
+    msg = MultiDOFJointTrajectory()
+    msg.joint_names = [BASE_FRAME]
+    for k in range(3):
+        pt = MultiDOFJointTrajectoryPoint()
+        tf, vel, acc = Transform(), Twist(), Twist()
+        acc.linear.z = 9.80665
+        vel.angular.y = 0.1 * k
+        pt.transforms, pt.velocities, pt.accelerations = [tf], [vel], [acc]
+        pt.time_from_start = Duration(nanosec=k * 1_000_000)
+        msg.points.append(pt)
+
+    def check(raw: bytes) -> wire.BaseBlock | str:
+        got = wire.base_motion_samples(wire.read_base_motion(raw))
+        fast = wire.read_base_block(raw)
+        assert type(fast) is type(got) and str(fast) == str(got)
+        return got
+
+    b = check(serialize(msg))
+    assert isinstance(b, wire.BaseBlock)
+    assert b.stamps_ns == (0, 1_000_000, 2_000_000)
+    assert b.quat_gb_xyzw.shape == (3, 4) and b.quat_gb_xyzw[1, 3] == 1.0
+    assert b.omega_b_rad_s[2, 1] == 0.2 and b.specific_force_b_m_s2[0, 2] == 9.80665
+    msg.points[1].velocities[0].angular.y = math.nan
+    assert check(serialize(msg)) == "sample at 0.001000 s is not finite"
+    msg.points[1].velocities[0].angular.y = 0.0
+    msg.points[2].transforms = []
+    why = check(serialize(msg))
+    assert isinstance(why, str) and "0 transforms" in why
+    msg.joint_names = [BASE_FRAME, "other"]
+    assert "need one" in str(check(serialize(msg)))
+    msg.joint_names, msg.points = [BASE_FRAME], []
+    assert check(serialize(msg)) == "no point"
+    with pytest.raises(wire.CdrError, match="truncated"):
+        wire.read_base_block(serialize(msg)[:10])
 
 
 def test_imu_reader_inverts_rclpy() -> None:
@@ -171,15 +274,6 @@ def test_imu_reader_inverts_rclpy() -> None:
         assert _same_floats(d.angular_velocity_covariance, msg.angular_velocity_covariance)
         assert _same_floats(d.linear_acceleration_covariance, msg.linear_acceleration_covariance)
         assert wire.stamp_ns(serialize(msg)) == t_ns
-
-
-def test_base_imu_arrays_refuse_non_finite() -> None:
-    msg = Imu()
-    msg.linear_acceleration.z = 9.80665
-    q, w, f = wire.base_imu_arrays(wire.read_imu(serialize(msg)))  # type: ignore[misc]
-    assert q.shape == (1, 4) and w.shape == (1, 3) and f[0, 2] == 9.80665
-    msg.angular_velocity.y = math.nan
-    assert wire.base_imu_arrays(wire.read_imu(serialize(msg))) is None
 
 
 # ----------------------------------------------------------------------------- JointState

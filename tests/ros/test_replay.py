@@ -86,16 +86,17 @@ def _incomplete(bag: Path) -> str:
         "/isp/gyro": range(N_STEPS + 1),
         "/isp/joint_states": range(0, N_STEPS + 1, 8),
         "/isp/reference": range(N_STEPS + 1),
-        "/isp/base/imu": range(N_STEPS + 1),
+        "/isp/base/motion": range(N_STEPS + 1),
         "/isp/torque_command": range(N_STEPS),
     }
     seen: dict[str, set[int]] = {t: set() for t in want}
-    per_sample = [t for t in want if t != "/isp/reference"]
+    per_sample = [t for t in want if t not in ("/isp/reference", "/isp/base/motion")]
     with BagReader(bag) as r:
         for topic, _log, m in r.decoded(per_sample):
             st = m.header.stamp
             seen[topic].add((int(st.sec) * 10**9 + int(st.nanosec)) // 1_000_000)
     seen["/isp/reference"] = {t // 1_000_000 for t in _reference_stream(bag)}  # blocks
+    seen["/isp/base/motion"] = {t // 1_000_000 for t in _base_stream(bag)}
     gaps = {t: sorted(set(ks) - seen[t])[:3] for t, ks in want.items()}
     return ", ".join(f"{t} k={g}" for t, g in gaps.items() if g)
 
@@ -128,6 +129,25 @@ def _reference_stream(bag: Path) -> dict[int, np.ndarray]:
     return out
 
 
+def _base_stream(bag: Path) -> dict[int, np.ndarray]:
+    """stamp [ns] -> [quat, rate, specific force] of every base-motion point (blocks)."""
+    from isp_core.bag import BagReader
+
+    out: dict[int, np.ndarray] = {}
+    with BagReader(bag) as r:
+        for _t, _log, m in r.decoded(["/isp/base/motion"]):
+            st = m.header.stamp
+            t0 = int(st.sec) * 10**9 + int(st.nanosec)
+            for p in m.points:
+                d = p.time_from_start
+                o, w = p.transforms[0].rotation, p.velocities[0].angular
+                a = p.accelerations[0].linear
+                out[t0 + int(d.sec) * 10**9 + int(d.nanosec)] = np.array(
+                    [o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z]
+                )
+    return out
+
+
 def _truth_los(bag: Path, duration_s: float) -> np.ndarray:
     """Truth row ``los_rad`` of samples k = 0 .. n (every one: the recorder counts them)."""
     from isp_core.bag import BagReader
@@ -143,11 +163,6 @@ def _truth_los(bag: Path, duration_s: float) -> np.ndarray:
     return np.array([los[k] for k in range(n + 1)])
 
 
-def _imu_fields(m: Any) -> list[float]:
-    o, w, a = m.orientation, m.angular_velocity, m.linear_acceleration
-    return [o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z]
-
-
 # Process timing under load (two graph runs back to back on a loaded machine): a failed
 # attempt is retried (three in all); a run that never works still fails.
 @pytest.mark.flaky(reruns=2)
@@ -157,8 +172,8 @@ def test_1_recorded_base_motion_drives_the_swing_table(
     run1, bag1 = recorded
     extra = {"profile.type": "bag", "profile.bag.path": str(bag1)}
     run2 = _graph(tmp_path / "logs", tmp_path / "bag2", DURATION_S, extra)
-    base1 = _stream(bag1, "/isp/base/imu", _imu_fields)
-    base2 = _stream(tmp_path / "bag2", "/isp/base/imu", _imu_fields)
+    base1 = _base_stream(bag1)
+    base2 = _base_stream(tmp_path / "bag2")
     grid = [k * 1_000_000 for k in range(N_STEPS + 1)]
     assert set(grid) <= set(base1)
     # the second bag's base stream (its tail may be cut by --stop-after, see RECORD_S)

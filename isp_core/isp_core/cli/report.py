@@ -22,7 +22,7 @@ Alignment (``docs/INTERFACES.md``): truth sample ``k`` holds the state at ``t_k`
 the torque applied over the period that *ended* at ``t_k``; the offline sample ``k``
 holds the torque of ``[t_k, t_{k+1})``, so the applied and friction torques are taken
 from truth sample ``k + 1`` and the grid is ``k = 0 .. K - 2`` (``K`` truth samples),
-exactly the offline ``T = n_steps`` samples. Reference, torque command, base IMU,
+exactly the offline ``T = n_steps`` samples. Reference, torque command, base motion,
 gyro and controller signals are matched to ``k`` by their stamps. A missing required
 topic, a topic of another type, a gap in a stream or an unusable file gives one line
 on stderr and exit code 2; the bags are opened read-only.
@@ -88,7 +88,13 @@ BAG_TOPICS: tuple[TopicSpec, ...] = (
     ),
     # without it, the command as sent is the controller signals' torque_sat_nm (same doubles)
     TopicSpec("command", "isp/torque_command", "sensor_msgs/msg/JointState", False, "torque"),
-    TopicSpec("base", "isp/base/imu", "sensor_msgs/msg/Imu", True, "base motion"),
+    TopicSpec(
+        "base",
+        "isp/base/motion",
+        "trajectory_msgs/msg/MultiDOFJointTrajectory",
+        True,
+        "base motion",
+    ),
     TopicSpec("gyro", "isp/gyro", "sensor_msgs/msg/Imu", False, "gyro"),
     TopicSpec(
         "signals",
@@ -98,6 +104,10 @@ BAG_TOPICS: tuple[TopicSpec, ...] = (
         "controller signals",
     ),
 )
+
+#: The base motion of bags recorded before it went in blocks (read when the bag lacks
+#: the block topic).
+LEGACY_BASE = TopicSpec("base", "isp/base/imu", "sensor_msgs/msg/Imu", True, "base motion")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -152,6 +162,19 @@ def _x_command(msg: Any) -> Extracted:
     return [(_stamp_ns(msg), {"effort": np.asarray(msg.effort, dtype=np.float64)})]
 
 
+def _x_base_motion(msg: Any) -> Extracted:
+    if len(msg.points) < 1:
+        raise ValueError("base motion without points")
+    t0 = _stamp_ns(msg)
+    out: Extracted = []
+    for p in msg.points:
+        d = p.time_from_start
+        w = p.velocities[0].angular  # the rate of B in B (docs/INTERFACES.md)
+        rate = np.array([w.x, w.y, w.z], dtype=np.float64)
+        out.append((t0 + int(d.sec) * 1_000_000_000 + int(d.nanosec), {"rate": rate}))
+    return out
+
+
 def _x_imu(msg: Any) -> Extracted:
     w = msg.angular_velocity
     return [(_stamp_ns(msg), {"rate": np.array([w.x, w.y, w.z], dtype=np.float64)})]
@@ -161,7 +184,7 @@ _EXTRACT: dict[str, Callable[[Any], Extracted]] = {
     "truth": _x_truth,
     "reference": _x_reference,
     "command": _x_command,
-    "base": _x_imu,
+    "base": _x_base_motion,
     "gyro": _x_imu,
     "signals": _x_truth,
 }
@@ -215,6 +238,12 @@ def _read_streams(reader: BagReader, namespace: str) -> dict[str, dict[int, dict
     topic_key: dict[str, str] = {}
     for spec in BAG_TOPICS:
         name = _topic_name(spec, namespace)
+        legacy = _topic_name(LEGACY_BASE, namespace)
+        if spec.key == "base" and name not in reader.topics and legacy in reader.topics:
+            # a bag from before the base motion went in blocks: one Imu per sample
+            reader.require(legacy, LEGACY_BASE.type)
+            topic_key[legacy] = "base_imu"
+            continue
         if spec.required:
             reader.require(name, spec.type)
         elif name in reader.topics:
@@ -223,14 +252,15 @@ def _read_streams(reader: BagReader, namespace: str) -> dict[str, dict[int, dict
             continue
         topic_key[name] = spec.key
     out: dict[str, dict[int, dict[str, FloatArray]]] = {k: {} for k in topic_key.values()}
+    out["base"] = out.pop("base_imu", out.get("base", {}))
     for topic, _log_ns, msg in reader.decoded(list(topic_key)):
         key = topic_key[topic]
         try:
-            samples = _EXTRACT[key](msg)
+            samples = (_x_imu if key == "base_imu" else _EXTRACT[key])(msg)
         except (ValueError, AttributeError, TypeError, IndexError) as exc:
             raise BagError(f"{reader.path}: {topic}: malformed message ({exc})") from None
         for t_ns, fields in samples:
-            out[key][t_ns] = fields
+            out["base" if key == "base_imu" else key][t_ns] = fields
     return out
 
 
@@ -360,7 +390,7 @@ def read_bag(
 
     ref_what = "reference " + _topic_name(BAG_TOPICS[1], namespace)
     cmd_what = "torque command " + _topic_name(BAG_TOPICS[2], namespace)
-    base_what = "base IMU " + _topic_name(BAG_TOPICS[3], namespace)
+    base_what = "base motion " + _topic_name(BAG_TOPICS[3], namespace)
     signals: dict[str, FloatArray] = {}
     if streams.get("signals"):
         sig = streams["signals"]

@@ -5,8 +5,8 @@
 A load process publishes the graph's traffic on the real topic names and types at
 the control rate, paced on the wall clock: gyro, torque command, base motion,
 reference, truth, controller signals and /clock at 1 kHz (a harder load than the
-graph's, which sends the last five in blocks of ``ros.block_steps``), encoder at 125 Hz. isp_record records
-it (default topics). Printed per compression: messages published vs recorded, the
+graph's, which sends the last five in blocks of ``ros.block_steps``), encoder at 125 Hz.
+isp_record records it (default topics). Printed per compression: messages published vs recorded, the
 recorder's CPU time per wall second, bag bytes per simulated second, and the ratio
 recorded / published (1.0 = kept up, nothing lost). Needs the built workspace.
 """

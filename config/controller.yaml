@@ -138,5 +138,10 @@ isp_controller:
       # Fallback T = -K [omega_Px, omega_Az]: K = J * 100 rad/s on J = [4.0e-3, 1.46e-2]
       # kg m^2, a rate loop of 100 rad/s (a third of the PID rate loop's) [N m s/rad].
       fallback_damping_nm_s_rad: [0.4, 1.46]
+      # Real time: a sample processed more than 4 ms (4 periods) after its on-time arrival,
+      # inside a backlog, is beyond the delay margin the gains are tuned for (3 periods +
+      # 1 of jitter, TUNING.md): FALLBACK holds the last torque with the damping above about
+      # it (delay margin pi/2 / 100 rad/s = 16 ms) until samples are back within 2 ms [s].
+      lag_limit_s: 0.004
       # Bumpless blend into the controller's torque after a takeover / fallback [s].
       takeover_ramp_s: 0.05

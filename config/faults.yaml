@@ -42,6 +42,9 @@ isp_plant:
         delay_steps: 2            # fixed delay [control periods]
         jitter_steps: 1           # + uniform 0..1 periods
         loss_probability: 0.01    # 1 % of the commands lost
+        # The fixed delay is the controller's own (it processes its samples that late, as
+        # one starved of CPU does) and it knows: the supervisor's lag fallback.
+        in_controller: false
       param_drift:
         enabled: false
         start_s: 1.0

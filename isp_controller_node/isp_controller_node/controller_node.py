@@ -374,6 +374,10 @@ class ControllerNode(IspNode):
                 stale = late > STALE_PERIODS * self.dt_s
                 self.stale_steps += int(stale)
                 self.inner.hold_adaptation(stale)
+                if self.supervisor is not None:
+                    # far behind inside a backlog: the lag fallback (docs/SAFETY.md); a
+                    # late sample that came on its own is a pause of the source, not a lag
+                    self.supervisor.set_lag(late, not self._arrival.last_spaced)
                 # A stale sample's command inside a backlog burst acts on nothing and the
                 # newer ones follow at once: catching up costs no publications (~0.1 ms
                 # each), but a command still goes out at least every STALE_PUBLISH_S (the
@@ -784,6 +788,7 @@ class ControllerNode(IspNode):
                     ("faults_latched", st.faults_latched),
                     ("gyro_dropouts", st.gyro_dropouts),
                     ("encoder_fallbacks", st.encoder_fallbacks),
+                    ("lag_fallbacks", st.lag_fallbacks),
                     ("gyro_timeouts", self.gyro_timeouts),
                     ("fault_clears", self.fault_clears),
                     ("takeovers", self.takeovers),

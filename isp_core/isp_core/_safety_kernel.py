@@ -69,7 +69,8 @@ F_RAMP = 20  # ramp factor of this step [-]
 F_ERR_SINCE = 21  # since when |z1| is beyond tracking_error_max_rad [s] (NaN: it is not)
 F_TRACK_ERR = 22  # |z1| when the tracking-error rule fired [rad]
 F_TRACK_FOR = 23  # ... and how long it had been beyond the bound [s]
-NF = 24
+F_BIAS = 24  # lag fallback: the torque held under the damping, 2 columns [N m]
+NF = 26
 
 # ---- int state columns (0/1 flags, the mode)
 L_FAULT = 0  # latched fault
@@ -81,13 +82,16 @@ L_STALE = 5  # this step: encoder stale (fallback)
 L_MISSING = 6  # this step: no encoder sample for encoder_timeout_s
 L_CAUSE = 7  # this step: cause of a newly latched fault (CAUSE_*), 0 none
 L_EVENT = 8  # this step: EV_* bits (conditions met, latched or not)
-NL = 9
+L_LAG = 9  # this step: the controller is behind its samples (set by the supervisor)
+L_LAG_WAS = 10  # ... the step before
+NL = 11
 
 # ---- counters
 C_FAULTS = 0
 C_DROPOUTS = 1
 C_FALLBACKS = 2
-NC = 3
+C_LAGS = 3  # entries into the lag fallback
+NC = 4
 
 # ---- causes of a latched fault (L_CAUSE)
 CAUSE_GYRO_RANGE = 1
@@ -388,7 +392,12 @@ def post_step(t, a, has_out, t_cmd, t_sat, z1, wn, par, fs, fl, cnt, torque, sat
         # only where the controller's own torque goes out this step
         in_control = np.empty(n, dtype=np.bool_)
         for i in range(n):
-            in_control[i] = fl[i, L_HOLDING] == 0 and fl[i, L_STALE] == 0 and fl[i, L_FAULT] == 0
+            in_control[i] = (
+                fl[i, L_HOLDING] == 0
+                and fl[i, L_STALE] == 0
+                and fl[i, L_LAG] == 0
+                and fl[i, L_FAULT] == 0
+            )
         check_lost(t, a, t_cmd, z1, wn, in_control, par, fs, fl, cnt)
     lim = par[P_LIMIT]
     ramp_s = par[P_RAMP_S]
@@ -396,8 +405,16 @@ def post_step(t, a, has_out, t_cmd, t_sat, z1, wn, par, fs, fl, cnt, torque, sat
     for i in range(n):
         prev = fl[i, L_MODE]
         fault = fl[i, L_FAULT] != 0
-        stale = fl[i, L_STALE] != 0
+        lag = fl[i, L_LAG] != 0
+        stale = fl[i, L_STALE] != 0 or lag
         holding = fl[i, L_HOLDING] != 0
+        if lag and fl[i, L_LAG_WAS] == 0:
+            # behind: the last torque stays, with damping about it (docs/SAFETY.md)
+            fs[i, F_BIAS] = fs[i, F_TORQUE]
+            fs[i, F_BIAS + 1] = fs[i, F_TORQUE + 1]
+            if not fault:
+                cnt[C_LAGS] += 1
+        fl[i, L_LAG_WAS] = fl[i, L_LAG]
         # leaving FALLBACK blends back in; a pending takeover starts its ramp now
         if prev == FALLBACK and not stale and not holding and not fault:
             fl[i, L_RAMP_PENDING] = 1
@@ -425,7 +442,7 @@ def post_step(t, a, has_out, t_cmd, t_sat, z1, wn, par, fs, fl, cnt, torque, sat
             mode = FAULT
         if mode == HOLDING and prev != HOLDING:
             cnt[C_DROPOUTS] += 1
-        if mode == FALLBACK and prev != FALLBACK:
+        if mode == FALLBACK and prev != FALLBACK and fl[i, L_STALE] != 0:
             cnt[C_FALLBACKS] += 1
         fl[i, L_MODE] = mode
         if mode != NORMAL:
@@ -451,6 +468,8 @@ def post_step(t, a, has_out, t_cmd, t_sat, z1, wn, par, fs, fl, cnt, torque, sat
                     th = fs[i, F_ENC]
                     rate = math.sin(th) * fs[i, F_GYRO + 1] + math.cos(th) * fs[i, F_GYRO + 2]
                 u = -par[P_KD + j] * rate
+                if fl[i, L_LAG] != 0:
+                    u += fs[i, F_BIAS + j]
             elif mode == HOLDING:
                 u = fs[i, F_TORQUE + j]
             if fl[i, L_GYRO_OUT] != 0 or mode == FAULT:

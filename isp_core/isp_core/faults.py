@@ -27,7 +27,11 @@ window ``start_s <= t < start_s + duration_s``):
 * ``command_link``: commands between controller and plant delayed by ``delay_steps``
   plus a uniform random ``0 .. jitter_steps`` periods, and lost with
   ``loss_probability``; the plant applies the newest command that has arrived (never an
-  older one after a newer), else keeps the last applied;
+  older one after a newer), else keeps the last applied. With ``in_controller`` the
+  fixed delay is the controller's own (it processes its samples that late, as one
+  starved of CPU does) and it knows: the safety supervisor is told
+  (:meth:`FaultInjector.controller_lag_s`, ``SafetySupervisor.set_lag``), as the
+  controller node's arrival clock tells it in real time;
 * ``param_drift``: the plant factors drift linearly from the run's own
   (``plant.perturbation.*`` or Monte Carlo) values, ``factor * (1 + rate * tau)`` with
   ``tau = min(t - start_s, duration_s)``, inertia clamped to >= 0.05 and the others to
@@ -154,6 +158,13 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         "extra random delay, uniform 0 .. jitter_steps [control periods]",
         0,
         10000,
+    ),
+    ParamSpec(
+        "faults.command_link.in_controller",
+        "bool",
+        "the fixed delay is the controller's own (it processes its samples that late and"
+        " knows it: the safety supervisor's lag fallback), not the link's",
+        read_only=True,
     ),
     ParamSpec(
         "faults.command_link.loss_probability",
@@ -323,6 +334,13 @@ class FaultInjector:
         """The fault ``name`` is enabled and ``t_s`` lies in its window."""
         start, end = self._win[name]
         return self._on[name] and start <= t_s < end
+
+    def controller_lag_s(self, t_s: float) -> float:
+        """How late the controller processes the sample of ``t_s`` [s]: the fixed delay
+        of ``command_link`` with ``in_controller`` inside its window, else 0."""
+        if not self.params["command_link.in_controller"] or not self.active("command_link", t_s):
+            return 0.0
+        return self._delay * self.dt_s
 
     # ------------------------------------------------------------------ hooks
     def on_gyro(self, k: int, t_s: float, gyro_rad_s: FloatArray) -> FloatArray:

@@ -21,6 +21,10 @@ encoder missing        no valid sample for ``encoder_timeout_s``   rate-only dam
 encoder frozen         identical value for ``encoder_stale_s``     same (``FALLBACK``)
                        while the gyro integrates more than
                        ``encoder_stale_motion_rad``
+controller behind      a sample processed more than                the last torque held with
+                       ``lag_limit_s`` after its on-time arrival   rate damping about it
+                       inside a backlog (:meth:`set_lag`, real     (``FALLBACK``) until
+                       time)                                       within ``lag_limit_s / 2``
 encoder out of range   outside ``[encoder_min_rad, max_rad]``      zero torque, latched
                                                                    (``FAULT``)
 time jump              ``t`` not increasing, or a step above       re-init the controller,
@@ -202,6 +206,15 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         length=2,
     ),
     ParamSpec(
+        "safety.lag_limit_s",
+        "double",
+        "real time: a sample the controller processes this long after its on-time arrival,"
+        " inside a backlog, puts it in FALLBACK (last torque held, rate damping about it)"
+        " until it is back within half of this [s]",
+        1e-4,
+        10.0,
+    ),
+    ParamSpec(
         "safety.takeover_ramp_s",
         "double",
         "bumpless blend from the current torque to the controller's after a takeover [s]",
@@ -237,7 +250,7 @@ class SafetyStatus(NamedTuple):
         Why (empty when NORMAL); ``"member i: ..."`` prefixed when N > 1.
     member_states : tuple of SafetyState
         Per member.
-    time_jumps, faults_latched, gyro_dropouts, encoder_fallbacks : int
+    time_jumps, faults_latched, gyro_dropouts, encoder_fallbacks, lag_fallbacks : int
         Event counters since construction.
     """
 
@@ -248,13 +261,15 @@ class SafetyStatus(NamedTuple):
     faults_latched: int
     gyro_dropouts: int
     encoder_fallbacks: int
+    lag_fallbacks: int
 
     @classmethod
     def of_members(
-        cls, modes: Any, reasons: list[str], counters: tuple[int, int, int, int]
+        cls, modes: Any, reasons: list[str], counters: tuple[int, int, int, int, int]
     ) -> SafetyStatus:
         """The status of per-member state codes ``modes`` (N,) and ``reasons`` (N), with
-        the counters ``(time_jumps, faults_latched, gyro_dropouts, encoder_fallbacks)``."""
+        the counters ``(time_jumps, faults_latched, gyro_dropouts, encoder_fallbacks,
+        lag_fallbacks)``."""
         states = tuple(SafetyState(int(m)) for m in modes)
         worst = max(states)
         reason = ""
@@ -285,6 +300,7 @@ class SafetyParams:
     encoder_max_rad: tuple[float, float]
     max_time_step_s: float
     fallback_damping_nm_s_rad: tuple[float, float]
+    lag_limit_s: float
     takeover_ramp_s: float
 
     @classmethod
@@ -457,6 +473,7 @@ class SafetySupervisor:
         self._reasons = [""] * self._n
         self._pending_los: FloatArray | None = None
         self._reinit_pending = False
+        self._lag_s = 0.0
 
     # ------------------------------------------------------------------ counters
     @property
@@ -471,8 +488,13 @@ class SafetySupervisor:
 
     @property
     def encoder_fallbacks(self) -> int:
-        """Entries into ``FALLBACK`` since construction."""
+        """Entries into ``FALLBACK`` for a stale encoder since construction."""
         return int(self._cnt[_sk.C_FALLBACKS])
+
+    @property
+    def lag_fallbacks(self) -> int:
+        """Entries into ``FALLBACK`` for a controller behind its samples since construction."""
+        return int(self._cnt[_sk.C_LAGS])
 
     @property
     def _fault(self) -> BoolArray:
@@ -516,6 +538,7 @@ class SafetySupervisor:
             self.faults_latched,
             self.gyro_dropouts,
             self.encoder_fallbacks,
+            self.lag_fallbacks,
         )
         return SafetyStatus.of_members(self._fl[:, _sk.L_MODE], self._reasons, counters)
 
@@ -530,6 +553,32 @@ class SafetySupervisor:
         return self._fl[:, _sk.L_MODE].copy()
 
     # ------------------------------------------------------------------ step
+    def set_lag(self, lag_s: float, backlog: bool) -> None:
+        """How late the controller processes the next sample (real time), for its step.
+
+        A controller that falls behind its samples (starved of CPU) sends every command
+        that much later than the gains were tuned for: beyond a few periods the
+        high-bandwidth laws oscillate (docs/STATUS.md). From a sample processed more than
+        ``safety.lag_limit_s`` after its on-time arrival inside a ``backlog`` (samples
+        waiting behind it: not a pause of the source, whose late samples come spaced) to
+        the first within half of that, every member is in ``FALLBACK``: the torque of the
+        step before holds, with rate damping (``safety.fallback_damping_nm_s_rad``) about
+        it, which keeps a delay margin of about ``pi / 2`` over the damping bandwidth;
+        then the controller's torque ramps back in. Offline nothing calls this.
+
+        Parameters
+        ----------
+        lag_s : float
+            Lateness of the sample against its on-time arrival [s] (0: on time).
+        backlog : bool
+            Whether it was taken inside a burst of queued samples.
+        """
+        limit = self.params.lag_limit_s
+        was = bool(self._fl[0, _sk.L_LAG])
+        lag = lag_s > 0.5 * limit if was else (backlog and lag_s > limit)
+        self._fl[:, _sk.L_LAG] = int(lag)
+        self._lag_s = float(lag_s)
+
     def _latch(self, members: BoolArray, reason: str) -> None:
         """Latch ``members`` from Python (time, controller error) with ``reason``."""
         new = members & (self._fl[:, _sk.L_FAULT] == 0)
@@ -778,6 +827,12 @@ class SafetySupervisor:
                     f"after {p.gyro_lost_latch_s:g} s)"
                 )
             return f"gyro dropout ({gap * 1e3:.3g} ms): holding last torque"
+        if mode == SafetyState.FALLBACK and fl[i, _sk.L_LAG]:
+            return (
+                f"behind the gyro: a sample processed {self._lag_s * 1e3:.1f} ms after its "
+                f"on-time arrival (safety.lag_limit_s = {p.lag_limit_s * 1e3:g} ms): last "
+                "torque held with rate damping"
+            )
         if mode == SafetyState.FALLBACK:
             why = (
                 f"no encoder sample for {t - fs[i, _sk.F_T_ENC]:.4g} s"

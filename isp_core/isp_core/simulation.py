@@ -555,6 +555,10 @@ def _run_steps(scenario: Scenario, s: _Setup, progress: ProgressFn | None = None
             ref_k = ReferenceSample(*(part[k : k + 1] for part in ref_all))
         else:
             ref_k = ReferenceSample(*(np.broadcast_to(part[k], (n_batch, 2)) for part in ref_all))
+        if faults is not None and supervisor is not None:
+            # a controller behind its samples knows it (the node: its arrival clock)
+            lag_s = faults.controller_lag_s(t_k)
+            supervisor.set_lag(lag_s, lag_s > 0.0)
         out = ctrl.step(t_k, gyro_k, enc, ref_k)
         if safety_rec is not None and supervisor is not None:
             safety_rec[k] = supervisor.member_states

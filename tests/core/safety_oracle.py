@@ -59,6 +59,7 @@ class OracleSupervisor:
         self.faults_latched = 0
         self.gyro_dropouts = 0
         self.encoder_fallbacks = 0
+        self.lag_fallbacks = 0
         self._clear_state(np.zeros((n, 2)))
 
     # ------------------------------------------------------------------ protocol
@@ -96,6 +97,10 @@ class OracleSupervisor:
         self._err_avg = np.zeros(n)  # |z1| over the same window
         self._err_since = np.full(n, np.nan)  # |z1| beyond tracking_error_max_rad since
         self._gyro_out = np.zeros(n, dtype=bool)  # lost beyond gyro_timeout_s, not latched
+        self._lag = False  # behind its samples (set_lag), this step and the one before
+        self._lag_was = False
+        self._lag_s = 0.0
+        self._bias = np.zeros((n, 2))  # the torque held under the lag fallback's damping
 
     # ------------------------------------------------------------------ commands
     def clear_fault(self) -> None:
@@ -133,6 +138,7 @@ class OracleSupervisor:
             self.faults_latched,
             self.gyro_dropouts,
             self.encoder_fallbacks,
+            self.lag_fallbacks,
         )
         return SafetyStatus.of_members(self._modes, self._reasons, counters)
 
@@ -147,6 +153,13 @@ class OracleSupervisor:
         return self._modes.copy()
 
     # ------------------------------------------------------------------ step
+    def set_lag(self, lag_s: float, backlog: bool) -> None:
+        """``SafetySupervisor.set_lag``: behind beyond lag_limit_s in a backlog, back within
+        half of it."""
+        limit = self.params.lag_limit_s
+        self._lag = lag_s > 0.5 * limit if self._lag else (backlog and lag_s > limit)
+        self._lag_s = float(lag_s)
+
     def _latch(self, members: BoolArray, reason: str) -> None:
         new = members & ~self._fault
         if new.any():
@@ -260,7 +273,7 @@ class OracleSupervisor:
             if los is not None and np.isfinite(los).all():
                 self._last_los = np.array(los, dtype=np.float64)
             # only where the controller's own torque goes out this step
-            self._check_lost(out, dt, ~holding & ~stale & ~self._fault)
+            self._check_lost(out, dt, ~holding & ~stale & ~self._fault & (not self._lag))
 
         # ---- per-member reasons
         for i in range(n):
@@ -273,6 +286,12 @@ class OracleSupervisor:
                 )
             elif holding[i]:
                 reasons[i] = f"gyro dropout ({gap[i] * 1e3:.3g} ms): holding last torque"
+            elif self._lag:
+                reasons[i] = (
+                    f"behind the gyro: a sample processed {self._lag_s * 1e3:.1f} ms after its "
+                    f"on-time arrival (safety.lag_limit_s = {p.lag_limit_s * 1e3:g} ms): last "
+                    "torque held with rate damping"
+                )
             elif stale[i]:
                 why = (
                     f"no encoder sample for {t - self._t_enc[i]:.4g} s"
@@ -356,6 +375,13 @@ class OracleSupervisor:
         lim = self._lim
         prev = self._modes
         modes = np.full(n, int(SafetyState.NORMAL))
+        enc_stale = stale
+        if self._lag and not self._lag_was:
+            # behind: the last torque stays, with damping about it
+            self._bias = self._last_torque.copy()
+            self.lag_fallbacks += int((~self._fault).sum())
+        self._lag_was = self._lag
+        stale = stale | self._lag
         # leaving FALLBACK blends back in; a pending takeover starts its ramp now
         back = (prev == SafetyState.FALLBACK) & ~stale & ~holding & ~self._fault
         if back.any():
@@ -374,7 +400,7 @@ class OracleSupervisor:
             ((modes == SafetyState.HOLDING) & (prev != SafetyState.HOLDING)).sum()
         )
         self.encoder_fallbacks += int(
-            ((modes == SafetyState.FALLBACK) & (prev != SafetyState.FALLBACK)).sum()
+            ((modes == SafetyState.FALLBACK) & (prev != SafetyState.FALLBACK) & enc_stale).sum()
         )
         for i in range(n):
             if self._fault[i]:
@@ -395,7 +421,7 @@ class OracleSupervisor:
         torque = np.where(rec[:, None], blend, torque)
         if g_use is not None and stale.any():
             rates = los_axis_rates(g_use, self._last_enc[:, 0])
-            fallback = -self._kd * rates
+            fallback = -self._kd * rates + (self._bias if self._lag else 0.0)
             torque = np.where((modes == SafetyState.FALLBACK)[:, None], fallback, torque)
         torque = np.where((modes == SafetyState.HOLDING)[:, None], self._last_torque, torque)
         torque = np.where(self._gyro_out[:, None], 0.0, torque)

@@ -360,3 +360,75 @@ def test_saturated_recovery_is_not_lost_but_growth_is() -> None:
         for z1 in z1s:
             sup._check_lost(out(float(z1)), DT, np.ones(1, dtype=bool))
         assert bool(sup._fault[0]) is lost
+
+
+def test_lag_fallback_holds_the_torque_with_damping_then_ramps_back() -> None:
+    """set_lag: beyond lag_limit_s inside a backlog -> FALLBACK (the torque of the step
+    before plus rate damping), named; a late sample that came spaced does not enter;
+    back within half the limit -> RECOVERING, then NORMAL; counted apart from the
+    encoder's fallbacks."""
+    sup = _sup()
+    limit = sup.params.lag_limit_s
+    _run(sup, 0, 40)
+    sup.set_lag(2.0 * limit, backlog=False)  # the source paused: not a lag
+    held = _run(sup, 40, 41)[0].torque_sat_nm.copy()
+    assert sup.state == S.NORMAL
+    g = np.array([[0.02, 0.01, -0.03]])
+    kd = np.array(sup.params.fallback_damping_nm_s_rad)
+    rates = los_axis_rates(g, np.array([0.1 + 1e-4 * 40]))
+    sup.set_lag(2.0 * limit, backlog=True)
+    out = sup.step(41 * DT, g, None, _ref())
+    assert sup.state == S.FALLBACK
+    assert sup.status.reason.startswith("behind the gyro: a sample processed")
+    # the torque of the step before holds, with the damping about it
+    np.testing.assert_allclose(out.torque_sat_nm, held - kd * rates, rtol=1e-12)
+    sup.set_lag(0.6 * limit, backlog=False)  # still behind: stays (hysteresis)
+    out = sup.step(42 * DT, 2.0 * g, None, _ref())
+    assert sup.state == S.FALLBACK
+    np.testing.assert_allclose(out.torque_sat_nm, held - 2.0 * kd * rates, rtol=1e-12)
+    sup.set_lag(0.4 * limit, backlog=False)  # back within half the limit
+    _run(sup, 43, 44)
+    assert sup.state == S.RECOVERING
+    sup.set_lag(0.0, backlog=False)
+    _run(sup, 44, 120)
+    assert sup.state == S.NORMAL
+    assert sup.status.lag_fallbacks == 1 and sup.status.encoder_fallbacks == 0
+
+
+@pytest.mark.parametrize("kind", CONTROLLER_TYPES)
+def test_controller_behind_goes_to_the_lag_fallback_and_holds(kind: str) -> None:
+    """Case 1, the controller 10 periods behind its samples for 0.35 s (a controller
+    starved of CPU; faults.command_link.in_controller): told so, the supervisor's lag
+    fallback keeps the gimbal within a few mrad and the drive unsaturated, where the
+    same delay unnoticed makes every tuned law oscillate (docs/STATUS.md)."""
+    over = {
+        "scenario.duration_s": 3.5,
+        "safety.enabled": True,
+        "faults.command_link.enabled": True,
+        "faults.command_link.delay_steps": 10,
+        "faults.command_link.jitter_steps": 0,
+        "faults.command_link.loss_probability": 0.0,
+        "faults.command_link.start_s": 2.0,
+        "faults.command_link.duration_s": 0.35,
+    }
+    base = Scenario.load([SCEN / "case1.yaml"]).with_controller(kind)
+    runs = {
+        told: simulate(
+            base.with_overrides("/**", {**over, "faults.command_link.in_controller": told})
+        )
+        for told in (False, True)
+    }
+
+    def figures(r: Any) -> tuple[float, float]:
+        w = r.t_s > 1.9
+        err = np.abs(r.los_angle_rad - r.reference_rad)[0, w, 0] * 1e3
+        sat = np.mean(np.abs(r.torque_sent_nm[0, w]) >= r.torque_limit_nm * (1 - 1e-6))
+        return float(err.max()), float(sat)
+
+    (err0, sat0), (err1, sat1) = figures(runs[False]), figures(runs[True])
+    told = runs[True].safety_state
+    assert told is not None and np.any(told == S.FALLBACK) and not np.any(told == S.FAULT)
+    assert err1 < 8.0 and sat1 == 0.0, (kind, err1, sat1)
+    assert sat0 > 0.001 and err0 > 2.0 * err1, (kind, err0, sat0)  # unnoticed: oscillates
+    # and back to normal control after it
+    assert np.all(told[0, runs[True].t_s > 2.6] == S.NORMAL)

@@ -3,7 +3,8 @@
 Every branch of the supervisor is driven: missing and non-finite gyro rows, out-of-range
 gyro and encoder, frozen and missing encoders, time jumps both ways, a non-finite time,
 a raising controller, saturation with a growing error, an NN weight norm beyond its
-bound, ``clear_fault`` and ``takeover`` at random steps. States, reasons, counters and
+bound, ``clear_fault`` and ``takeover`` at random steps, and episodes of a controller
+behind its samples (``set_lag``). States, reasons, counters and
 torques must agree at every step (``tests/core/safety_oracle.py`` is the numpy
 implementation the kernels replaced).
 """
@@ -112,7 +113,11 @@ def _inputs(rng: np.random.Generator, n: int, k: int, t: float) -> tuple[Any, ..
         if 500 <= k % 700 < 600:
             enc[:] = 0.1  # frozen while the gyro moves
     action = "clear" if r[4] < 0.01 else "takeover" if r[4] < 0.015 else ""
-    return t, gyro, enc, action
+    # behind its samples now and then: late in a backlog, late but spaced, on time again
+    lag = (0.0, False)
+    if 1000 <= k % 1200 < 1100:
+        lag = (0.01 * r[5], r[6] < 0.7)
+    return t, gyro, enc, action, lag
 
 
 @pytest.mark.parametrize(("n", "seed"), [(1, 0), (1, 1), (4, 2)])
@@ -131,10 +136,12 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
     ref = ReferenceSample(np.tile([0.1, 0.0], (n, 1)), np.zeros((n, 2)), np.zeros((n, 2)))
     seen: set[int] = set()
     causes: set[str] = set()
+    lag_reasons = 0
     for k in range(2500):
-        t, gyro, enc, action = _inputs(rng, n, k, k * 1e-3)
+        t, gyro, enc, action, lag = _inputs(rng, n, k, k * 1e-3)
         outs = []
         for s in sups:
+            s.set_lag(*lag)
             if action == "clear":
                 s.clear_fault()
             elif action == "takeover":
@@ -152,6 +159,7 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
         assert a == b, where
         seen.update(int(m) for m in sups[0].member_states)
         causes.update(r for r in sups[0]._fault_reason if r)
+        lag_reasons += any(r.startswith("behind the gyro") for r in sups[0]._reasons)
     # the controllers saw the same calls (inputs passed on, re-initialisations)
     c0, c1 = (stub.calls for stub in stubs)
     assert len(c0) == len(c1)
@@ -161,6 +169,8 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
             np.testing.assert_array_equal(u, v)
     assert seen == {0, 1, 2, 3, 4}  # every state was visited
     assert sups[0].faults_latched > 5 and sups[0].time_jumps > 5
+    # (the lag fallback of a member in a latched fault does not count)
+    assert sups[0].lag_fallbacks >= 1 and sups[0].encoder_fallbacks >= 1 and lag_reasons > 5
     if n > 3:  # both lost-gimbal rules fired (members 0 and 2, member 3)
         for cause in ("gimbal lost: drive saturated", "gimbal lost: tracking error"):
             assert any(r.startswith(cause) for r in causes), causes

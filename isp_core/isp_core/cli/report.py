@@ -139,23 +139,27 @@ def _x_truth(msg: Any) -> Extracted:
     return [(round(t_s * 1e9), rows) for t_s, rows in _multiarray(msg)]
 
 
-def _x_reference(msg: Any) -> Extracted:
+def _points(msg: Any, what: str, fields: Callable[[Any], dict[str, FloatArray]]) -> Extracted:
+    """The points of a trajectory block, each at header stamp + its ``time_from_start``."""
     if len(msg.points) < 1:
-        raise ValueError("reference without points")
+        raise ValueError(f"{what} without points")
     t0 = _stamp_ns(msg)
     out: Extracted = []
     for p in msg.points:
         d = p.time_from_start
-        out.append(
-            (
-                t0 + int(d.sec) * 1_000_000_000 + int(d.nanosec),
-                {
-                    "angle": np.asarray(p.positions, dtype=np.float64),
-                    "rate": np.asarray(p.velocities, dtype=np.float64),
-                },
-            )
-        )
+        out.append((t0 + int(d.sec) * 1_000_000_000 + int(d.nanosec), fields(p)))
     return out
+
+
+def _x_reference(msg: Any) -> Extracted:
+    return _points(
+        msg,
+        "reference",
+        lambda p: {
+            "angle": np.asarray(p.positions, dtype=np.float64),
+            "rate": np.asarray(p.velocities, dtype=np.float64),
+        },
+    )
 
 
 def _x_command(msg: Any) -> Extracted:
@@ -163,16 +167,11 @@ def _x_command(msg: Any) -> Extracted:
 
 
 def _x_base_motion(msg: Any) -> Extracted:
-    if len(msg.points) < 1:
-        raise ValueError("base motion without points")
-    t0 = _stamp_ns(msg)
-    out: Extracted = []
-    for p in msg.points:
-        d = p.time_from_start
+    def rate(p: Any) -> dict[str, FloatArray]:
         w = p.velocities[0].angular  # the rate of B in B (docs/INTERFACES.md)
-        rate = np.array([w.x, w.y, w.z], dtype=np.float64)
-        out.append((t0 + int(d.sec) * 1_000_000_000 + int(d.nanosec), {"rate": rate}))
-    return out
+        return {"rate": np.array([w.x, w.y, w.z], dtype=np.float64)}
+
+    return _points(msg, "base motion", rate)
 
 
 def _x_imu(msg: Any) -> Extracted:

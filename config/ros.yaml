@@ -55,5 +55,9 @@ isp_plant:
   ros__parameters:
     ros:
       # Real-time mode: torque goes to zero when no command arrived for this long
-      # (steady clock) [ms]. Ten control periods.
-      watchdog_ms: 10.0
+      # (steady clock) [ms]. Fifty control periods, as long as the controller's supervisor
+      # holds the torque through a gyro dropout (safety.gyro_timeout_s): holding the last
+      # command through a stall of the controller of up to 50 ms costs nothing in Case 1
+      # (peak error 0.314 mrad, as without), zeroing it after 10 ms cost LOS-rate peaks of
+      # 0.1-1 rad/s per stall (docs/STATUS.md).
+      watchdog_ms: 50.0

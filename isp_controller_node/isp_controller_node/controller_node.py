@@ -78,7 +78,7 @@ SELF_STARVED_S = 0.01
 #: without the grace a stall longer than safety.gyro_timeout_s read as a dropout [s].
 RESUME_GRACE_S = 0.005
 #: Real time: while catching up on stale samples, publish a command at least this often
-#: (half of the plant's default watchdog, ros.watchdog_ms = 10 ms) [s].
+#: (well within the plant's default watchdog, ros.watchdog_ms = 50 ms) [s].
 STALE_PUBLISH_S = 0.005
 
 #: std_srvs/Trigger service that unlatches a safety fault (relative name, like the topics).

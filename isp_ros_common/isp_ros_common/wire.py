@@ -725,14 +725,21 @@ def read_joint_state(raw: bytes) -> JointStateData:
     return JointStateData(stamp, frame, names, r.f64_seq(), r.f64_seq(), r.f64_seq())
 
 
-def read_joint_trajectory(raw: bytes) -> JointTrajectoryData:
-    """trajectory_msgs/JointTrajectory, every point."""
-    r = _Reader(raw, "trajectory_msgs/JointTrajectory")
+def _trajectory_head(r: _Reader, min_point: int) -> tuple[int, str, tuple[str, ...], int]:
+    """Header stamp, frame id, joint names and point count of a trajectory message
+    (a point takes ``min_point`` bytes at least)."""
     stamp = r.stamp_ns()
     frame = r.string()
     names = r.strings()
     n_points = r.u32()
-    r.fits(n_points, 16, "point sequence")  # 4 counts + duration at least
+    r.fits(n_points, min_point, "point sequence")
+    return stamp, frame, names, n_points
+
+
+def read_joint_trajectory(raw: bytes) -> JointTrajectoryData:
+    """trajectory_msgs/JointTrajectory, every point."""
+    r = _Reader(raw, "trajectory_msgs/JointTrajectory")
+    stamp, frame, names, n_points = _trajectory_head(r, 16)  # 4 counts + duration
     points = []
     for _ in range(n_points):
         p, v, a, e = r.f64_seq(), r.f64_seq(), r.f64_seq(), r.f64_seq()
@@ -743,11 +750,7 @@ def read_joint_trajectory(raw: bytes) -> JointTrajectoryData:
 def read_base_motion(raw: bytes) -> BaseMotionData:
     """trajectory_msgs/MultiDOFJointTrajectory, every point (any number of joints)."""
     r = _Reader(raw, "trajectory_msgs/MultiDOFJointTrajectory")
-    stamp = r.stamp_ns()
-    frame = r.string()
-    names = r.strings()
-    n_points = r.u32()
-    r.fits(n_points, 20, "point sequence")  # 3 counts + duration at least
+    stamp, frame, names, n_points = _trajectory_head(r, 20)  # 3 counts + duration
     points = []
     for _ in range(n_points):
         n = r.u32()

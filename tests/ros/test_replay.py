@@ -113,39 +113,36 @@ def _stream(bag: Path, topic: str, fields: Any) -> dict[int, np.ndarray]:
     return out
 
 
-def _reference_stream(bag: Path) -> dict[int, np.ndarray]:
-    """stamp [ns] -> [angle, rate, accel] of every reference point (blocks of points)."""
+def _points_stream(bag: Path, topic: str, fields: Any) -> dict[int, np.ndarray]:
+    """stamp [ns] -> ``fields(point)`` of every point of a trajectory topic (blocks)."""
     from isp_core.bag import BagReader
 
     out: dict[int, np.ndarray] = {}
     with BagReader(bag) as r:
-        for _t, _log, m in r.decoded(["/isp/reference"]):
+        for _t, _log, m in r.decoded([topic]):
             st = m.header.stamp
             t0 = int(st.sec) * 10**9 + int(st.nanosec)
             for p in m.points:
                 d = p.time_from_start
-                t = t0 + int(d.sec) * 10**9 + int(d.nanosec)
-                out[t] = np.array([*p.positions, *p.velocities, *p.accelerations])
+                out[t0 + int(d.sec) * 10**9 + int(d.nanosec)] = np.asarray(fields(p))
     return out
+
+
+def _reference_stream(bag: Path) -> dict[int, np.ndarray]:
+    """stamp [ns] -> [angle, rate, accel] of every reference point."""
+    return _points_stream(
+        bag, "/isp/reference", lambda p: [*p.positions, *p.velocities, *p.accelerations]
+    )
 
 
 def _base_stream(bag: Path) -> dict[int, np.ndarray]:
-    """stamp [ns] -> [quat, rate, specific force] of every base-motion point (blocks)."""
-    from isp_core.bag import BagReader
+    """stamp [ns] -> [quat, rate, specific force] of every base-motion point."""
 
-    out: dict[int, np.ndarray] = {}
-    with BagReader(bag) as r:
-        for _t, _log, m in r.decoded(["/isp/base/motion"]):
-            st = m.header.stamp
-            t0 = int(st.sec) * 10**9 + int(st.nanosec)
-            for p in m.points:
-                d = p.time_from_start
-                o, w = p.transforms[0].rotation, p.velocities[0].angular
-                a = p.accelerations[0].linear
-                out[t0 + int(d.sec) * 10**9 + int(d.nanosec)] = np.array(
-                    [o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z]
-                )
-    return out
+    def fields(p: Any) -> list[float]:
+        o, w, a = p.transforms[0].rotation, p.velocities[0].angular, p.accelerations[0].linear
+        return [o.x, o.y, o.z, o.w, w.x, w.y, w.z, a.x, a.y, a.z]
+
+    return _points_stream(bag, "/isp/base/motion", fields)
 
 
 def _truth_los(bag: Path, duration_s: float) -> np.ndarray:

@@ -564,7 +564,8 @@ class SafetySupervisor:
         the first within half of that, every member is in ``FALLBACK``: the torque of the
         step before holds, with rate damping (``safety.fallback_damping_nm_s_rad``) about
         it, which keeps a delay margin of about ``pi / 2`` over the damping bandwidth;
-        then the controller's torque ramps back in. Offline nothing calls this.
+        then the controller's torque ramps back in. Offline, ``simulate`` calls it for
+        ``faults.command_link.in_controller``; the controller node calls it in real time.
 
         Parameters
         ----------

@@ -45,7 +45,6 @@ __all__ = [
     "BaseBlock",
     "BaseMotionData",
     "BaseMotionWriter",
-    "BaseSampleT",
     "CdrError",
     "ClockWriter",
     "GyroWriter",
@@ -79,8 +78,6 @@ _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time and Duration (int32, uint32)
 _D3 = struct.Struct("<3d")
 _D4 = struct.Struct("<4d")
-_D7 = struct.Struct("<7d")  # geometry_msgs/Transform: translation, rotation (x, y, z, w)
-_D6 = struct.Struct("<6d")  # geometry_msgs/Twist: linear, angular
 _D37 = struct.Struct("<37d")  # the doubles of sensor_msgs/Imu, orientation .. covariance
 _DIM_TAIL = struct.Struct("<II")  # MultiArrayDimension size, stride
 _UNKNOWN_COV = (-1.0,) + (0.0,) * 8  # REP 145 / Imu docs: this field is not provided
@@ -215,10 +212,6 @@ class GyroWriter(_ImuTemplate):
         _pack_stamp(self.buf, self._stamp, t_ns)
         _D3.pack_into(self.buf, self._w, w[0], w[1], w[2])
         return bytes(self.buf)
-
-
-#: One base-motion sample: (stamp [ns], quat (4,), omega (3,), specific force (3,)).
-BaseSampleT = tuple[int, FloatArray, FloatArray, FloatArray]
 
 
 class _MultiDofLayout(NamedTuple):
@@ -357,21 +350,25 @@ class BaseMotionWriter:
 
     def fill(self, t_ns: int, sample: Any) -> bytes:
         """One sample as a message of one point (samples added before stay pending)."""
-        one = BaseMotionWriter(1, self.frame_id, self.joint_name)
-        out = one.add(t_ns, sample)
-        assert out is not None
-        self.padding = one.padding
-        return out
+        return self._template(1).fill(
+            np.array([t_ns], dtype=np.int64),
+            sample.quat_gb_xyzw.reshape(1, 4),
+            sample.omega_b_rad_s.reshape(1, 3),
+            sample.specific_force_b_m_s2.reshape(1, 3),
+        )
 
     def flush(self) -> bytes | None:
         n, self._n = self._n, 0
         if n == 0:
             return None
+        return self._template(n).fill(self._t[:n], self._q[:n], self._w[:n], self._f[:n])
+
+    def _template(self, n: int) -> _MultiDofTemplate:
         tpl = self._templates.get(n)
         if tpl is None:  # one template per block length (the last block may be short)
             tpl = self._templates[n] = _MultiDofTemplate(self.joint_name, n, self.frame_id)
         self.padding = tpl.padding
-        return tpl.fill(self._t[:n], self._q[:n], self._w[:n], self._f[:n])
+        return tpl
 
 
 class JointStateWriter:
@@ -819,26 +816,34 @@ def read_base_block(raw: bytes) -> BaseBlock | str:
     :func:`read_base_motion` and :func:`base_motion_samples`, which accept the same
     messages and name what is wrong. CdrError if the bytes are not the message at all.
     """
+    block = _base_block_by_index(raw)
+    return block if block is not None else base_motion_samples(read_base_motion(raw))
+
+
+def _base_block_by_index(raw: bytes) -> BaseBlock | None:
+    """:func:`read_base_block`'s fast path; None when the bytes are not that layout with
+    valid values (the generic readers then say why)."""
     r = _Reader(raw, "trajectory_msgs/MultiDOFJointTrajectory")
     stamp = r.stamp_ns()
     r.string()
-    if r.u32() == 1:
-        r.string()
-        n = r.u32()
-        if 0 < n <= (len(raw) - r.pos) // 180:  # a point takes 180 bytes at least
-            lay = _multidof_layout(r.pos, n)
-            if lay.end <= len(raw):  # (a serializer may leave slack after the end)
-                ints = np.frombuffer(raw, dtype="<i4", count=lay.end // 4)[lay.ints]
-                nsec = ints[:, 4]
-                if (ints[:, 0:3] == 1).all() and 0 <= nsec.min() and nsec.max() < _NS:
-                    f8 = np.frombuffer(raw, dtype="<f8", offset=_HDR, count=(lay.end - _HDR) // 8)
-                    vals = f8[lay.doubles]
-                    if np.isfinite(vals).all():
-                        dt = ints[:, 3].astype(np.int64) * _NS + nsec
-                        return BaseBlock(
-                            tuple((stamp + dt).tolist()), vals[:, 0:4], vals[:, 4:7], vals[:, 7:10]
-                        )
-    return base_motion_samples(read_base_motion(raw))
+    if r.u32() != 1:
+        return None
+    r.string()
+    n = r.u32()
+    if not 0 < n <= (len(raw) - r.pos) // 180:  # a point takes 180 bytes at least
+        return None
+    lay = _multidof_layout(r.pos, n)
+    if lay.end > len(raw):  # (a serializer may leave slack after the end, not less)
+        return None
+    ints = np.frombuffer(raw, dtype="<i4", count=lay.end // 4)[lay.ints]
+    nsec = ints[:, 4]
+    if not ((ints[:, 0:3] == 1).all() and 0 <= nsec.min() and nsec.max() < _NS):
+        return None
+    vals = np.frombuffer(raw, dtype="<f8", offset=_HDR, count=(lay.end - _HDR) // 8)[lay.doubles]
+    if not np.isfinite(vals).all():
+        return None
+    dt = ints[:, 3].astype(np.int64) * _NS + nsec
+    return BaseBlock(tuple((stamp + dt).tolist()), vals[:, 0:4], vals[:, 4:7], vals[:, 7:10])
 
 
 def base_motion_samples(d: BaseMotionData) -> BaseBlock | str:

@@ -85,19 +85,14 @@ class SwingTableNode(IspNode):
         while self.next_k <= last:
             k = self.next_k
             t_ns = self.t_ns(k)
+            last_k = k == self.n_steps
             base = self._base_writer.add(t_ns, self.base_series[k])
-            if base is None and k == self.n_steps:
-                base = self._base_writer.flush()
-            if base is not None:
-                self._base_pub.publish(base)
+            _send(self._base_pub, self._base_writer, base, last_k)
             ref = self.ref_series
             block = self._ref_writer.add(
                 t_ns, ref.angle_rad[k], ref.rate_rad_s[k], ref.accel_rad_s2[k]
             )
-            if block is None and k == self.n_steps:
-                block = self._ref_writer.flush()
-            if block is not None:
-                self._ref_pub.publish(block)
+            _send(self._ref_pub, self._ref_writer, block, last_k)
             self.next_k += 1
             self.rate.tick()
 
@@ -163,6 +158,14 @@ class SwingTableNode(IspNode):
                 ("n_steps", self.n_steps),
             ],
         )
+
+
+def _send(pub: Any, writer: Any, block: bytes | None, last: bool) -> None:
+    """Publish a block a writer's ``add`` completed; after the run's last sample, its rest."""
+    if block is None and last:
+        block = writer.flush()
+    if block is not None:
+        pub.publish(block)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -234,14 +234,15 @@ def bag_params(reader: BagReader, overlays: Sequence[Path]) -> dict[str, Any]:
 
 def _read_streams(reader: BagReader, namespace: str) -> dict[str, dict[int, dict[str, FloatArray]]]:
     """Per table key: sample time [ns] -> fields, for every table topic in the bag."""
-    topic_key: dict[str, str] = {}
+    # topic -> (table key, extractor)
+    topic_key: dict[str, tuple[str, Callable[[Any], Extracted]]] = {}
+    legacy = _topic_name(LEGACY_BASE, namespace)
     for spec in BAG_TOPICS:
         name = _topic_name(spec, namespace)
-        legacy = _topic_name(LEGACY_BASE, namespace)
         if spec.key == "base" and name not in reader.topics and legacy in reader.topics:
             # a bag from before the base motion went in blocks: one Imu per sample
             reader.require(legacy, LEGACY_BASE.type)
-            topic_key[legacy] = "base_imu"
+            topic_key[legacy] = (spec.key, _x_imu)
             continue
         if spec.required:
             reader.require(name, spec.type)
@@ -249,17 +250,16 @@ def _read_streams(reader: BagReader, namespace: str) -> dict[str, dict[int, dict
             reader.require(name, spec.type)
         else:
             continue
-        topic_key[name] = spec.key
-    out: dict[str, dict[int, dict[str, FloatArray]]] = {k: {} for k in topic_key.values()}
-    out["base"] = out.pop("base_imu", out.get("base", {}))
+        topic_key[name] = (spec.key, _EXTRACT[spec.key])
+    out: dict[str, dict[int, dict[str, FloatArray]]] = {k: {} for k, _x in topic_key.values()}
     for topic, _log_ns, msg in reader.decoded(list(topic_key)):
-        key = topic_key[topic]
+        key, extract = topic_key[topic]
         try:
-            samples = (_x_imu if key == "base_imu" else _EXTRACT[key])(msg)
+            samples = extract(msg)
         except (ValueError, AttributeError, TypeError, IndexError) as exc:
             raise BagError(f"{reader.path}: {topic}: malformed message ({exc})") from None
         for t_ns, fields in samples:
-            out["base" if key == "base_imu" else key][t_ns] = fields
+            out[key][t_ns] = fields
     return out
 
 

@@ -80,6 +80,12 @@ RESUME_GRACE_S = 0.005
 #: Real time: while catching up on stale samples, publish a command at least this often
 #: (well within the plant's default watchdog, ros.watchdog_ms = 50 ms) [s].
 STALE_PUBLISH_S = 0.005
+#: Real time: samples taken back to back (not spaced) this many in a row make a backlog
+#: for the supervisor's lag fallback: a controller starved for longer than
+#: safety.lag_limit_s finds that many periods queued, where a stall of the whole
+#: machine (the plant paused with it) leaves only the one or two in flight (counted as a
+#: backlog, they put the supervisor in its fallback at every such stall).
+LAG_BACKLOG_SAMPLES = 4
 
 #: std_srvs/Trigger service that unlatches a safety fault (relative name, like the topics).
 CLEAR_FAULT_SERVICE = "isp/controller/clear_fault"
@@ -176,6 +182,7 @@ class ControllerNode(IspNode):
         self._first_wait_wall: float | None = None  # inputs matched, no sample yet
         self._first_wait_warned = False
         self.stale_steps = 0
+        self._unspaced_run = 0  # samples taken back to back in a row (LAG_BACKLOG_SAMPLES)
         self.takeovers = 0
         self.time_jumps_seen = 0
         self.gyro_timeouts = 0
@@ -374,10 +381,11 @@ class ControllerNode(IspNode):
                 stale = late > STALE_PERIODS * self.dt_s
                 self.stale_steps += int(stale)
                 self.inner.hold_adaptation(stale)
+                self._unspaced_run = 0 if self._arrival.last_spaced else self._unspaced_run + 1
                 if self.supervisor is not None:
                     # far behind inside a backlog: the lag fallback (docs/SAFETY.md); a
                     # late sample that came on its own is a pause of the source, not a lag
-                    self.supervisor.set_lag(late, not self._arrival.last_spaced)
+                    self.supervisor.set_lag(late, self._unspaced_run >= LAG_BACKLOG_SAMPLES)
                 # A stale sample's command inside a backlog burst acts on nothing and the
                 # newer ones follow at once: catching up costs no publications (~0.1 ms
                 # each), but a command still goes out at least every STALE_PUBLISH_S (the

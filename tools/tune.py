@@ -39,6 +39,7 @@ import numpy as np
 from isp_core.controllers import validate_gains
 from isp_core.plant import Perturbation
 from isp_core.simulation import Scenario, SimResult, simulate
+from isp_core.timing import DELAY_MARGIN_PERIODS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,7 +62,7 @@ TORQUE_GRACE_S = 0.2
 TUNE_DELAY: tuple[int, int] = (1, 0)
 #: Delay margin every candidate must have: Case 1 with this delay keeps its peak
 #: tracking error after 1 s below MARGIN_PEAK_MRAD (else infeasible).
-MARGIN_DELAY: tuple[int, int] = (3, 1)
+MARGIN_DELAY: tuple[int, int] = DELAY_MARGIN_PERIODS
 MARGIN_PEAK_MRAD = 5.0
 MARGIN_DURATION_S = 3.0
 

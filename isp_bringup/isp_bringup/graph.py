@@ -355,7 +355,9 @@ class BagSummary:
     command_k: list[int] = field(default_factory=list)
     signals_k: list[int] = field(default_factory=list)
     signals: dict[str, list[np.ndarray]] = field(default_factory=dict)
-    diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)  # last, per node
+    #: last values per status: a node's own by node name ("isp_plant"), others by their
+    #: full name ("isp_controller: safety")
+    diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def sim_speed(self, dt_s: float) -> float:
         """Simulated seconds per wall second between the first and last truth sample."""
@@ -417,7 +419,11 @@ def read_summary(bag: Path, dt_ns: int, n_steps: int) -> BagSummary:
                             out.signals.setdefault(key, []).append(value)
             elif kind == topics.DIAGNOSTICS:
                 for st in msg.status:
-                    out.diagnostics[st.name.split(":")[0]] = {kv.key: kv.value for kv in st.values}
+                    # "isp_plant: /isp_plant" (a node's own) -> "isp_plant"; a node's
+                    # other statuses keep their name ("isp_controller: safety")
+                    node, _, rest = st.name.partition(":")
+                    key = node if not rest.strip() or rest.strip().startswith("/") else st.name
+                    out.diagnostics[key] = {kv.key: kv.value for kv in st.values}
             else:
                 k = stamp_k(msg)
                 if k <= n_steps:

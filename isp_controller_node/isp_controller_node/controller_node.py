@@ -36,13 +36,14 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from isp_core.kinematics import JOINT_NAMES
 from isp_core.safety import SafetyState, SafetySupervisor, bumpless_reset
 from isp_core.trajectory import ReferenceSample
-from isp_ros_common.arrival import ArrivalClock
+from isp_ros_common.arrival import ArrivalClock, CommandEcho
 from isp_ros_common.convert import SIGNALS_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import OK, WARN, LatencyStats, RateMeter, Status
 from isp_ros_common.node_base import IspNode
@@ -155,6 +156,15 @@ class ControllerNode(IspNode):
                 raw=True,
             ),
         ]
+        # real time: a driver's applied-torque feedback, the drive echo where its encoder
+        # message has none (optional: not one of the inputs the start waits for)
+        self._drive_sub = (
+            None
+            if self.lockstep
+            else self.create_subscription(
+                JointState, topics.DRIVE_JOINT_STATES, self._on_drive_state, sq, raw=True
+            )
+        )
         self._cmd_w = wire.JointStateWriter(JOINT_NAMES, "effort")
         self._sig_w = wire.MultiArrayWriter(SIGNALS_LAYOUT, JOINT_NAMES, self.block)
         # validated once in the on-set callback, applied in the post-set callback
@@ -179,6 +189,13 @@ class ControllerNode(IspNode):
         self._last_los: np.ndarray | None = None
         self._reinit_bare = False  # no supervisor: re-initialise at the next step
         self._arrival = ArrivalClock(self.dt_s)
+        # real time: the drive's echo of the torque it applied (encoder effort) -> how
+        # old the command it runs on is (docs/SAFETY.md "Drive echo")
+        self._echo = CommandEcho()
+        self.command_age_s = 0.0  # as the newest echo told (0: on time, or not known)
+        self.command_age_max = 0  # [periods]
+        self.echoes_matched = 0
+        self.echoes_unmatched = 0
         self._first_wait_wall: float | None = None  # inputs matched, no sample yet
         self._first_wait_warned = False
         self.stale_steps = 0
@@ -219,16 +236,26 @@ class ControllerNode(IspNode):
         self.bad_inputs += 1
         self.log_throttled("ignored", f"ignored {what}")
 
-    def _on_gyro(self, raw: bytes) -> None:
+    def _read(
+        self, raw: bytes, reader: Callable[[bytes], Any], what: str
+    ) -> tuple[Any, int] | None:
+        """A stamped message and its sample index, or None (ignored, counted, logged)."""
         try:
-            msg = wire.read_imu(raw)
+            msg = reader(raw)
         except ValueError:
-            self._bad("a malformed gyro sample")
-            return
+            self._bad(f"a malformed {what}")
+            return None
         k = self._step_of(msg.stamp_ns)
         if k is None:
-            self._bad("a gyro sample off the sample grid")
+            self._bad(f"a {what} off the sample grid")
+            return None
+        return msg, k
+
+    def _on_gyro(self, raw: bytes) -> None:
+        got = self._read(raw, wire.read_imu, "gyro sample")
+        if got is None:
             return
+        msg, k = got
         # A non-finite sample is kept: it is a missing sample for the supervisor (and a
         # zero-torque step without one), so lock-step goes on exactly as offline.
         omega = np.array([msg.angular_velocity], dtype=np.float64)
@@ -294,6 +321,25 @@ class ControllerNode(IspNode):
             self._try_steps()
         else:
             self.pending_encoder = q
+            self._note_echo(k, msg)
+
+    def _on_drive_state(self, raw: bytes) -> None:
+        got = self._read(raw, wire.read_joint_state, "drive joint state")
+        if got is not None:
+            self._note_echo(got[1], got[0])
+
+    def _note_echo(self, k: int, msg: Any) -> None:
+        """Real time: the age of the command the drive applied before sample ``k``, from
+        the effort in its joint state (``CommandEcho``); unknown counts as on time."""
+        applied = joint_vector(msg, "effort", JOINT_NAMES)
+        age = None if applied is None else self._echo.age(k, applied.reshape(-1))
+        if age is None:
+            self.echoes_unmatched += int(applied is not None)
+            self.command_age_s = 0.0
+            return
+        self.echoes_matched += 1
+        self.command_age_max = max(self.command_age_max, age)
+        self.command_age_s = age * self.dt_s
 
     def _on_reference(self, raw: bytes) -> None:
         try:
@@ -385,7 +431,9 @@ class ControllerNode(IspNode):
                 if self.supervisor is not None:
                     # far behind inside a backlog: the lag fallback (docs/SAFETY.md); a
                     # late sample that came on its own is a pause of the source, not a lag
-                    self.supervisor.set_lag(late, self._unspaced_run >= LAG_BACKLOG_SAMPLES)
+                    self.supervisor.set_lag(
+                        late, self._unspaced_run >= LAG_BACKLOG_SAMPLES, self.command_age_s
+                    )
                 # A stale sample's command inside a backlog burst acts on nothing and the
                 # newer ones follow at once: catching up costs no publications (~0.1 ms
                 # each), but a command still goes out at least every STALE_PUBLISH_S (the
@@ -497,6 +545,8 @@ class ControllerNode(IspNode):
             torque = np.zeros((1, 2))
         if publish:
             self._cmd_pub.publish(self._cmd_w.fill(self.t_ns(k), torque))
+            if not self.lockstep:
+                self._echo.sent(k, torque.reshape(-1))
             self._publish_signals(k, out, torque)
 
     def _note_safety(self) -> None:
@@ -763,6 +813,10 @@ class ControllerNode(IspNode):
                 ("gyro_timeouts", self.gyro_timeouts),
                 ("gyro_standin_steps", self.virtual_steps),
                 ("stale_steps_adaptation_held", self.stale_steps),
+                ("command_age_periods", round(self.command_age_s / self.dt_s)),
+                ("command_age_max_periods", self.command_age_max),
+                ("drive_echoes_matched", self.echoes_matched),
+                ("drive_echoes_unmatched", self.echoes_unmatched),
                 ("nonfinite_torques_replaced", self.nonfinite_torques),
                 ("nonfinite_gyro_without_supervisor", self.nonfinite_gyro_unsupervised),
                 ("type", self.kind),

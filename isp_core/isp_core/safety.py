@@ -23,8 +23,9 @@ encoder frozen         identical value for ``encoder_stale_s``     same (``FALLB
                        ``encoder_stale_motion_rad``
 controller behind      a sample processed more than                the last torque held with
                        ``lag_limit_s`` after its on-time arrival   rate damping about it
-                       inside a backlog (:meth:`set_lag`, real     (``FALLBACK``) until
-                       time)                                       within ``lag_limit_s / 2``
+                       inside a backlog, or the drive applying a   (``FALLBACK``) until
+                       command more than that after its sample     within ``lag_limit_s / 2``
+                       (:meth:`set_lag`, real time)
 encoder out of range   outside ``[encoder_min_rad, max_rad]``      zero torque, latched
                                                                    (``FAULT``)
 time jump              ``t`` not increasing, or a step above       re-init the controller,
@@ -366,6 +367,15 @@ def bumpless_reset(
     controller.reset(np.array(los, dtype=np.float64), np.array(encoder_rad, dtype=np.float64))
 
 
+def _lag_reason(lag_s: float, command_age_s: float, limit_s: float) -> str:
+    """Why the lag fallback holds (the larger of the two delays names it)."""
+    if command_age_s > lag_s:
+        what = f"commands applied {command_age_s * 1e3:.1f} ms after their sample by the drive"
+    else:
+        what = f"behind the gyro: a sample processed {lag_s * 1e3:.1f} ms after its on-time arrival"
+    return f"{what} (safety.lag_limit_s = {limit_s * 1e3:g} ms): last torque held with rate damping"
+
+
 class SafetySupervisor:
     """Safety wrapper with the :class:`~isp_core.controllers.Controller` interface.
 
@@ -474,6 +484,7 @@ class SafetySupervisor:
         self._pending_los: FloatArray | None = None
         self._reinit_pending = False
         self._lag_s = 0.0
+        self._command_age_s = 0.0
 
     # ------------------------------------------------------------------ counters
     @property
@@ -553,18 +564,22 @@ class SafetySupervisor:
         return self._fl[:, _sk.L_MODE].copy()
 
     # ------------------------------------------------------------------ step
-    def set_lag(self, lag_s: float, backlog: bool) -> None:
-        """How late the controller processes the next sample (real time), for its step.
+    def set_lag(self, lag_s: float, backlog: bool, command_age_s: float = 0.0) -> None:
+        """How late the controller processes the next sample, and how old the command
+        the drive applies is (real time), for its step.
 
-        A controller that falls behind its samples (starved of CPU) sends every command
-        that much later than the gains were tuned for: beyond a few periods the
-        high-bandwidth laws oscillate (docs/STATUS.md). From a sample processed more than
-        ``safety.lag_limit_s`` after its on-time arrival inside a ``backlog`` (samples
-        waiting behind it: not a pause of the source, whose late samples come spaced) to
-        the first within half of that, every member is in ``FALLBACK``: the torque of the
-        step before holds, with rate damping (``safety.fallback_damping_nm_s_rad``) about
-        it, which keeps a delay margin of about ``pi / 2`` over the damping bandwidth;
-        then the controller's torque ramps back in. Offline, ``simulate`` calls it for
+        A controller that falls behind its samples (starved of CPU), or a drive whose
+        commands come late, runs the loop with that much more delay than the gains were
+        tuned for: beyond a few periods the high-bandwidth laws oscillate
+        (docs/STATUS.md). From a sample processed more than ``safety.lag_limit_s``
+        after its on-time arrival inside a ``backlog`` (samples waiting behind it: not a
+        pause of the source, whose late samples come spaced), or a drive applying a
+        command more than that after its sample (``command_age_s``, which the drive's
+        echo measures whatever the cause), to the first step with both within half of
+        that, every member is in ``FALLBACK``: the torque of the step before holds, with
+        rate damping (``safety.fallback_damping_nm_s_rad``) about it, which keeps a delay
+        margin of about ``pi / 2`` over the damping bandwidth; then the controller's
+        torque ramps back in. Offline, ``simulate`` calls it for
         ``faults.command_link.in_controller``; the controller node calls it in real time.
 
         Parameters
@@ -573,12 +588,17 @@ class SafetySupervisor:
             Lateness of the sample against its on-time arrival [s] (0: on time).
         backlog : bool
             Whether it was taken inside a burst of queued samples.
+        command_age_s : float, optional
+            Age of the command the drive applied last, against the sample it answers,
+            as its echo told (0: on time, or not known) [s].
         """
         limit = self.params.lag_limit_s
         was = bool(self._fl[0, _sk.L_LAG])
-        lag = lag_s > 0.5 * limit if was else (backlog and lag_s > limit)
+        worst = max(lag_s, command_age_s)
+        lag = worst > 0.5 * limit if was else ((backlog and lag_s > limit) or command_age_s > limit)
         self._fl[:, _sk.L_LAG] = int(lag)
         self._lag_s = float(lag_s)
+        self._command_age_s = float(command_age_s)
 
     def _latch(self, members: BoolArray, reason: str) -> None:
         """Latch ``members`` from Python (time, controller error) with ``reason``."""
@@ -829,11 +849,7 @@ class SafetySupervisor:
                 )
             return f"gyro dropout ({gap * 1e3:.3g} ms): holding last torque"
         if mode == SafetyState.FALLBACK and fl[i, _sk.L_LAG]:
-            return (
-                f"behind the gyro: a sample processed {self._lag_s * 1e3:.1f} ms after its "
-                f"on-time arrival (safety.lag_limit_s = {p.lag_limit_s * 1e3:g} ms): last "
-                "torque held with rate damping"
-            )
+            return _lag_reason(self._lag_s, self._command_age_s, p.lag_limit_s)
         if mode == SafetyState.FALLBACK:
             why = (
                 f"no encoder sample for {t - fs[i, _sk.F_T_ENC]:.4g} s"

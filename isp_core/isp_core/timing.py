@@ -13,7 +13,14 @@ from typing import Any
 
 from .config import ConfigError, ParamSpec, validate_params
 
-__all__ = ["TIMING_PARAM_SPECS", "TimingParams"]
+__all__ = ["DELAY_MARGIN_PERIODS", "TIMING_PARAM_SPECS", "TimingParams"]
+
+#: The command delay every controller's default gains are designed to stay bounded
+#: through (docs/TUNING.md "Delay margin"): (fixed periods, uniform jitter periods).
+#: A drive that applies commands this many periods after their sample, or more, runs
+#: the loop beyond its design (every tuned controller limit-cycles there); the plant
+#: counts such steps (``steps_beyond_delay_margin`` on /diagnostics).
+DELAY_MARGIN_PERIODS: tuple[int, int] = (3, 1)
 
 #: Timing (``config/gimbal.yaml``, section ``/**``), shared by plant and controller.
 TIMING_PARAM_SPECS: tuple[ParamSpec, ...] = (

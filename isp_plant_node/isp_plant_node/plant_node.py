@@ -2,7 +2,10 @@
 
 Per control sample ``k`` (stamp ``k * dt``) it publishes, in this order:
 
-1. ``joint_states`` (sensor_msgs/JointState, encoder positions) on encoder steps;
+1. ``joint_states`` (sensor_msgs/JointState, encoder positions) on encoder steps, with
+   in ``effort`` the torque the drive applied over the period before (the command it
+   held, bit for bit; NaN before the first): the controller finds which of its commands
+   that was, and so the loop's delay (docs/SAFETY.md "Drive echo");
 2. ``gyro`` (sensor_msgs/Imu, inner-gimbal rate in ``elevation_link``);
 3. ``/clock`` = ``t_k``;
 4. ``truth`` (std_msgs/Float64MultiArray, ground truth, layout in convert.TRUTH_LAYOUT),
@@ -36,6 +39,7 @@ from typing import Any
 import numpy as np
 from isp_core.disturbances import BaseSample
 from isp_core.kinematics import JOINT_NAMES, joint_angles_for_los
+from isp_core.timing import DELAY_MARGIN_PERIODS
 from isp_ros_common.convert import TRUTH_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import ERROR, OK, WARN, LatencyStats, RateMeter, Status
 from isp_ros_common.node_base import IspNode
@@ -56,6 +60,9 @@ __all__ = ["PLANT_ROS_SPECS", "SCENARIO_SPECS", "PlantCore", "PlantNode", "main"
 
 #: Real time: lateness of a tick beyond this many periods pauses the emulated time.
 SLIP_PERIODS = 2.0
+#: Real time: buckets of the applied command's age (0 .. AGE_BUCKETS - 2 periods, then
+#: "that many or more") in ``applied_command_age_steps``.
+AGE_BUCKETS = 6
 
 PLANT_ROS_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
@@ -109,6 +116,9 @@ class PlantCore:
         #: None when no fault is enabled (the loop is then the plain one).
         self.faults = core_faults.make_fault_injector(flat, 1, dt_s, seed)
         self._pert0 = self.plant.perturbation
+        #: The torque integrated over the last step (after the faults), (1, 2) [N m]:
+        #: the encoder's effort. NaN before the first step.
+        self.applied_nm = np.full((1, 2), np.nan)
         lim = self.params.travel_limits
         lo = np.full((1, 2), -np.inf)
         hi = np.full((1, 2), np.inf)
@@ -168,6 +178,7 @@ class PlantCore:
                 self.plant.set_perturbation(pert)
             cmd = self.faults.on_command(k, t, cmd)
         self.plant.step(cmd, base_k, base_k1)
+        self.applied_nm = np.array(cmd, dtype=np.float64).reshape(1, 2)
 
 
 class PlantNode(IspNode):
@@ -211,7 +222,7 @@ class PlantNode(IspNode):
         # the plant is the /clock source: its own sim-time clock is set directly
         self._own_clock = self.lockstep and self.drive_own_clock()
         self._gyro_w = wire.GyroWriter(self.core.gyro.angular_velocity_variance())
-        self._enc_w = wire.JointStateWriter(JOINT_NAMES, "position", frame_id="")
+        self._enc_w = wire.JointStateWriter(JOINT_NAMES, ("position", "effort"), frame_id="")
         self._clock_w = wire.ClockWriter()
         self._truth_w = wire.MultiArrayWriter(TRUTH_LAYOUT, JOINT_NAMES, self.block)
 
@@ -246,6 +257,11 @@ class PlantNode(IspNode):
         self.slips = 0  # real time: periods the emulated time paused (plant overrun)
         self.slipped_s = 0.0
         self.at_stop_steps = 0
+        # real time: steps by the age of the command they integrate (the sample it
+        # answers, periods before the step): 0 when it came within its period
+        self.age_steps = [0] * AGE_BUCKETS
+        self.beyond_margin = 0  # ... steps at or beyond DELAY_MARGIN_PERIODS[0]
+        self._beyond_window = 0  # ... in the current diagnostics window
         self.start_diagnostics()
         if self.core.faults is not None:
             on = [n for n in core_faults.FAULT_NAMES if self.core.faults.params.enabled(n)]
@@ -391,7 +407,7 @@ class PlantNode(IspNode):
         t_ns = self.t_ns(k)
         gyro, enc = self.core.sample(k)
         if enc is not None:
-            self._enc_pub.publish(self._enc_w.fill(t_ns, enc))
+            self._enc_pub.publish(self._enc_w.fill(t_ns, enc, self.core.applied_nm))
             self.enc_rate.tick()
         self._gyro_pub.publish(self._gyro_w.fill(t_ns, gyro))
         if not self.lockstep:
@@ -503,6 +519,8 @@ class PlantNode(IspNode):
                     self.get_logger().info("watchdog: commands back, torque applied again")
                 self.watchdog_active = False
                 torque = self.commands.get(0, np.zeros((1, 2)))
+                if self._latest_cmd_k >= 0:
+                    self._count_age(k - self._latest_cmd_k)
             base_k = self.base.get(k, self._last_base)
             base_k1 = self.base.get(k + 1)
             if base_k1 is None:
@@ -517,6 +535,14 @@ class PlantNode(IspNode):
             # what is queued first) only when that period is already due
             return max(self._due_wall() - time.monotonic(), 0.0)
         return 0.05
+
+    def _count_age(self, age: int) -> None:
+        """Real time: one step integrated a command that answers the sample ``age``
+        periods before it (the delay the loop ran with, as ``faults.command_link``'s)."""
+        self.age_steps[min(max(age, 0), AGE_BUCKETS - 1)] += 1
+        if age >= DELAY_MARGIN_PERIODS[0]:
+            self.beyond_margin += 1
+            self._beyond_window += 1
 
     def _due_wall(self) -> float:
         """Steady-clock time at which the period of sample ``k`` ends (real time) [s]."""
@@ -559,8 +585,17 @@ class PlantNode(IspNode):
             level, msg = WARN, "waiting for peers"
         if self.watchdog_active:
             level, msg = ERROR, "watchdog tripped: no torque commands, torque held at zero"
+        elif self._beyond_window:
+            level, msg = (
+                WARN,
+                (
+                    f"{self._beyond_window} steps on commands {DELAY_MARGIN_PERIODS[0]} or more "
+                    "periods old: beyond the controllers' delay margin (docs/TUNING.md)"
+                ),
+            )
         elif self.refused:
             level = WARN
+        self._beyond_window = 0
         steps = max(self.k, 1)
         med, worst = self.latency.summary()
         values: list[tuple[str, object]] = [
@@ -608,6 +643,8 @@ class PlantNode(IspNode):
                 ("base_samples_stale_dropped", self.base_stale),
                 ("overrun_slips", self.slips),
                 ("overrun_slipped_ms", self.slipped_s * 1e3),
+                ("applied_command_age_steps", self._fmt_vec(np.asarray(self.age_steps))),
+                ("steps_beyond_delay_margin", self.beyond_margin),
             ]
         return (level, msg, values)
 

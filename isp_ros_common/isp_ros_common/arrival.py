@@ -8,11 +8,22 @@ offset; its running minimum is the on-time offset, and a sample processed more t
 a few periods after that is late. When the source's clock itself moves (the simulated
 plant pauses its emulated time after an overrun), samples keep coming at the normal
 spacing but all "late": after a few of them the offset is taken anew.
+
+That one-way view cannot tell a source that moved its clock from a consumer that runs
+slowly behind it (a starved core processing each sample in half a period: spaced, late,
+re-based, and the loop 40 ms behind while every sample reads on time, measured here).
+:class:`CommandEcho` measures the loop's delay itself: the drive reports in its joint
+states' ``effort`` the torque it applied, which is one of the commands sent, bit for
+bit; the sample that command answers gives the age of what the drive applies, whatever
+delayed it (the consumer, the transport, the drive).
 """
 
 from __future__ import annotations
 
-__all__ = ["ArrivalClock"]
+from collections import deque
+from collections.abc import Sequence
+
+__all__ = ["ArrivalClock", "CommandEcho"]
 
 
 class ArrivalClock:
@@ -62,3 +73,53 @@ class ArrivalClock:
         elif late <= late_s:
             self._late_run = 0
         return late
+
+
+class CommandEcho:
+    """Age of the command a drive applies, from its echo of the applied torque.
+
+    The controller records each command it sends (:meth:`sent`); a drive's joint state
+    of sample ``k`` carries the torque it applied over the period before. That torque
+    equals, bit for bit, the command of some sample ``j``: the drive ran period
+    ``k - 1`` on a command ``k - 1 - j`` periods old (0: the command came within its
+    period). A torque that matches nothing recent (a drive reporting a measured
+    torque, its watchdog's zero) says nothing; nor does an exact zero (a drive's
+    start, a fault's zero torque: ambiguous), nor a non-finite one.
+
+    Parameters
+    ----------
+    depth : int
+        Commands remembered (older ones no longer match) [-].
+    """
+
+    def __init__(self, depth: int = 256) -> None:
+        if depth < 1:
+            raise ValueError(f"depth must be >= 1, got {depth}")
+        self.depth = int(depth)
+        self._order: deque[tuple[int, tuple[float, ...]]] = deque()
+        self._newest: dict[tuple[float, ...], int] = {}
+
+    def sent(self, k: int, torque_nm: Sequence[float]) -> None:
+        """The command of sample ``k`` went out (``torque_nm``, the values sent)."""
+        key = tuple(float(x) for x in torque_nm)
+        self._newest[key] = int(k)  # a repeated value: the newest (the age errs low)
+        self._order.append((int(k), key))
+        if len(self._order) > self.depth:
+            old_k, old_key = self._order.popleft()
+            if self._newest.get(old_key) == old_k:
+                del self._newest[old_key]
+
+    def age(self, k: int, applied_nm: Sequence[float]) -> int | None:
+        """Periods by which the command applied before sample ``k`` was old, or None.
+
+        ``applied_nm``: the drive's echo in sample ``k`` (the torque of period ``k - 1``).
+        """
+        key = tuple(float(x) for x in applied_nm)
+        if not key or not all(x == x and abs(x) != float("inf") for x in key):
+            return None
+        if all(x == 0.0 for x in key):
+            return None
+        j = self._newest.get(key)
+        if j is None or j > k - 1:
+            return None
+        return k - 1 - j

@@ -17,6 +17,7 @@ __all__ = [
     "CONTROLLER_SIGNALS",
     "DEFAULT_NAMESPACE",
     "DIAGNOSTICS",
+    "DRIVE_JOINT_STATES",
     "ENCODER",
     "GYRO",
     "GYRO_FRAME",
@@ -36,6 +37,10 @@ TOPIC_PREFIX = "isp"
 GYRO = "isp/gyro"  # sensor_msgs/Imu, plant -> controller, 1 kHz
 ENCODER = "isp/joint_states"  # sensor_msgs/JointState, plant -> controller, 125 Hz
 TORQUE_COMMAND = "isp/torque_command"  # sensor_msgs/JointState (effort), controller -> plant
+#: sensor_msgs/JointState (effort = torque applied over the period before), a real
+#: driver -> anyone, every period (docs/HARDWARE.md); the simulated plant puts the same
+#: in ENCODER's effort instead (no extra message per period)
+DRIVE_JOINT_STATES = "isp/drive/joint_states"
 # trajectory_msgs/MultiDOFJointTrajectory, blocks of base-motion samples, swing table -> plant
 BASE_MOTION = "isp/base/motion"
 REFERENCE = "isp/reference"  # trajectory_msgs/JointTrajectory, swing table -> controller

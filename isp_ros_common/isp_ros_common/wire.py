@@ -372,30 +372,46 @@ class BaseMotionWriter:
 
 
 class JointStateWriter:
-    """sensor_msgs/JointState with fixed names and one of position / velocity / effort.
+    """sensor_msgs/JointState with fixed names and some of position / velocity / effort.
 
-    The filled field has ``len(names)`` values, the other two are empty.
+    ``field`` names one field (``"position"``) or several (``("position", "effort")``,
+    in message order); each has ``len(names)`` values, the others are empty.
     """
 
-    def __init__(self, names: Sequence[str], field: str, frame_id: str = "") -> None:
-        if field not in ("position", "velocity", "effort"):
-            raise ValueError(f"unknown JointState field {field!r}")
+    def __init__(
+        self, names: Sequence[str], field: str | Sequence[str], frame_id: str = ""
+    ) -> None:
+        fields = (field,) if isinstance(field, str) else tuple(field)
+        order = ("position", "velocity", "effort")
+        for f in fields:
+            if f not in order:
+                raise ValueError(f"unknown JointState field {f!r}")
+        if len(set(fields)) != len(fields) or list(fields) != sorted(fields, key=order.index):
+            raise ValueError(
+                f"JointState fields {fields} must be distinct and in the order {order}"
+            )
         n = len(names)
         t = _Template()
         self._stamp = t.put_header(frame_id)
         t.put_strings(names)
-        self._off = 0
-        for f in ("position", "velocity", "effort"):
-            off = t.put_f64_seq(n if f == field else 0)
-            if f == field:
-                self._off = off
+        self._offs: list[int] = []
+        for f in order:
+            off = t.put_f64_seq(n if f in fields else 0)
+            if f in fields:
+                self._offs.append(off)
+        self._off = self._offs[0]
         self._vals = struct.Struct(f"<{n}d")
         self.buf, self.padding = t.buf, t.padding
 
-    def fill(self, t_ns: int, values: FloatArray) -> bytes:
-        """``values``: ``len(names)`` floats, (1, n) or (n,)."""
+    def fill(self, t_ns: int, values: FloatArray, *more: FloatArray) -> bytes:
+        """``values`` (and one array in ``more`` per further field): ``len(names)``
+        floats each, (1, n) or (n,)."""
+        if len(more) != len(self._offs) - 1:
+            raise ValueError(f"expected {len(self._offs)} value arrays, got {1 + len(more)}")
         _pack_stamp(self.buf, self._stamp, t_ns)
         self._vals.pack_into(self.buf, self._off, *values.reshape(-1))
+        for off, vals in zip(self._offs[1:], more, strict=True):
+            self._vals.pack_into(self.buf, off, *vals.reshape(-1))
         return bytes(self.buf)
 
 

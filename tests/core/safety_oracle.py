@@ -100,6 +100,7 @@ class OracleSupervisor:
         self._lag = False  # behind its samples (set_lag), this step and the one before
         self._lag_was = False
         self._lag_s = 0.0
+        self._command_age_s = 0.0
         self._bias = np.zeros((n, 2))  # the torque held under the lag fallback's damping
 
     # ------------------------------------------------------------------ commands
@@ -153,12 +154,16 @@ class OracleSupervisor:
         return self._modes.copy()
 
     # ------------------------------------------------------------------ step
-    def set_lag(self, lag_s: float, backlog: bool) -> None:
-        """``SafetySupervisor.set_lag``: behind beyond lag_limit_s in a backlog, back within
-        half of it."""
+    def set_lag(self, lag_s: float, backlog: bool, command_age_s: float = 0.0) -> None:
+        """``SafetySupervisor.set_lag``: behind beyond lag_limit_s in a backlog, or the
+        drive's command older than it, back when both are within half of it."""
         limit = self.params.lag_limit_s
-        self._lag = lag_s > 0.5 * limit if self._lag else (backlog and lag_s > limit)
+        if self._lag:
+            self._lag = max(lag_s, command_age_s) > 0.5 * limit
+        else:
+            self._lag = (backlog and lag_s > limit) or command_age_s > limit
         self._lag_s = float(lag_s)
+        self._command_age_s = float(command_age_s)
 
     def _latch(self, members: BoolArray, reason: str) -> None:
         new = members & ~self._fault
@@ -287,10 +292,19 @@ class OracleSupervisor:
             elif holding[i]:
                 reasons[i] = f"gyro dropout ({gap[i] * 1e3:.3g} ms): holding last torque"
             elif self._lag:
+                if self._command_age_s > self._lag_s:
+                    what = (
+                        f"commands applied {self._command_age_s * 1e3:.1f} ms after their "
+                        "sample by the drive"
+                    )
+                else:
+                    what = (
+                        f"behind the gyro: a sample processed {self._lag_s * 1e3:.1f} ms after "
+                        "its on-time arrival"
+                    )
                 reasons[i] = (
-                    f"behind the gyro: a sample processed {self._lag_s * 1e3:.1f} ms after its "
-                    f"on-time arrival (safety.lag_limit_s = {p.lag_limit_s * 1e3:g} ms): last "
-                    "torque held with rate damping"
+                    f"{what} (safety.lag_limit_s = {p.lag_limit_s * 1e3:g} ms): last torque "
+                    "held with rate damping"
                 )
             elif stale[i]:
                 why = (

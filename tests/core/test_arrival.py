@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from isp_ros_common.arrival import ArrivalClock
+import math
+
+import pytest
+from isp_ros_common.arrival import ArrivalClock, CommandEcho
 
 DT = 1e-3
 
@@ -30,3 +33,28 @@ def test_on_time_backlog_and_rebase() -> None:
         assert c.last_spaced  # late, but each the newest there is (its command goes out)
     assert got[0] > late_s
     assert all(x == 0.0 or x < late_s for x in got[5:])  # re-based after 5 of them
+
+
+def test_command_echo_gives_the_age_of_the_applied_command() -> None:
+    e = CommandEcho(depth=8)
+    for k in range(20):
+        e.sent(k, (0.01 * (k + 1), -0.02 * (k + 1)))
+    # sample 20's echo: the torque of period 19; sent for 19 -> on time, for 12 -> 7 old
+    assert e.age(20, (0.20, -0.40)) == 0
+    assert e.age(20, (0.13, -0.26)) == 7
+    # older than the memory, a measured torque, a zero, a NaN: nothing known
+    assert e.age(20, (0.01, -0.02)) is None
+    assert e.age(20, (0.2000001, -0.40)) is None
+    assert e.age(20, (0.0, 0.0)) is None
+    assert e.age(20, (math.nan, 0.1)) is None
+    # a command newer than the period echoed cannot have been applied in it
+    assert e.age(15, (0.20, -0.40)) is None
+    # a value sent twice: the newest (the age errs low, never high)
+    e.sent(20, (0.13, -0.26))
+    assert e.age(21, (0.13, -0.26)) == 0
+    # ... and the older sending of it leaving the memory does not forget the newer one
+    for k in range(21, 28):
+        e.sent(k, (1.0 + k, 0.0))
+    assert e.age(28, (0.13, -0.26)) == 7
+    with pytest.raises(ValueError, match="depth"):
+        CommandEcho(depth=0)

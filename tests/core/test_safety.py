@@ -395,6 +395,31 @@ def test_lag_fallback_holds_the_torque_with_damping_then_ramps_back() -> None:
     assert sup.status.lag_fallbacks == 1 and sup.status.encoder_fallbacks == 0
 
 
+def test_old_commands_at_the_drive_go_to_the_lag_fallback() -> None:
+    """set_lag's command_age_s (the drive's echo): a command applied beyond lag_limit_s
+    after its sample enters FALLBACK with the controller on time and no backlog, named
+    for the drive; it leaves once the age is back within half the limit."""
+    sup = _sup()
+    limit = sup.params.lag_limit_s
+    _run(sup, 0, 40)
+    sup.set_lag(0.0, backlog=False, command_age_s=0.9 * limit)  # within the limit
+    _run(sup, 40, 41)
+    assert sup.state == S.NORMAL
+    sup.set_lag(0.0, backlog=False, command_age_s=3.0 * limit)
+    _run(sup, 41, 42)
+    assert sup.state == S.FALLBACK
+    assert sup.status.reason.startswith(
+        f"commands applied {3.0 * limit * 1e3:.1f} ms after their sample by the drive"
+    )
+    sup.set_lag(0.0, backlog=False, command_age_s=0.6 * limit)  # hysteresis
+    _run(sup, 42, 43)
+    assert sup.state == S.FALLBACK
+    sup.set_lag(0.0, backlog=False, command_age_s=0.4 * limit)
+    _run(sup, 43, 44)
+    assert sup.state == S.RECOVERING
+    assert sup.status.lag_fallbacks == 1
+
+
 @pytest.mark.parametrize("kind", CONTROLLER_TYPES)
 def test_controller_behind_goes_to_the_lag_fallback_and_holds(kind: str) -> None:
     """Case 1, the controller 10 periods behind its samples for 0.35 s (a controller

@@ -114,9 +114,14 @@ def _inputs(rng: np.random.Generator, n: int, k: int, t: float) -> tuple[Any, ..
             enc[:] = 0.1  # frozen while the gyro moves
     action = "clear" if r[4] < 0.01 else "takeover" if r[4] < 0.015 else ""
     # behind its samples now and then: late in a backlog, late but spaced, on time again
-    lag = (0.0, False)
+    lag = (0.0, False, 0.0)
     if 1000 <= k % 1200 < 1100:
-        lag = (0.01 * r[5], r[6] < 0.7)
+        if k % 50 < 25:
+            lag = (0.01 * r[5], r[6] < 0.7, 0.0)
+        else:  # the drive applying old commands (its echo), the controller on time
+            lag = (0.0, False, 0.01 * r[5])
+            if k % 50 == 25:
+                action = "clear"  # out of a latched fault, else nothing shows
     return t, gyro, enc, action, lag
 
 
@@ -137,6 +142,7 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
     seen: set[int] = set()
     causes: set[str] = set()
     lag_reasons = 0
+    age_reasons = 0
     for k in range(2500):
         t, gyro, enc, action, lag = _inputs(rng, n, k, k * 1e-3)
         outs = []
@@ -160,6 +166,7 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
         seen.update(int(m) for m in sups[0].member_states)
         causes.update(r for r in sups[0]._fault_reason if r)
         lag_reasons += any(r.startswith("behind the gyro") for r in sups[0]._reasons)
+        age_reasons += any(r.startswith("commands applied") for r in sups[0]._reasons)
     # the controllers saw the same calls (inputs passed on, re-initialisations)
     c0, c1 = (stub.calls for stub in stubs)
     assert len(c0) == len(c1)
@@ -170,7 +177,9 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
     assert seen == {0, 1, 2, 3, 4}  # every state was visited
     assert sups[0].faults_latched > 5 and sups[0].time_jumps > 5
     # (the lag fallback of a member in a latched fault does not count)
-    assert sups[0].lag_fallbacks >= 1 and sups[0].encoder_fallbacks >= 1 and lag_reasons > 5
+    assert sups[0].lag_fallbacks >= 1 and sups[0].encoder_fallbacks >= 1
+    # both causes of the lag fallback were named on some steps
+    assert lag_reasons >= 2 and age_reasons >= 2, (lag_reasons, age_reasons)
     if n > 3:  # both lost-gimbal rules fired (members 0 and 2, member 3)
         for cause in ("gimbal lost: drive saturated", "gimbal lost: tracking error"):
             assert any(r.startswith(cause) for r in causes), causes

@@ -298,6 +298,38 @@ def test_joint_state_writer_matches_rclpy(field: str) -> None:
             assert deserialize(mine, JointState) == msg
 
 
+@pytest.mark.parametrize(
+    "fields", [("position", "effort"), ("position", "velocity"), ("position", "velocity", "effort")]
+)
+def test_joint_state_writer_with_several_fields_matches_rclpy(fields: tuple[str, ...]) -> None:
+    """The plant's encoder message: positions and the effort it applied."""
+    rng = _rng(40 + len(fields))
+    for _ in range(CASES):
+        names = [_text(rng, 19) for _ in range(int(rng.integers(0, 5)))]
+        w = wire.JointStateWriter(names, fields)
+        msg = JointState()
+        msg.name = names
+        t_ns = _stamp_ns(rng)
+        _set_stamp(msg.header.stamp, t_ns)
+        arrays = []
+        for f in fields:
+            values = _floats(rng, len(names))
+            setattr(msg, f, values)
+            arrays.append(np.array(values, dtype=np.float64))
+        mine = w.fill(t_ns, *arrays)
+        _assert_wire_equal(mine, serialize(msg), w.padding)
+        assert deserialize(mine, JointState) == msg
+    with pytest.raises(ValueError, match="value arrays"):
+        w.fill(0, np.zeros(len(names)))
+
+
+def test_joint_state_writer_refuses_fields_out_of_order() -> None:
+    with pytest.raises(ValueError, match="order"):
+        wire.JointStateWriter(["a"], ("effort", "position"))
+    with pytest.raises(ValueError, match="distinct"):
+        wire.JointStateWriter(["a"], ("position", "position"))
+
+
 def test_joint_state_reader_inverts_rclpy() -> None:
     rng = _rng(5)
     for _ in range(CASES):

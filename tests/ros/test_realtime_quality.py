@@ -37,15 +37,48 @@ SCENARIO = REPO / "config" / "scenarios" / "case1.yaml"
 DURATION_S = 20.0
 TOLERANCE = 0.15
 #: What "the machine kept real time" means for the precondition (quiet runs here: no
-#: watchdog trip, p99 1.2-1.4 ms).
+#: watchdog trip, p99 1.0-1.4 ms, 3-18 steps on a command 3 or more periods old).
 MAX_P99_MS = 5.0
+#: Steps the plant integrated on a command DELAY_MARGIN_PERIODS or more old: beyond the
+#: delay every controller's gains are designed for (docs/TUNING.md), where every tuned
+#: controller limit-cycles; 50 ms of it costs nothing offline (docs/STATUS.md).
+MAX_STEPS_BEYOND_MARGIN = 50
+#: Steps on a command older than safety.lag_limit_s (4 periods): this many, and the
+#: controller must have noticed (its lag fallback, from the drive's echo or its own
+#: lateness).
+NOTICE_STEPS = 100
 
 
 def _kept_real_time(plant: dict[str, str]) -> tuple[bool, int, float]:
     """(kept, watchdog trips, p99 [ms]) of the plant's last diagnostics."""
     trips = int(float(plant.get("watchdog_trips", "0")))
     p99_ms = float(plant.get("command_latency_run_p99_ms", "nan"))
-    return trips == 0 and p99_ms <= MAX_P99_MS, trips, p99_ms
+    beyond = int(float(plant.get("steps_beyond_delay_margin", "0")))
+    kept = trips == 0 and p99_ms <= MAX_P99_MS and beyond <= MAX_STEPS_BEYOND_MARGIN
+    return kept, trips, p99_ms
+
+
+def _ages(plant: dict[str, str]) -> list[int]:
+    """The plant's steps by the age of the command they integrated (0 .. 4, 5+)."""
+    text = plant.get("applied_command_age_steps", "[]").strip("[]")
+    return [int(float(x)) for x in text.split(",") if x.strip()]
+
+
+def _noticed_or_skip(case: _Case1, why: str) -> None:
+    """A run the machine did not keep in real time: its figures are not the
+    controller's, but the stack must have noticed what it could not hold (no silent
+    saturation, a lag fallback when commands were applied far too late); then skip."""
+    sat = case.rt.saturation_pct
+    safety = case.run.summary.diagnostics.get("isp_controller: safety", {})
+    fallbacks = int(float(safety.get("lag_fallbacks", "0")))
+    faults = int(float(safety.get("faults_latched", "0")))
+    late = sum(_ages(case.plant)[5:])
+    detail = f"{case.detail()}; the controller: {fallbacks} lag fallbacks, {faults} faults"
+    if late >= NOTICE_STEPS:
+        assert fallbacks + faults >= 1, f"{late} steps on commands >= 5 periods old: {detail}"
+    if sat is None or sat >= 1.0:
+        assert fallbacks + faults >= 1, f"saturated without notice: {detail}"
+    pytest.skip(f"{why}: {detail}")
 
 
 class _Case1(NamedTuple):
@@ -59,12 +92,14 @@ class _Case1(NamedTuple):
         """The figures, for an assertion's or a skip's message."""
         slips = int(float(self.plant.get("overrun_slips", "0")))
         _, trips, p99_ms = _kept_real_time(self.plant)
+        beyond = self.plant.get("steps_beyond_delay_margin", "?")
         return (
             f"real time {self.rt.los_rate_rms_mrad_s:.3f} mrad/s (ratio to offline "
             f"{self.ratio:.3f}), peak error {self.rt.tracking_error_peak_mrad:.3g} mrad, "
             f"saturated {self.rt.saturation_pct:.3g} %, missing {self.missing}; the plant: "
             f"{slips} overrun slips, {trips} watchdog trips, command latency p99 "
-            f"{p99_ms:.3g} ms"
+            f"{p99_ms:.3g} ms, {beyond} steps beyond the delay margin (by command age "
+            f"{self.plant.get('applied_command_age_steps', '?')})"
         )
 
 
@@ -110,12 +145,16 @@ def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFa
     detail = f"{kind}: {case.detail()}"
     if not _held(case) and not kept:
         # Precondition of a failure: the machine kept real time in this run (the plant's
-        # own figures). A core that stalls on its own, or a host far off real time,
-        # makes the closed-loop figures meaningless; the test then says so instead of
-        # judging the controller. A run that held the gimbal through the stalls passes.
-        pytest.skip(
-            f"the machine did not keep real time in this run (needs no watchdog trip and "
-            f"p99 <= {MAX_P99_MS} ms) and the figures are off: {detail}"
+        # own figures). A core that stalls on its own, a host far off real time, or
+        # commands applied beyond the controllers' delay margin make the closed-loop
+        # figures meaningless; the test then checks that the stack noticed and says so
+        # instead of judging the controller. A run that held the gimbal through the
+        # stalls passes.
+        _noticed_or_skip(
+            case,
+            f"the machine did not keep real time in this run (needs no watchdog trip, "
+            f"p99 <= {MAX_P99_MS} ms and <= {MAX_STEPS_BEYOND_MARGIN} steps beyond the "
+            f"delay margin) and the figures are off ({kind})",
         )
     assert abs(case.ratio - 1.0) <= TOLERANCE, detail
     assert case.rt.saturation_pct is not None and case.rt.saturation_pct < 1.0, detail
@@ -185,7 +224,98 @@ def test_realtime_holds_through_machine_stalls(tmp_path_factory: pytest.TempPath
     if not _held(case) and not kept:
         # a stall of the whole machine cannot trip the watchdog (it counts emulated
         # time); a trip is a core that stalled on its own, as in the test above
-        pytest.skip(f"a core stalled on its own in this run and the figures are off: {detail}")
+        _noticed_or_skip(case, "a core stalled on its own in this run and the figures are off")
     assert trips == 0, detail
     assert abs(case.ratio - 1.0) <= TOLERANCE, detail
     assert case.rt.saturation_pct is not None and case.rt.saturation_pct < 1.0, detail
+
+
+#: Commands applied this many periods late by the drive (the plant's command-link fault,
+#: the controller itself on time) over ECHO_WINDOW_S of a real-time run.
+ECHO_DELAY_STEPS = 10
+ECHO_WINDOW_S = (3.0, 0.35)
+ECHO_DURATION_S = 5.0
+
+
+def test_commands_late_at_the_drive_go_to_the_lag_fallback(tmp_path: Path) -> None:
+    """The drive applies 10-period-old commands for 0.35 s while the controller is on
+    time: only the drive's echo (the applied torque in its joint states) shows it. The
+    controller must see it, go to the lag fallback naming the drive, and hold the
+    gimbal as the offline loop does when its supervisor is told of the delay
+    (``faults.command_link.in_controller``: about 6 mrad peak, no saturation); not told,
+    it oscillates into saturation (about 20 mrad, docs/STATUS.md)."""
+    import yaml
+
+    doc = yaml.safe_load(SCENARIO.read_text())
+    start, length = ECHO_WINDOW_S
+    doc["isp_plant"] = {
+        "ros__parameters": {
+            "faults": {
+                "command_link": {
+                    "enabled": True,
+                    "start_s": start,
+                    "duration_s": length,
+                    "delay_steps": ECHO_DELAY_STEPS,
+                    "jitter_steps": 0,
+                    "loss_probability": 0.0,
+                }
+            }
+        }
+    }
+    scenario = tmp_path / "case1_drive_late.yaml"
+    scenario.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    from isp_bringup.graph import graph_figures, run_graph
+    from isp_core.simulation import Scenario, simulate
+
+    run = run_graph(
+        scenario,
+        mode="realtime",
+        duration_s=ECHO_DURATION_S,
+        log_dir=tmp_path / "graph",
+        timeout_s=120.0,
+        env=graph_env(52),
+    )
+    assert run.ok, run.message
+    figures, _ = graph_figures(run)
+    rt = figures["elevation"]
+    diag = run.summary.diagnostics
+    ctrl, safety, plant = (
+        diag.get("isp_controller", {}),
+        diag.get("isp_controller: safety", {}),
+        diag.get("isp_plant", {}),
+    )
+    detail = (
+        f"peak error {rt.tracking_error_peak_mrad:.3g} mrad (after the transient), "
+        f"saturated {rt.saturation_pct:.3g} %; the controller: "
+        f"command age max {ctrl.get('command_age_max_periods')} periods, echoes matched "
+        f"{ctrl.get('drive_echoes_matched')} / unmatched {ctrl.get('drive_echoes_unmatched')}"
+        f", lag fallbacks {safety.get('lag_fallbacks')}; the plant: ages "
+        f"{plant.get('applied_command_age_steps')}"
+    )
+    # the echo told the controller (the plant's own age count is of the commands it
+    # received: an injected delay is not in it)
+    assert int(float(ctrl.get("command_age_max_periods", "0"))) >= ECHO_DELAY_STEPS, detail
+    assert int(float(ctrl.get("drive_echoes_matched", "0"))) > 0.9 * ECHO_DURATION_S * 125, detail
+    log = (tmp_path / "graph" / "isp_controller.log").read_text()
+    assert "FALLBACK: commands applied" in log, detail
+    assert int(float(safety.get("lag_fallbacks", "0"))) >= 1, detail
+    # ... and the gimbal held as offline with a told supervisor, far from not told
+    told, not_told = (
+        simulate(
+            Scenario.load([scenario])
+            .with_overrides("/**", {"scenario.duration_s": ECHO_DURATION_S})
+            .with_overrides(
+                "/**",
+                {"faults.command_link.in_controller": told_, "safety.enabled": True},
+            )
+        ).metrics(axis=0, transient_s=1.0)[0]
+        for told_ in (True, False)
+    )
+    detail += (
+        f"; offline: told {told.tracking_error_peak_mrad:.3g} mrad, not told "
+        f"{not_told.tracking_error_peak_mrad:.3g} mrad"
+    )
+    assert not_told.tracking_error_peak_mrad > 2.0 * told.tracking_error_peak_mrad, detail
+    assert rt.tracking_error_peak_mrad <= 1.5 * told.tracking_error_peak_mrad + 0.5, detail
+    assert rt.saturation_pct is not None and rt.saturation_pct < 1.0, detail
+    assert safety.get("state") == "NORMAL", detail

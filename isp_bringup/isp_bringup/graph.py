@@ -45,6 +45,7 @@ __all__ = [
     "driver_table",
     "find_executable",
     "graph_figures",
+    "loop_delay_line",
     "main",
     "metrics_table",
     "node_command",
@@ -830,6 +831,31 @@ def driver_table(run: GraphRun) -> str:
     return "\n".join(lines)
 
 
+def loop_delay_line(run: GraphRun) -> str | None:
+    """Real time: how old the commands the drive ran on were and whether the controller
+    noticed (the plant's age counts, the controller's drive echo and lag fallbacks; SAFETY.md
+    "Drive echo"), or None when no real-time diagnostics were recorded."""
+    diag = run.summary.diagnostics
+    ctrl, safety = diag.get("isp_controller", {}), diag.get("isp_controller: safety", {})
+    plant = diag.get("isp_plant", {})
+    if ctrl.get("time_mode") != "realtime" or "command_age_max_periods" not in ctrl:
+        return None
+    parts = []
+    if "applied_command_age_steps" in plant:
+        parts.append(
+            f"the plant ran {plant.get('steps_beyond_delay_margin')} steps on commands 3 or "
+            f"more periods old (steps by age 0-4, 5+: {plant['applied_command_age_steps']})"
+        )
+    parts.append(
+        f"the controller's drive echo: oldest command applied {ctrl['command_age_max_periods']}"
+        f" periods, {ctrl.get('drive_echoes_matched')} echoes matched, "
+        f"{ctrl.get('drive_echoes_unmatched')} unmatched"
+    )
+    if safety:
+        parts.append(f"{safety.get('lag_fallbacks', '0')} lag fallbacks")
+    return "loop delay: " + "; ".join(parts)
+
+
 def _summary(run: GraphRun) -> str:
     rec = run.summary
     dt_s = 1.0 / float(run.params["timing.control_rate_hz"])
@@ -951,14 +977,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                 tail = log.read_text(errors="replace").splitlines()[-8:]
                 print(f"--- {name} (last lines) ---", *tail, sep="\n", file=sys.stderr)
         return 1
+    delay = loop_delay_line(run)
     if args.no_plant:  # no ground truth without the plant: what the controller saw
         print(driver_table(run))
+        if delay:
+            print(delay)
         return 0
     try:
         print(metrics_table(run))
     except (ImportError, ValueError, OSError) as exc:
         print(f"isp-graph: no metrics table: {exc}", file=sys.stderr)
         return 1
+    if delay:
+        print(delay)
     return 0
 
 

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import numpy as np
 import pytest
 from conftest import REPO, graph_env, processes_in_domain
 
@@ -106,7 +107,7 @@ class _Case1(NamedTuple):
 def _run_case1(kind: str, duration_s: float, log_dir: Path, env: dict[str, str]) -> _Case1:
     """Case 1 on the real-time graph (environment ``env``) against ``simulate`` of the
     same scenario."""
-    from isp_bringup.graph import graph_figures, run_graph
+    from isp_bringup.graph import graph_figures, loop_delay_line, run_graph
     from isp_core.simulation import Scenario, simulate
 
     run = run_graph(
@@ -264,7 +265,7 @@ def test_commands_late_at_the_drive_go_to_the_lag_fallback(tmp_path: Path) -> No
     }
     scenario = tmp_path / "case1_drive_late.yaml"
     scenario.write_text(yaml.safe_dump(doc), encoding="utf-8")
-    from isp_bringup.graph import graph_figures, run_graph
+    from isp_bringup.graph import graph_figures, loop_delay_line, run_graph
     from isp_core.simulation import Scenario, simulate
 
     run = run_graph(
@@ -296,9 +297,27 @@ def test_commands_late_at_the_drive_go_to_the_lag_fallback(tmp_path: Path) -> No
     # received: an injected delay is not in it)
     assert int(float(ctrl.get("command_age_max_periods", "0"))) >= ECHO_DELAY_STEPS, detail
     assert int(float(ctrl.get("drive_echoes_matched", "0"))) > 0.9 * ECHO_DURATION_S * 125, detail
+    assert int(float(safety.get("lag_fallbacks", "0"))) >= 1, detail
+    # the launcher's line under its table says so
+    line = loop_delay_line(run)
+    assert line is not None, detail
+    assert f"oldest command applied {ctrl['command_age_max_periods']} periods" in line, line
+    kept, _, _ = _kept_real_time(plant)
+    if not kept:
+        # the machine's own delays on top of the fault's (the plant counts only those):
+        # the figures are not the fallback's
+        pytest.skip(f"the machine did not keep real time in this run: {detail}")
+    # in the fallback through the fault's window (from the first echo inside it)
+    from isp_core.safety import SafetyState
+
+    ks = np.asarray(run.summary.signals_k)
+    states = np.asarray(run.summary.signals["safety_state"]).reshape(-1, 2)[:, 0]
+    dt_s = float(run.params["timing.control_rate_hz"]) ** -1
+    inside = (ks * dt_s >= start + 0.01) & (ks * dt_s < start + length)
+    share = float(np.mean(states[inside] == int(SafetyState.FALLBACK)))
+    assert share > 0.9, f"FALLBACK in {share:.0%} of the fault's window: {detail}"
     log = (tmp_path / "graph" / "isp_controller.log").read_text()
     assert "FALLBACK: commands applied" in log, detail
-    assert int(float(safety.get("lag_fallbacks", "0"))) >= 1, detail
     # ... and the gimbal held as offline with a told supervisor, far from not told
     told, not_told = (
         simulate(

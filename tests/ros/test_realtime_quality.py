@@ -107,7 +107,7 @@ class _Case1(NamedTuple):
 def _run_case1(kind: str, duration_s: float, log_dir: Path, env: dict[str, str]) -> _Case1:
     """Case 1 on the real-time graph (environment ``env``) against ``simulate`` of the
     same scenario."""
-    from isp_bringup.graph import graph_figures, loop_delay_line, run_graph
+    from isp_bringup.graph import graph_figures, run_graph
     from isp_core.simulation import Scenario, simulate
 
     run = run_graph(

@@ -386,6 +386,20 @@ def main(argv: list[str] | None = None) -> int:
         )
         + f"; offline {offline_rate:.3f} mrad/s, bound {bound:.3f}: {'held' if held else 'LOST'}"
     )
+    # every window over the bound, with where its LOS rate peaked (sample k = ms of
+    # the run): to set beside the nodes' logs, which name samples
+    for i, rate in enumerate(rates):
+        if rate == rate and rate <= bound:
+            continue
+        k0 = 1000 + i * w_n
+        seg = np.abs(los_rate[k0 : k0 + w_n])
+        where = (
+            f", peak {1e3 * float(np.nanmax(seg)):.0f} mrad/s at sample "
+            f"{k0 + int(np.nanargmax(seg))}"
+            if np.isfinite(seg).any()
+            else ""
+        )
+        print(f"  window {k0 / 1000:.0f}-{(k0 + w_n) / 1000:.0f} s: {rate:.3f} mrad/s{where}")
     print(
         f"  plant overrun slips {p.get('overrun_slips', '?')} "
         f"({p.get('overrun_slipped_ms', '?')} ms)"

@@ -835,6 +835,8 @@ def loop_delay_line(run: GraphRun) -> str | None:
     """Real time: how old the commands the drive ran on were and whether the controller
     noticed (the plant's age counts, the controller's drive echo and lag fallbacks; SAFETY.md
     "Drive echo"), or None when no real-time diagnostics were recorded."""
+    from isp_core.timing import DELAY_MARGIN_PERIODS
+
     diag = run.summary.diagnostics
     ctrl, safety = diag.get("isp_controller", {}), diag.get("isp_controller: safety", {})
     plant = diag.get("isp_plant", {})
@@ -843,8 +845,9 @@ def loop_delay_line(run: GraphRun) -> str | None:
     parts = []
     if "applied_command_age_steps" in plant:
         parts.append(
-            f"the plant ran {plant.get('steps_beyond_delay_margin')} steps on commands 3 or "
-            f"more periods old (steps by age 0-4, 5+: {plant['applied_command_age_steps']})"
+            f"the plant ran {plant.get('steps_beyond_delay_margin')} steps on commands "
+            f"{DELAY_MARGIN_PERIODS[0]} or more periods old (steps by age 0-4, 5+: "
+            f"{plant['applied_command_age_steps']})"
         )
     parts.append(
         f"the controller's drive echo: oldest command applied {ctrl['command_age_max_periods']}"

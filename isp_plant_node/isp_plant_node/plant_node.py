@@ -61,7 +61,8 @@ __all__ = ["PLANT_ROS_SPECS", "SCENARIO_SPECS", "PlantCore", "PlantNode", "main"
 #: Real time: lateness of a tick beyond this many periods pauses the emulated time.
 SLIP_PERIODS = 2.0
 #: Real time: buckets of the applied command's age (0 .. AGE_BUCKETS - 2 periods, then
-#: "that many or more") in ``applied_command_age_steps``.
+#: "that many or more") in ``applied_command_age_steps``; past the delay margin, so that
+#: ``steps_beyond_delay_margin`` is the sum of the buckets from the margin on.
 AGE_BUCKETS = 6
 
 PLANT_ROS_SPECS: tuple[ParamSpec, ...] = (
@@ -260,8 +261,7 @@ class PlantNode(IspNode):
         # real time: steps by the age of the command they integrate (the sample it
         # answers, periods before the step): 0 when it came within its period
         self.age_steps = [0] * AGE_BUCKETS
-        self.beyond_margin = 0  # ... steps at or beyond DELAY_MARGIN_PERIODS[0]
-        self._beyond_window = 0  # ... in the current diagnostics window
+        self._beyond_window = 0  # ... at or beyond the delay margin, this diagnostics window
         self.start_diagnostics()
         if self.core.faults is not None:
             on = [n for n in core_faults.FAULT_NAMES if self.core.faults.params.enabled(n)]
@@ -541,7 +541,6 @@ class PlantNode(IspNode):
         periods before it (the delay the loop ran with, as ``faults.command_link``'s)."""
         self.age_steps[min(max(age, 0), AGE_BUCKETS - 1)] += 1
         if age >= DELAY_MARGIN_PERIODS[0]:
-            self.beyond_margin += 1
             self._beyond_window += 1
 
     def _due_wall(self) -> float:
@@ -644,7 +643,7 @@ class PlantNode(IspNode):
                 ("overrun_slips", self.slips),
                 ("overrun_slipped_ms", self.slipped_s * 1e3),
                 ("applied_command_age_steps", self._fmt_vec(np.asarray(self.age_steps))),
-                ("steps_beyond_delay_margin", self.beyond_margin),
+                ("steps_beyond_delay_margin", sum(self.age_steps[DELAY_MARGIN_PERIODS[0] :])),
             ]
         return (level, msg, values)
 

@@ -20,6 +20,7 @@ delayed it (the consumer, the transport, the drive).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Sequence
 
@@ -115,10 +116,8 @@ class CommandEcho:
         ``applied_nm``: the drive's echo in sample ``k`` (the torque of period ``k - 1``).
         """
         key = tuple(float(x) for x in applied_nm)
-        if not key or not all(x == x and abs(x) != float("inf") for x in key):
-            return None
-        if all(x == 0.0 for x in key):
-            return None
+        if not key or not all(math.isfinite(x) for x in key) or not any(key):
+            return None  # nothing, not finite, or an exact zero (ambiguous)
         j = self._newest.get(key)
         if j is None or j > k - 1:
             return None

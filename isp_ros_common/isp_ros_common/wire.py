@@ -399,7 +399,6 @@ class JointStateWriter:
             off = t.put_f64_seq(n if f in fields else 0)
             if f in fields:
                 self._offs.append(off)
-        self._off = self._offs[0]
         self._vals = struct.Struct(f"<{n}d")
         self.buf, self.padding = t.buf, t.padding
 
@@ -409,8 +408,7 @@ class JointStateWriter:
         if len(more) != len(self._offs) - 1:
             raise ValueError(f"expected {len(self._offs)} value arrays, got {1 + len(more)}")
         _pack_stamp(self.buf, self._stamp, t_ns)
-        self._vals.pack_into(self.buf, self._off, *values.reshape(-1))
-        for off, vals in zip(self._offs[1:], more, strict=True):
+        for off, vals in zip(self._offs, (values, *more), strict=True):
             self._vals.pack_into(self.buf, off, *vals.reshape(-1))
         return bytes(self.buf)
 

@@ -9,13 +9,51 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 from typing import Any
 
 import numba
 from numba import types as nt
 
 __all__ = ["F1", "F2", "F3", "RO1", "RO2", "RO3", "all_finite", "compiled", "jit"]
+
+#: The package's sources, whose digest keys the on-disk cache of compiled code.
+_PACKAGE = Path(__file__).resolve().parent
+_STAMP = _PACKAGE / "__pycache__" / "numba-sources.sha1"
+
+
+def _drop_stale_cache() -> None:
+    """Delete the package's cached compiled code when any of its sources changed.
+
+    numba re-validates a cached function against its own file only: a kernel whose
+    module is unchanged keeps the constants it inlined from another (a state layout in
+    ``controllers/law.py``) and silently runs the old layout after an update. So the
+    whole cache goes when the digest of every source differs from the one it was built
+    from. Best effort: a read-only install keeps its cache (numba's own checks apply).
+    """
+    digest = hashlib.sha1()
+    sources = sorted(_PACKAGE.rglob("*.py"))
+    for path in sources:
+        digest.update(path.relative_to(_PACKAGE).as_posix().encode())
+        digest.update(path.read_bytes())
+    stamp = digest.hexdigest()
+    try:
+        if _STAMP.read_text() == stamp:
+            return
+    except OSError:
+        pass
+    try:
+        for cache in _PACKAGE.rglob("__pycache__/*.nb[ic]"):
+            cache.unlink(missing_ok=True)
+        _STAMP.parent.mkdir(exist_ok=True)
+        _STAMP.write_text(stamp)
+    except OSError:
+        pass
+
+
+_drop_stale_cache()
 
 jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 

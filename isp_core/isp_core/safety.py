@@ -408,6 +408,8 @@ class SafetySupervisor:
         if not (torque_limit_nm > 0.0 and math.isfinite(torque_limit_nm)):
             raise ValueError(f"torque_limit_nm must be positive and finite, got {torque_limit_nm}")
         self.inner = controller
+        # a law that learns is told where its torque was not applied (ControllerBase)
+        self._note_applied = getattr(controller, "note_applied", None)
         self.params = params
         self._lim = float(torque_limit_nm)
         self._max_wn = float(max_weight_norm)
@@ -810,6 +812,9 @@ class SafetySupervisor:
             self._reasons = [""] * n
             assert out is not None
             return out  # untouched: bit-identical to the bare controller
+        if self._note_applied is not None:
+            # the law's next step must not learn from the supervisor's torque
+            self._note_applied(sat, self._fl[:, _sk.L_MODE] != SafetyState.NORMAL)
         self._reasons = [self._reason(i, jump) for i in range(n)]
         signals = (
             {name: np.zeros((n, 2)) for name in SIGNAL_NAMES} if out is None else dict(out.signals)

@@ -155,6 +155,7 @@ class OracleController:
         self._zeros.flags.writeable = False
         self._lim = float(params.torque_limit_nm)
         self._hold = False
+        self._over = np.zeros(n_batch, dtype=bool)
         self._reset_state()
 
     @property
@@ -177,6 +178,7 @@ class OracleController:
         check_finite(los, "initial_los_rad")
         check_finite(q0, "initial_joint_angles_rad")
         self._est.reset(los, q0)
+        self._over = np.zeros(self._n, dtype=bool)
         self._reset_state()
 
     def step(
@@ -200,6 +202,7 @@ class OracleController:
             raise ValueError(f"t_s must be finite, got {t_s!r}")
         dt = self._est.update(float(t_s), gyro, enc)
         t_c, sig = self._control(dt, gyro, xd, xd_d, xd_dd)
+        self._over = np.zeros(n, dtype=bool)  # read by this step's integrators
         if not math.isfinite(float(np.add.reduce(t_c, None))):
             # Guard: finite inputs and validated gains should never get here.
             raise ValueError(f"{self.kind}: non-finite torque from finite inputs: {t_c!r}")
@@ -228,6 +231,17 @@ class OracleController:
     def hold_adaptation(self, hold: bool) -> None:
         """As ``ControllerBase.hold_adaptation`` (BSMC-NN's ``_learn`` reads it)."""
         self._hold = bool(hold)
+
+    def note_applied(self, torque_nm: FloatArray, overridden: NDArray[np.bool_]) -> None:
+        """As ``ControllerBase.note_applied``: the next step's integrators hold on the
+        ``overridden`` members (N,); :meth:`_note_law` gets their applied torque (N, 2)."""
+        over = np.asarray(overridden, dtype=bool).reshape(self._n)
+        self._over = over.copy()
+        if over.any():
+            self._note_law(over, np.asarray(torque_nm, dtype=np.float64).reshape(self._n, 2))
+
+    def _note_law(self, over: NDArray[np.bool_], torque_nm: FloatArray) -> None:
+        """A law that models its input takes the torque applied where ``over``."""
 
     # -- subclass hooks -------------------------------------------------------------
     def _reset_state(self) -> None:
@@ -552,6 +566,9 @@ class BsmcNnOracle(BsmcOracle):
         active = None
         if g.saturation_freeze:
             active = ~(self._s * self._dtau * self._b > 0.0)
+        if self._over.any():
+            keep = np.broadcast_to(~self._over[:, None], (self._n, 2))
+            active = keep if active is None else active & keep
         update_weights(
             self._w,
             self._eps,
@@ -607,7 +624,9 @@ class PidOracle(OracleController):
         x1 = self._est.los_rad
         x2 = self._est.los_rate_rad_s
         if dt > 0.0:
-            self._i_angle += dt * self._e_angle
+            # the integrators hold where the last torque was not the law's
+            run = ~self._over[:, None]
+            self._i_angle += np.where(run, dt * self._e_angle, 0.0)
             inc = g.rate_ki * self._e_rate
             if g.anti_windup == "back_calculation":
                 inc = inc + g.back_calculation_gain * (self._t_u - self._t_c)
@@ -615,7 +634,7 @@ class PidOracle(OracleController):
                 saturated = self._t_u != self._t_c
                 pushing = np.sign(self._e_rate) == np.sign(self._t_c)
                 inc = np.where(saturated & pushing, 0.0, inc)
-            self._i_rate += dt * inc
+            self._i_rate += np.where(run, dt * inc, 0.0)
             if self._x2_prev is not None:
                 tau = g.derivative_filter_tau_s
                 self._d = (tau * self._d - g.rate_kd * (x2 - self._x2_prev)) / (tau + dt)
@@ -688,6 +707,9 @@ class AdrcOracle(OracleController):
 
     def _after(self, t_c: FloatArray, t_u: FloatArray) -> None:
         self._b0u = self._b0 * t_u
+
+    def _note_law(self, over: NDArray[np.bool_], torque_nm: FloatArray) -> None:
+        self._b0u = np.where(over[:, None], self._b0 * torque_nm, self._b0u)
 
 
 _CLASSES: dict[str, type[OracleController]] = {

@@ -449,6 +449,9 @@ class OracleSupervisor:
                 reasons[j] = self._fault_reason[j]
         sat = np.minimum(np.maximum(torque, -lim), lim)
         self._last_torque = sat
+        note = getattr(self.inner, "note_applied", None)
+        if note is not None:  # the law learns nothing from the supervisor's torque
+            note(sat, modes != SafetyState.NORMAL)
         if out is None:
             signals = {name: np.zeros((n, 2)) for name in SIGNAL_NAMES}
         else:

@@ -70,6 +70,8 @@ def _compare(
     set_gains_at: tuple[int, dict[str, Any]] | None = None,
     gaps: frozenset[int] = frozenset(),
     holds: frozenset[int] = frozenset(),
+    overrides: dict[int, tuple[np.ndarray, np.ndarray]] | None = None,
+    tell: bool = True,
 ) -> Run:
     ref_c = make_oracle(p, n)
     ker_c = make_controller(p, n)
@@ -117,7 +119,15 @@ def _compare(
         if set_gains_at is not None and k == set_gains_at[0]:
             ref_c.set_gains(set_gains_at[1])
             ker_c.set_gains(set_gains_at[1])
-        acc = (o_ref.torque_sat_nm + np.array(dist_nm)) / J
+        applied = o_ref.torque_sat_nm
+        if overrides is not None and k in overrides:
+            # another torque went to some drives (a supervisor's): both laws are told
+            torque, mask = overrides[k]
+            applied = np.where(mask[:, None], torque, applied)
+            for c in (ref_c, ker_c):
+                if tell:
+                    c.note_applied(applied, mask)
+        acc = (applied + np.array(dist_nm)) / J
         v = v + DT * acc
         x = x + DT * v
     return run
@@ -517,3 +527,38 @@ def test_kernel_equals_numpy_with_held_adaptation() -> None:
     assert np.all(eps[120:140] == eps[119])  # held
     assert np.ptp(los[119:140]) > 0.0  # the LOS estimate still integrates the gyro
     assert eps[141] != eps[140]  # released
+
+
+def _overridden(n: int, steps: range, members: tuple[int, ...]) -> dict[int, tuple[Any, Any]]:
+    """A supervisor's torque of 0.05 N m on ``members`` at ``steps``."""
+    mask = np.isin(np.arange(n), members)
+    return {k: (np.full((n, 2), 0.05), mask) for k in steps}
+
+
+@pytest.mark.parametrize("kind", ["bsmc_nn", "pid", "adrc"])
+def test_kernel_equals_numpy_with_the_torque_overridden(kind: str) -> None:
+    """Steps whose torque a supervisor replaced on some members (note_applied): the
+    network and the PID's integrators hold there, the ADRC observer takes the torque
+    applied; the other members go on as before."""
+    n = 3
+    over = range(120, 160)
+    p = _p(kind, **({"bsmc_nn.saturation_freeze": False} if kind == "bsmc_nn" else {}))
+    run = _compare(p, n=n, overrides=_overridden(n, over, (0, 2)))
+    if kind == "bsmc_nn":
+        eps = run.sig("eps_hat")[:, :, 0]
+        # steps 121..160 integrate over the intervals after the overridden steps
+        assert np.all(eps[121:161, 0] == eps[120, 0]) and np.all(eps[121:161, 2] == eps[120, 2])
+        assert np.ptp(eps[120:161, 1]) > 0.0  # member 1 adapts on
+        assert eps[162, 0] != eps[161, 0]  # released
+    elif kind == "pid":
+        i_rate = run.sig("disturbance_est")[:, :, 0]
+        assert np.all(i_rate[121:161, 0] == i_rate[120, 0])
+        assert np.ptp(i_rate[120:161, 1]) > 0.0
+        assert i_rate[162, 0] != i_rate[161, 0]
+    else:
+        # the ESO told the torque applied estimates another disturbance than one told
+        # its own torque (the same run without the note)
+        told = run.sig("disturbance_est")[:, 0, 0]
+        blind_run = _compare(p, n=n, overrides=_overridden(n, over, (0, 2)), tell=False)
+        blind = blind_run.sig("disturbance_est")[:, 0, 0]
+        assert np.max(np.abs(told[130:160] - blind[130:160])) > 1.0

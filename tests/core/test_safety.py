@@ -457,3 +457,42 @@ def test_controller_behind_goes_to_the_lag_fallback_and_holds(kind: str) -> None
     assert sat0 > 0.001 and err0 > 2.0 * err1, (kind, err0, sat0)  # unnoticed: oscillates
     # and back to normal control after it
     assert np.all(told[0, runs[True].t_s > 2.6] == S.NORMAL)
+
+
+@pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
+def test_the_law_learns_nothing_from_the_fallback_torque(kind: str) -> None:
+    """Case 1, the controller 15 periods behind for 0.11 s (as in soak 11, STATUS.md),
+    told: through the lag fallback BSMC-NN's network and the PID's integrators hold
+    (``ControllerBase.note_applied``), so the law comes back where it left and the LOS
+    rate stays near the undisturbed run's. A network that learnt on through the
+    fallback came back with a disturbance estimate five times too large and a burst."""
+    over = {
+        "scenario.duration_s": 3.5,
+        "safety.enabled": True,
+        "faults.command_link.delay_steps": 15,
+        "faults.command_link.jitter_steps": 0,
+        "faults.command_link.loss_probability": 0.0,
+        "faults.command_link.start_s": 2.0,
+        "faults.command_link.duration_s": 0.11,
+        "faults.command_link.in_controller": True,
+    }
+    base = Scenario.load([SCEN / "case1.yaml"]).with_controller(kind)
+    runs = {
+        on: simulate(base.with_overrides("/**", {**over, "faults.command_link.enabled": on}))
+        for on in (False, True)
+    }
+    lag = runs[True]
+    states = lag.safety_state
+    assert states is not None
+    fallback = np.flatnonzero(states[0] == S.FALLBACK)
+    assert fallback.size > 100
+    est = lag.signals["eps_hat" if kind == "bsmc_nn" else "disturbance_est"][0, :, 0]
+    # held from the step after the fallback's first to the first after its last
+    k0, k1 = fallback[0] + 1, fallback[-1] + 1
+    assert np.all(est[k0 : k1 + 1] == est[k0]), (est[k0], est[k1])
+    w = (lag.t_s > 1.9) & (lag.t_s < 3.5)
+    rate = {on: np.abs(r.los_rate_rad_s[0, w, 0]) * 1e3 for on, r in runs.items()}
+    rms = {on: float(np.sqrt(np.mean(v**2))) for on, v in rate.items()}
+    # (before: BSMC-NN 119 against 25 mrad/s peak, 3.2x the RMS; PID 49 and 1.3x)
+    assert rate[True].max() < 1.2 * rate[False].max(), (rate[True].max(), rate[False].max())
+    assert rms[True] < 1.15 * rms[False], rms

@@ -38,6 +38,9 @@ class StubController:
     def set_gains(self, flat: Any) -> None:
         pass
 
+    def note_applied(self, torque: np.ndarray, overridden: np.ndarray) -> None:
+        self.calls.append(("note", torque.copy(), overridden.copy()))
+
     def reset(self, los: np.ndarray, q: np.ndarray) -> None:
         self.calls.append(("reset", los.copy(), q.copy()))
         self.z = np.zeros(self.n_batch)
@@ -172,8 +175,14 @@ def test_kernel_matches_the_oracle(n: int, seed: int) -> None:
     assert len(c0) == len(c1)
     for x, y in zip(c0, c1, strict=True):
         assert x[0] == y[0]
+        if x[0] == "note":  # the torque sent, as the outputs above; the members exactly
+            np.testing.assert_allclose(x[1], y[1], rtol=1e-12)
+            np.testing.assert_array_equal(x[2], y[2])
+            continue
         for u, v in zip(x[1:], y[1:], strict=True):
             np.testing.assert_array_equal(u, v)
+    # the law was told of every step whose torque was not its own
+    assert sum(x[0] == "note" for x in c0) > 100
     assert seen == {0, 1, 2, 3, 4}  # every state was visited
     assert sups[0].faults_latched > 5 and sups[0].time_jumps > 5
     # (the lag fallback of a member in a latched fault does not count)

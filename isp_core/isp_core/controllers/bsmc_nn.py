@@ -16,8 +16,10 @@ driven by; the scales map the expected error range onto the centres' range
 ``[-1, 1]``.
 
 Adaptation under real sampling (``docs/CONTROLLERS.md``): no update over an interval
-longer than ``max_adapt_step_s`` (a gap, a late start) or while
-:meth:`~isp_core.controllers.controller.ControllerBase.hold_adaptation` holds it; with
+longer than ``max_adapt_step_s`` (a gap, a late start), while
+:meth:`~isp_core.controllers.controller.ControllerBase.hold_adaptation` holds it, or
+over an interval whose torque was not the law's (the safety supervisor's fallback, hold
+or ramp: :meth:`~isp_core.controllers.controller.ControllerBase.note_applied`); with
 ``saturation_freeze`` none on an axis whose drive saturated at the last step where the
 update would push ``T_c`` further beyond the limit (``s delta_tau b > 0``); with
 ``robust: projection`` the estimates stay in ``||W_hat|| <= max_weight_norm``,
@@ -37,7 +39,17 @@ from .._jit import jit
 from ..config import ParamSpec
 from . import bsmc, rbf
 from .bsmc import BacksteppingGains
-from .law import BIG, O_DIST, O_EPS, O_WN, array2_spec, choice_spec, double_spec, gain_refused
+from .law import (
+    BIG,
+    O_DIST,
+    O_EPS,
+    O_WN,
+    X_OVERRIDE,
+    array2_spec,
+    choice_spec,
+    double_spec,
+    gain_refused,
+)
 
 __all__ = [
     "PARAM_SPECS",
@@ -243,7 +255,9 @@ def bsmc_nn_axis(par, state, out, i, a, dt, e_aux, x1, x2, xd, xd_d, xd_dd, f, b
     t0 = X_W + 2 * m + a * m
     xe = X_EPS + a
     s_prev = state[i, bsmc.X_S + a]
-    learning = dt > 0.0 and dt <= par[P_MAXDT]
+    # nothing learnt over an interval whose torque was not this law's (the supervisor's
+    # fallback, hold or ramp): the error then says nothing about the network's estimate
+    learning = dt > 0.0 and dt <= par[P_MAXDT] and state[i, X_OVERRIDE] == 0.0
     if (
         learning
         and par[P_FREEZE] != 0.0

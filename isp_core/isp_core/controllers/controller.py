@@ -48,6 +48,7 @@ from .law import (
     X_ENC,
     X_LAW,
     X_LOS,
+    X_OVERRIDE,
     X_Q,
 )
 
@@ -341,7 +342,35 @@ class ControllerBase:
         """
         self._hold = bool(hold)
 
+    def note_applied(self, torque_nm: FloatArray, overridden: NDArray[np.bool_]) -> None:
+        """Tell the law which members' drives got another torque than its own at the last
+        step (the safety supervisor's fallback, hold, ramp or zero), and that torque.
+
+        Over the interval that follows, those members learn nothing: BSMC-NN's adaptive
+        laws (Eqs. 48-49) and the PID's integrators hold, since the error then answers
+        the supervisor's torque, not the law's (a network that kept learning through a
+        0.1 s lag fallback came back with a "disturbance" many times the real one). The
+        ADRC's observer integrates the torque applied, as its model says. Call it after
+        :meth:`step`; the next :meth:`step` reads it and clears it.
+
+        Parameters
+        ----------
+        torque_nm : ndarray, shape (N, 2)
+            The torque sent to each member's drive at the last step [N m].
+        overridden : ndarray of bool, shape (N,)
+            Members whose torque was not the law's ``T_u``.
+        """
+        rows = np.flatnonzero(overridden)
+        if rows.size == 0:
+            return
+        self._state[rows, X_OVERRIDE] = 1.0
+        self._note_applied_law(rows, check_shape(torque_nm, self._n, 2, "torque_nm")[rows])
+
     # -- what a law's class says ------------------------------------------------------
+    def _note_applied_law(self, rows: NDArray[np.intp], torque_nm: FloatArray) -> None:
+        """The law's part of :meth:`note_applied` for members ``rows`` (M,), their
+        applied torque (M, 2): nothing, unless the law models its input."""
+
     def _pack_law(self) -> FloatArray:
         """The kernel's ``par`` with the law's slots filled (its module's ``pack``)."""
         raise NotImplementedError
@@ -438,6 +467,11 @@ class AdrcController(ControllerBase):
 
     def _init_law_state(self, state: FloatArray, los: FloatArray) -> None:
         adrc.init_state(state, los)
+
+    def _note_applied_law(self, rows: NDArray[np.intp], torque_nm: FloatArray) -> None:
+        # the ESO's input over the next interval is the torque the drive got (adrc.after)
+        b0 = self._state[rows, adrc.X_B0 : adrc.X_B0 + 2]
+        self._state[rows, adrc.X_B0U : adrc.X_B0U + 2] = b0 * torque_nm
 
 
 def _encoder_timing(

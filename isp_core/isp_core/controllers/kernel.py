@@ -51,6 +51,7 @@ from .law import (
     X_ENC,
     X_LOS,
     X_LOS_D,
+    X_OVERRIDE,
     X_Q,
     X_QD,
 )
@@ -196,6 +197,8 @@ def control_member(  # type: ignore[no-untyped-def]
             tc0 = tc
         else:
             tc1 = tc
+    # the laws have read it for the interval just over; note_applied sets it anew
+    state[i, X_OVERRIDE] = 0.0
     out[O_TC, i, 0] = tc0
     out[O_TC, i, 1] = tc1
     out[O_TU, i, 0] = min(max(tc0, -lim), lim)

@@ -5,8 +5,10 @@ A law's compiled step (one module per law: :mod:`.smc`, :mod:`.bsmc`, :mod:`.bsm
 
 * ``par`` (P,): the header ``P_KIND .. P_MIN_COS`` (law code, torque limit, nominal
   model), then from :data:`P_LAW` the law's own gains (its ``pack``);
-* ``state`` (N, X): the estimator ``X_LOS .. X_ENC``, then from :data:`X_LAW` the law's
-  own state (its ``init_state``);
+* ``state`` (N, X): the estimator ``X_LOS .. X_ENC``, the flag :data:`X_OVERRIDE` (the
+  torque the drive got over the last interval was someone else's: the safety
+  supervisor's, ``ControllerBase.note_applied``), then from :data:`X_LAW` the law's own
+  state (its ``init_state``);
 * ``out`` (``O_SIZE``, N, 2): ``T_c``, ``T_u`` and the signals in the order of
   :data:`isp_core.controllers.base.SIGNAL_NAMES`.
 
@@ -29,6 +31,7 @@ __all__ = [
     "P_LAW",
     "SWITCHING",
     "X_LAW",
+    "X_OVERRIDE",
     "array2_spec",
     "choice_spec",
     "double_spec",
@@ -61,7 +64,8 @@ X_LOS_D = 2  # (2) x2, x4
 X_Q = 4  # (2) joint angles
 X_QD = 6  # (2) joint rates
 X_ENC = 8  # (2) last encoder sample
-X_LAW = 10  # the law's own state from here
+X_OVERRIDE = 10  # 1: the drive's torque over the last interval was not the law's (note_applied)
+X_LAW = 11  # the law's own state from here
 
 # ---- out (first index)
 O_TC = 0

@@ -34,6 +34,7 @@ from .law import (
     O_Z2,
     P_LAW,
     X_LAW,
+    X_OVERRIDE,
     array2_spec,
     choice_spec,
     double_spec,
@@ -166,17 +167,20 @@ def pack(g: PidGains) -> FloatArray:
 def pid_axis(par, state, out, i, a, dt, x1, x2, xd, xd_d, xd_dd, b):  # type: ignore[no-untyped-def]
     """``T_c`` [N m] of member ``i``, axis ``a`` (integrators advanced over ``dt`` first)."""
     if dt > 0.0:
-        state[i, X_IA + a] += dt * state[i, X_EA + a]
-        e_rate = state[i, X_ER + a]
-        inc = par[P_KI + a] * e_rate
-        aw = par[P_AW]
-        if aw == 2.0:
-            inc = inc + par[P_KB] * (state[i, X_TU + a] - state[i, X_TC + a])
-        elif aw == 1.0:
-            t_c_prev = state[i, X_TC + a]
-            if state[i, X_TU + a] != t_c_prev and sign(e_rate) == sign(t_c_prev):
-                inc = 0.0
-        state[i, X_IR + a] += dt * inc
+        # the integrators hold over an interval whose torque was not this law's (the
+        # supervisor's fallback, hold or ramp): they would wind up against it
+        if state[i, X_OVERRIDE] == 0.0:
+            state[i, X_IA + a] += dt * state[i, X_EA + a]
+            e_rate = state[i, X_ER + a]
+            inc = par[P_KI + a] * e_rate
+            aw = par[P_AW]
+            if aw == 2.0:
+                inc = inc + par[P_KB] * (state[i, X_TU + a] - state[i, X_TC + a])
+            elif aw == 1.0:
+                t_c_prev = state[i, X_TC + a]
+                if state[i, X_TU + a] != t_c_prev and sign(e_rate) == sign(t_c_prev):
+                    inc = 0.0
+            state[i, X_IR + a] += dt * inc
         # dt > 0 means a step happened since reset, so x2_prev exists
         tau = par[P_TAU]
         state[i, X_D + a] = (

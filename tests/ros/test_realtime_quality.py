@@ -104,9 +104,15 @@ class _Case1(NamedTuple):
         )
 
 
-def _run_case1(kind: str, duration_s: float, log_dir: Path, env: dict[str, str]) -> _Case1:
-    """Case 1 on the real-time graph (environment ``env``) against ``simulate`` of the
-    same scenario."""
+def _run_case1(
+    kind: str,
+    duration_s: float,
+    log_dir: Path,
+    env: dict[str, str],
+    extra_params: dict[str, str] | None = None,
+) -> _Case1:
+    """Case 1 on the real-time graph (environment ``env``, node parameters
+    ``extra_params``) against ``simulate`` of the same scenario."""
     from isp_bringup.graph import graph_figures, run_graph
     from isp_core.simulation import Scenario, simulate
 
@@ -118,6 +124,7 @@ def _run_case1(kind: str, duration_s: float, log_dir: Path, env: dict[str, str])
         log_dir=log_dir,
         timeout_s=240.0,
         env=env,
+        extra_params=extra_params,
     )
     assert run.ok, run.message
     figures, missing = graph_figures(run)
@@ -137,13 +144,25 @@ def _held(case: _Case1) -> bool:
     return abs(case.ratio - 1.0) <= TOLERANCE and sat is not None and sat < 1.0
 
 
-@pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
-def test_realtime_matches_offline(kind: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+@pytest.mark.parametrize(
+    ("kind", "scheduling"),
+    [("bsmc_nn", "fifo"), ("pid", "fifo"), ("bsmc_nn", "normal")],
+)
+def test_realtime_matches_offline(
+    kind: str, scheduling: str, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """``normal``: every node at normal scheduling (``ros.realtime_priority:=0``, as on a
+    machine without ``CAP_SYS_NICE``); the loop must hold there too (issue 9, item 6)."""
     from isp_bringup.graph import metrics_table
 
-    case = _run_case1(kind, DURATION_S, tmp_path_factory.mktemp(f"rt-{kind}"), graph_env(50))
+    extra = {"ros.realtime_priority": "0"} if scheduling == "normal" else None
+    log_dir = tmp_path_factory.mktemp(f"rt-{kind}-{scheduling}")
+    case = _run_case1(kind, DURATION_S, log_dir, graph_env(50), extra)
+    if scheduling == "normal":
+        sched = case.run.summary.diagnostics.get("isp_controller", {}).get("scheduling", "")
+        assert sched.startswith("normal"), sched
     kept, _, _ = _kept_real_time(case.plant)
-    detail = f"{kind}: {case.detail()}"
+    detail = f"{kind} ({scheduling} scheduling): {case.detail()}"
     if not _held(case) and not kept:
         # Precondition of a failure: the machine kept real time in this run (the plant's
         # own figures). A core that stalls on its own, a host far off real time, or

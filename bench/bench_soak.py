@@ -113,9 +113,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", type=float, default=10.0, help="held-gimbal window [s]")
     ap.add_argument("--rate-tolerance", type=float, default=0.15, help="vs offline [-]")
     ap.add_argument("--on-time", type=float, default=0.99, help="commands on time [-]")
+    ap.add_argument(
+        "--realtime-priority",
+        type=int,
+        help="ros.realtime_priority of the nodes, the observer at its support priority "
+        "(0: every process at normal scheduling, as without CAP_SYS_NICE; default: the "
+        "configuration's)",
+    )
     args = ap.parse_args(argv)
     if args.duration <= 0:
         ap.error("--duration must be > 0")
+    if args.realtime_priority is not None and not 0 <= args.realtime_priority <= 99:
+        ap.error("--realtime-priority must be in 0 .. 99")
     # the environment run in (a sourced workspace or the activated .venv), a domain of its own
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(150 + os.getpid() % 80)
@@ -136,7 +145,10 @@ def main(argv: list[str] | None = None) -> int:
 
     base_sc = Scenario.load([args.scenario]).with_overrides("/**", {"scenario.duration_s": 21.0})
     offline_rate = simulate(base_sc).metrics(axis=0, transient_s=1.0)[0].los_rate_rms_mrad_s
-    prio = support_priority(int(load_node_params("isp_plant")["ros.realtime_priority"]))
+    node_prio = args.realtime_priority
+    if node_prio is None:
+        node_prio = int(load_node_params("isp_plant")["ros.realtime_priority"])
+    prio = support_priority(node_prio)
     _, sched = set_fifo_priority(prio)
     print(f"observer scheduling: {sched}", flush=True)
 
@@ -148,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         "ros.time_mode": "realtime",
         "use_sim_time": False,
         "ros.wait_for_recorder": True,
+        "ros.realtime_priority": node_prio,
     }
     over_file = write_overrides(out / "soak_overrides.yaml", {n: over for _, _, n in NODES})
     files = [*default_files(), args.scenario.resolve(), over_file]

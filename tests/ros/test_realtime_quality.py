@@ -357,3 +357,94 @@ def test_commands_late_at_the_drive_go_to_the_lag_fallback(tmp_path: Path) -> No
     assert rt.tracking_error_peak_mrad <= 1.5 * told.tracking_error_peak_mrad + 0.5, detail
     assert rt.saturation_pct is not None and rt.saturation_pct < 1.0, detail
     assert safety.get("state") == "NORMAL", detail
+
+
+#: A slowed controller core (soak 11, docs/STATUS.md): the controller alone stopped for
+#: SLOW_STOP_S, let run for SLOW_RUN_S, over SLOW_EPISODE_S, once every SLOW_EVERY_S.
+SLOW_STOP_S = 0.010
+SLOW_RUN_S = 0.004
+SLOW_EPISODE_S = 0.11
+SLOW_EVERY_S = 2.0
+SLOW_DURATION_S = 10.0
+#: Bound of the tracking error through the episodes: held, not lost (measured 3.3 and
+#: 7.3 mrad; with the controller stopped 12 ms of every 14, commands up to 38 periods
+#: old, the damping went beyond its delay margin once: 17.6 mrad).
+SLOW_MAX_ERROR_MRAD = 20.0
+
+
+class _SlowController(threading.Thread):
+    """Slow the controller process of ROS domain ``domain`` in episodes until stopped:
+    behind its samples by up to SLOW_STOP_S, catching up in bursts, as a core the host
+    takes away now and then."""
+
+    def __init__(self, domain: str) -> None:
+        super().__init__(daemon=True)
+        self.domain = domain
+        self.done = threading.Event()
+        self.episodes = 0
+
+    def _controller(self) -> int | None:
+        """The process whose executable (argv 0, or 1 after an interpreter) is
+        ``isp_controller``."""
+        for pid in processes_in_domain(self.domain):
+            try:
+                argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[:2]
+            except OSError:
+                continue
+            if pid != os.getpid() and any(Path(a.decode()).name == "isp_controller" for a in argv):
+                return pid
+        return None
+
+    def run(self) -> None:
+        while not self.done.wait(SLOW_EVERY_S):
+            pid = self._controller()
+            if pid is None:
+                continue
+            end = time.monotonic() + SLOW_EPISODE_S
+            try:
+                while time.monotonic() < end:
+                    os.kill(pid, signal.SIGSTOP)
+                    try:
+                        time.sleep(SLOW_STOP_S)  # the stall itself (fault injection)
+                    finally:
+                        os.kill(pid, signal.SIGCONT)
+                    time.sleep(SLOW_RUN_S)
+            except ProcessLookupError:
+                return
+            self.episodes += 1
+
+
+def test_a_slowed_controller_is_noticed_and_held_safe(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    """BSMC-NN, Case 1, 10 s real time, the controller alone slowed for 0.11 s every
+    2 s (about 10-20 ms behind its samples, catching up in bursts: soak 11's lost window):
+    the supervisor's lag fallback takes the episodes, nothing saturates or latches, the
+    tracking error stays bounded, and the law comes back to NORMAL.
+
+    Not asserted: offline quality. An episode that meets one of the base's motion
+    reversals (every 0.5 s) costs tens of mrad/s: the held torque with damping rejects
+    no disturbance with the commands 10-26 periods old (docs/STATUS.md); the ratio is
+    in the message."""
+    log_dir = tmp_path_factory.mktemp("rt-slow")
+    env = graph_env(53)
+    slow = _SlowController(env["ROS_DOMAIN_ID"])
+    slow.start()
+    try:
+        case = _run_case1("bsmc_nn", SLOW_DURATION_S, log_dir, env)
+    finally:
+        slow.done.set()
+        slow.join(timeout=5.0)
+    safety = case.run.summary.diagnostics.get("isp_controller: safety", {})
+    fallbacks = int(float(safety.get("lag_fallbacks", "0")))
+    faults = int(float(safety.get("faults_latched", "0")))
+    detail = (
+        f"{case.detail()}; {slow.episodes} episodes injected, {fallbacks} lag fallbacks, "
+        f"{faults} faults"
+    )
+    # the episodes reached the run and the supervisor took them
+    assert slow.episodes >= 3 and fallbacks >= slow.episodes // 2, detail
+    assert int(float(case.plant.get("watchdog_trips", "0"))) == 0, detail
+    assert faults == 0 and safety.get("state") == "NORMAL", detail
+    assert case.rt.saturation_pct is not None and case.rt.saturation_pct < 1.0, detail
+    assert case.rt.tracking_error_peak_mrad < SLOW_MAX_ERROR_MRAD, detail

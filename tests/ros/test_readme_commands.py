@@ -4,7 +4,8 @@ Each command line of the README's ``bash`` blocks runs in its own ``bash -c`` wi
 clean environment (``env -i`` plus HOME, a basic PATH and this test's isolated ROS
 domain) that does only the README's set-up lines (``source .venv/bin/activate``,
 ``source ros2_ws/install/setup.bash``), in a scratch directory that looks like the
-repository root (``config``, ``.venv``, ``ros2_ws`` linked), so the runs' output stays there.
+repository root (``config``, ``.venv``, ``ros2_ws``, ``bench`` linked), so the runs' output
+stays there.
 
 How each command is run:
 
@@ -68,7 +69,7 @@ def root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A scratch directory that looks like the repository root to the README's commands."""
     _require_build()
     top = tmp_path_factory.mktemp("readme")
-    for name in ("config", ".venv", "ros2_ws"):
+    for name in ("config", ".venv", "ros2_ws", "bench"):
         (top / name).symlink_to(REPO / name)
     return top
 
@@ -142,7 +143,9 @@ def test_readme_command_runs_as_written(command: str, root: Path, ros_env: dict[
         assert "config/scenarios" not in errors[0]  # the README's own file and -p pass
         return
     if exe in HELP_ONLY or exe == "isp-sim":
-        prog = " ".join(words[:3]) if exe == "python" else exe
+        prog = exe
+        if exe == "python":  # python -m module, or python script.py
+            prog = " ".join(words[:3] if words[1] == "-m" else words[:2])
         code, out = _shell(f"{prog} --help", root, env, timeout_s=60.0)
         assert code == 0, out[-3000:]
         assert out.lstrip().startswith("usage:"), out[-3000:]

@@ -219,17 +219,23 @@ class _Stalls(threading.Thread):
             self.count += int(bool(stopped))
 
 
+def _run_case1_during(
+    injector: _Stalls | _SlowController, duration_s: float, log_dir: Path, env: dict[str, str]
+) -> _Case1:
+    """BSMC-NN's Case 1 in real time while ``injector`` (a thread) disturbs it."""
+    injector.start()
+    try:
+        return _run_case1("bsmc_nn", duration_s, log_dir, env)
+    finally:
+        injector.done.set()
+        injector.join(timeout=5.0)
+
+
 def test_realtime_holds_through_machine_stalls(tmp_path_factory: pytest.TempPathFactory) -> None:
     """BSMC-NN, Case 1, 10 s real time with a 50 ms stall of every node once a second."""
-    log_dir = tmp_path_factory.mktemp("rt-stalls")
     env = graph_env(51)
     stalls = _Stalls(env["ROS_DOMAIN_ID"])
-    stalls.start()
-    try:
-        case = _run_case1("bsmc_nn", STALL_DURATION_S, log_dir, env)
-    finally:
-        stalls.done.set()
-        stalls.join(timeout=5.0)
+    case = _run_case1_during(stalls, STALL_DURATION_S, tmp_path_factory.mktemp("rt-stalls"), env)
     ctrl = case.run.summary.diagnostics.get("isp_controller", {})
     slips = int(float(case.plant.get("overrun_slips", "0")))
     kept, trips, _ = _kept_real_time(case.plant)
@@ -426,15 +432,9 @@ def test_a_slowed_controller_is_noticed_and_held_safe(
     reversals (every 0.5 s) costs tens of mrad/s: the held torque with damping rejects
     no disturbance with the commands 10-26 periods old (docs/STATUS.md); the ratio is
     in the message."""
-    log_dir = tmp_path_factory.mktemp("rt-slow")
     env = graph_env(53)
     slow = _SlowController(env["ROS_DOMAIN_ID"])
-    slow.start()
-    try:
-        case = _run_case1("bsmc_nn", SLOW_DURATION_S, log_dir, env)
-    finally:
-        slow.done.set()
-        slow.join(timeout=5.0)
+    case = _run_case1_during(slow, SLOW_DURATION_S, tmp_path_factory.mktemp("rt-slow"), env)
     safety = case.run.summary.diagnostics.get("isp_controller: safety", {})
     fallbacks = int(float(safety.get("lag_fallbacks", "0")))
     faults = int(float(safety.get("faults_latched", "0")))

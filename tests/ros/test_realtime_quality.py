@@ -186,41 +186,52 @@ STALL_EVERY_S = 1.0
 STALL_DURATION_S = 10.0
 
 
-class _Stalls(threading.Thread):
-    """Stop every process of ROS domain ``domain`` (the graph's nodes and recorder) for
-    ``STALL_S`` once every ``STALL_EVERY_S`` until stopped."""
+def _stop_for(pids: list[int], seconds: float) -> int:
+    """Stop ``pids`` for ``seconds`` (SIGSTOP, then SIGCONT whatever happens); returns
+    how many were stopped (a process gone meanwhile is skipped)."""
+    stopped = []
+    try:
+        for pid in pids:
+            try:
+                os.kill(pid, signal.SIGSTOP)
+                stopped.append(pid)
+            except ProcessLookupError:
+                pass
+        # the stall itself (fault injection, not synchronisation)
+        time.sleep(seconds)
+    finally:
+        for pid in stopped:
+            try:
+                os.kill(pid, signal.SIGCONT)
+            except ProcessLookupError:
+                pass
+    return len(stopped)
+
+
+class _Injector(threading.Thread):
+    """A thread that disturbs the processes of ROS domain ``domain`` until ``done``."""
 
     def __init__(self, domain: str) -> None:
         super().__init__(daemon=True)
         self.domain = domain
         self.done = threading.Event()
-        self.count = 0
+
+
+class _Stalls(_Injector):
+    """Stop every process of ROS domain ``domain`` (the graph's nodes and recorder) for
+    ``STALL_S`` once every ``STALL_EVERY_S`` until stopped."""
+
+    count = 0
 
     def run(self) -> None:
         me = os.getpid()
         while not self.done.wait(STALL_EVERY_S):
             pids = [pid for pid in processes_in_domain(self.domain) if pid != me]
-            stopped = []
-            try:
-                for pid in pids:
-                    try:
-                        os.kill(pid, signal.SIGSTOP)
-                        stopped.append(pid)
-                    except ProcessLookupError:
-                        pass
-                # the stall itself (fault injection, not synchronisation)
-                time.sleep(STALL_S)
-            finally:
-                for pid in stopped:
-                    try:
-                        os.kill(pid, signal.SIGCONT)
-                    except ProcessLookupError:
-                        pass
-            self.count += int(bool(stopped))
+            self.count += int(_stop_for(pids, STALL_S) > 0)
 
 
 def _run_case1_during(
-    injector: _Stalls | _SlowController, duration_s: float, log_dir: Path, env: dict[str, str]
+    injector: _Injector, duration_s: float, log_dir: Path, env: dict[str, str]
 ) -> _Case1:
     """BSMC-NN's Case 1 in real time while ``injector`` (a thread) disturbs it."""
     injector.start()
@@ -372,22 +383,36 @@ SLOW_RUN_S = 0.004
 SLOW_EPISODE_S = 0.11
 SLOW_EVERY_S = 2.0
 SLOW_DURATION_S = 10.0
+#: The plant's log line when its run starts (isp_plant_node.plant_node).
+PLANT_RUNNING = "peers present: running"
 #: Bound of the tracking error through the episodes: held, not lost (measured 3.3 and
 #: 7.3 mrad; with the controller stopped 12 ms of every 14, commands up to 38 periods
 #: old, the damping went beyond its delay margin once: 17.6 mrad).
 SLOW_MAX_ERROR_MRAD = 20.0
 
 
-class _SlowController(threading.Thread):
-    """Slow the controller process of ROS domain ``domain`` in episodes until stopped:
-    behind its samples by up to SLOW_STOP_S, catching up in bursts, as a core the host
-    takes away now and then."""
+class _SlowController(_Injector):
+    """Slow the controller process of ROS domain ``domain`` in episodes: behind its
+    samples, catching up in bursts, as a core the host takes away now and then.
 
-    def __init__(self, domain: str) -> None:
-        super().__init__(daemon=True)
-        self.domain = domain
-        self.done = threading.Event()
-        self.episodes = 0
+    The episodes fall inside the run, SLOW_EVERY_S apart from SLOW_EVERY_S after the
+    plant's start (its log line in ``plant_log``) to SLOW_EVERY_S before its end at
+    ``duration_s``: one at the very end would leave the supervisor ramping back when
+    the run stops.
+    """
+
+    episodes = 0
+
+    def __init__(self, domain: str, plant_log: Path, duration_s: float) -> None:
+        super().__init__(domain)
+        self.plant_log = plant_log
+        self.duration_s = duration_s
+
+    def _plant_started(self) -> bool:
+        try:
+            return PLANT_RUNNING in self.plant_log.read_text(errors="replace")
+        except OSError:
+            return False
 
     def _controller(self) -> int | None:
         """The process whose executable (argv 0, or 1 after an interpreter) is
@@ -402,21 +427,21 @@ class _SlowController(threading.Thread):
         return None
 
     def run(self) -> None:
-        while not self.done.wait(SLOW_EVERY_S):
+        # bounded: done is set when the run is over, started or not
+        while not self._plant_started():
+            if self.done.wait(0.05):
+                return
+        start = time.monotonic()
+        last = start + self.duration_s - SLOW_EVERY_S
+        while not self.done.wait(SLOW_EVERY_S) and time.monotonic() < last:
             pid = self._controller()
             if pid is None:
                 continue
             end = time.monotonic() + SLOW_EPISODE_S
-            try:
-                while time.monotonic() < end:
-                    os.kill(pid, signal.SIGSTOP)
-                    try:
-                        time.sleep(SLOW_STOP_S)  # the stall itself (fault injection)
-                    finally:
-                        os.kill(pid, signal.SIGCONT)
-                    time.sleep(SLOW_RUN_S)
-            except ProcessLookupError:
-                return
+            while time.monotonic() < end:
+                if not _stop_for([pid], SLOW_STOP_S):
+                    return  # the controller is gone
+                time.sleep(SLOW_RUN_S)  # let it run (fault injection)
             self.episodes += 1
 
 
@@ -433,8 +458,9 @@ def test_a_slowed_controller_is_noticed_and_held_safe(
     no disturbance with the commands 10-26 periods old (docs/STATUS.md); the ratio is
     in the message."""
     env = graph_env(53)
-    slow = _SlowController(env["ROS_DOMAIN_ID"])
-    case = _run_case1_during(slow, SLOW_DURATION_S, tmp_path_factory.mktemp("rt-slow"), env)
+    log_dir = tmp_path_factory.mktemp("rt-slow")
+    slow = _SlowController(env["ROS_DOMAIN_ID"], log_dir / "isp_plant.log", SLOW_DURATION_S)
+    case = _run_case1_during(slow, SLOW_DURATION_S, log_dir, env)
     safety = case.run.summary.diagnostics.get("isp_controller: safety", {})
     fallbacks = int(float(safety.get("lag_fallbacks", "0")))
     faults = int(float(safety.get("faults_latched", "0")))

@@ -117,7 +117,9 @@ isp_controller:
       # base changes little in that time: holding costs far less tracking error than
       # zero torque, docs/SAFETY.md); longer, a stale torque would drive the gimbal: zero
       # torque, and a gyro back within 0.2 s re-initialises the controller and ramps it
-      # in (a throttling freeze); a longer loss latches the fault.
+      # in (a throttling freeze); a longer loss latches the fault, once the gyro has
+      # streamed for gyro_timeout_s without such a gap (a source that starts late, or
+      # first samples that DDS delivers late, only keep the torque at zero).
       gyro_timeout_s: 0.05
       gyro_lost_latch_s: 0.2
       # Just below the gyro's +-8.552 rad/s range (sensors.yaml): a clipped reading is no

@@ -70,7 +70,8 @@ F_ERR_SINCE = 21  # since when |z1| is beyond tracking_error_max_rad [s] (NaN: i
 F_TRACK_ERR = 22  # |z1| when the tracking-error rule fired [rad]
 F_TRACK_FOR = 23  # ... and how long it had been beyond the bound [s]
 F_BIAS = 24  # lag fallback: the torque held under the damping, 2 columns [N m]
-NF = 26
+F_GYRO_SINCE = 26  # start of the gyro stream without a gap beyond gyro_timeout_s [s]
+NF = 27
 
 # ---- int state columns (0/1 flags, the mode)
 L_FAULT = 0  # latched fault
@@ -84,7 +85,8 @@ L_CAUSE = 7  # this step: cause of a newly latched fault (CAUSE_*), 0 none
 L_EVENT = 8  # this step: EV_* bits (conditions met, latched or not)
 L_LAG = 9  # this step: the controller is behind its samples (set by the supervisor)
 L_LAG_WAS = 10  # ... the step before
-NL = 11
+L_ARMED = 11  # the gyro-lost latch is armed: the gyro has been steady for gyro_timeout_s
+NL = 12
 
 # ---- counters
 C_FAULTS = 0
@@ -186,6 +188,7 @@ def new_state(encoder_rad: FloatArray) -> tuple[FloatArray, IntArray, IntArray]:
     fs[:, F_ENC : F_ENC + 2] = encoder_rad
     fs[:, F_RAMP] = 1.0
     fs[:, F_ERR_SINCE] = np.nan
+    fs[:, F_GYRO_SINCE] = np.nan
     return fs, np.zeros((n, NL), dtype=np.int64), np.zeros(NC, dtype=np.int64)
 
 
@@ -246,6 +249,13 @@ def pre_step(t, dt, has_gyro, gyro, has_enc, enc, par, fs, fl, cnt, g_use, e_use
                 _latch(fl, cnt, i, CAUSE_GYRO_RANGE)
             g_ok = finite and not over
         if g_ok:
+            # the start rule: a gyro that has not yet streamed steadily for
+            # gyro_timeout_s is not "lost for good" when it pauses (a late start of its
+            # source), only out (zero torque, resume on return)
+            if math.isnan(fs[i, F_GYRO_SINCE]) or t - fs[i, F_T_GYRO] > par[P_GYRO_TIMEOUT]:
+                fs[i, F_GYRO_SINCE] = t
+            if t - fs[i, F_GYRO_SINCE] >= par[P_GYRO_TIMEOUT]:
+                fl[i, L_ARMED] = 1
             for j in range(3):
                 fs[i, F_GYRO + j] = gyro[i, j]
             fs[i, F_T_GYRO] = t
@@ -254,7 +264,7 @@ def pre_step(t, dt, has_gyro, gyro, has_enc, enc, par, fs, fl, cnt, g_use, e_use
         gap = t - fs[i, F_T_GYRO]
         fs[i, F_GAP] = gap
         lost = (not g_ok) and gap > par[P_GYRO_TIMEOUT]
-        if lost and gap > par[P_GYRO_LATCH]:
+        if lost and gap > par[P_GYRO_LATCH] and fl[i, L_ARMED] != 0:
             fl[i, L_EVENT] |= EV_GYRO_LATCH
             _latch(fl, cnt, i, CAUSE_GYRO_LOST)
         if g_ok and fl[i, L_GYRO_OUT] != 0 and fl[i, L_FAULT] == 0:

@@ -12,8 +12,9 @@ gyro dropout           sample ``None`` or non-finite row           hold last tor
 gyro lost              ... for longer than ``gyro_timeout_s``      zero torque; re-init and
                                                                    ramp when it returns
                                                                    (``HOLDING``)
-gyro lost for good     ... for longer than ``gyro_lost_latch_s``   zero torque, latched
-                                                                   (``FAULT``)
+gyro lost for good     ... for longer than ``gyro_lost_latch_s``,  zero torque, latched
+                       once the gyro has streamed without a gap    (``FAULT``)
+                       for ``gyro_timeout_s`` (the start rule)
 gyro out of range      ``|w| > gyro_max_rad_s`` on any axis        zero torque, latched
                                                                    (``FAULT``)
 encoder missing        no valid sample for ``encoder_timeout_s``   rate-only damping on the
@@ -135,7 +136,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "safety.gyro_timeout_s",
         "double",
-        "gyro dropout: hold the last torque this long, then latch a fault [s]",
+        "gyro dropout: hold the last torque this long, then zero torque; a gyro that has"
+        " streamed this long without such a gap arms the gyro-lost latch [s]",
         0.0,
         10.0,
     ),
@@ -143,7 +145,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         "safety.gyro_lost_latch_s",
         "double",
         "gyro lost: beyond gyro_timeout_s the torque is zero and the controller resumes"
-        " (re-initialised, ramped in) when samples return; beyond this it latches a fault [s]",
+        " (re-initialised, ramped in) when samples return; beyond this it latches a fault,"
+        " once the latch is armed (safety.gyro_timeout_s) [s]",
         0.0,
         100.0,
     ),
@@ -847,6 +850,11 @@ class SafetySupervisor:
             return self._fault_reason[i]
         if mode == SafetyState.HOLDING:
             gap = fs[i, _sk.F_GAP]
+            if fl[i, _sk.L_GYRO_OUT] and not fl[i, _sk.L_ARMED]:
+                return (
+                    f"gyro lost ({gap * 1e3:.3g} ms) before its stream was steady: zero "
+                    "torque until it returns (no fault: a source that starts late)"
+                )
             if fl[i, _sk.L_GYRO_OUT]:
                 return (
                     f"gyro lost ({gap * 1e3:.3g} ms): zero torque until it returns (a fault "

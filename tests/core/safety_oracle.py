@@ -97,6 +97,8 @@ class OracleSupervisor:
         self._err_avg = np.zeros(n)  # |z1| over the same window
         self._err_since = np.full(n, np.nan)  # |z1| beyond tracking_error_max_rad since
         self._gyro_out = np.zeros(n, dtype=bool)  # lost beyond gyro_timeout_s, not latched
+        self._gyro_since = np.full(n, np.nan)  # start of the gap-free gyro stream
+        self._armed = np.zeros(n, dtype=bool)  # the gyro-lost latch (the start rule)
         self._lag = False  # behind its samples (set_lag), this step and the one before
         self._lag_was = False
         self._lag_s = 0.0
@@ -227,11 +229,14 @@ class OracleSupervisor:
                 self._latch(over, f"gyro out of range (|w| > {p.gyro_max_rad_s:g} rad/s)")
             g_ok = finite & ~over
             g_use = np.where(g_ok[:, None], gyro, self._last_gyro)
+        restart = g_ok & (np.isnan(self._gyro_since) | (t - self._t_gyro > p.gyro_timeout_s))
+        self._gyro_since[restart] = t
+        self._armed |= g_ok & (t - self._gyro_since >= p.gyro_timeout_s)
         self._t_gyro[g_ok] = t
         self._last_gyro = g_use.copy()
         gap = t - self._t_gyro
         lost = ~g_ok & (gap > p.gyro_timeout_s)
-        latch = lost & (gap > p.gyro_lost_latch_s)
+        latch = lost & (gap > p.gyro_lost_latch_s) & self._armed
         if latch.any():
             self._latch(latch, f"gyro lost (no valid sample for {np.max(gap[latch]):.4g} s)")
         # back after a loss: re-initialise (the estimates integrated a held sample) and
@@ -284,6 +289,11 @@ class OracleSupervisor:
         for i in range(n):
             if self._fault[i]:
                 reasons[i] = self._fault_reason[i]
+            elif holding[i] and self._gyro_out[i] and not self._armed[i]:
+                reasons[i] = (
+                    f"gyro lost ({gap[i] * 1e3:.3g} ms) before its stream was steady: zero "
+                    "torque until it returns (no fault: a source that starts late)"
+                )
             elif holding[i] and self._gyro_out[i]:
                 reasons[i] = (
                     f"gyro lost ({gap[i] * 1e3:.3g} ms): zero torque until it returns (a fault "

@@ -84,18 +84,33 @@ def test_gyro_dropout_holds_then_recovers() -> None:
 
 def test_gyro_lost_latches_fault_until_cleared_then_ramps() -> None:
     sup = _sup(takeover_ramp_s=0.01)
-    _run(sup, 0, 50)
-    outs = _run(sup, 50, 300, gyro=None)  # 250 ms > safety.gyro_lost_latch_s = 0.2 s
+    _run(sup, 0, 60)  # 59 ms of samples: the latch is armed (safety.gyro_timeout_s 50 ms)
+    outs = _run(sup, 60, 310, gyro=None)  # 250 ms > safety.gyro_lost_latch_s = 0.2 s
     assert sup.state == S.FAULT and "gyro lost" in sup.status.reason
     np.testing.assert_array_equal(outs[-1].torque_sat_nm, 0.0)
-    outs = _run(sup, 300, 310)  # the gyro is back, the fault stays latched
+    outs = _run(sup, 310, 320)  # the gyro is back, the fault stays latched
     assert sup.state == S.FAULT and all(np.all(o.torque_sat_nm == 0.0) for o in outs)
     sup.clear_fault()
-    outs = _run(sup, 310, 330)
+    outs = _run(sup, 320, 340)
     assert sup.member_states[0] == S.NORMAL
     t = np.array([o.torque_sat_nm[0] for o in outs])
     np.testing.assert_array_equal(t[0], 0.0)  # the ramp starts at zero torque
     assert np.abs(t[:10]).max() <= 0.5 and sup.status.faults_latched == 1
+
+
+def test_a_gyro_that_starts_late_is_not_a_lost_gyro() -> None:
+    """The start rule: sample 0, then 320 ms of silence (a source, or DDS, late at start)."""
+    sup = _sup(takeover_ramp_s=0.01)
+    _run(sup, 0, 1)
+    outs = _run(sup, 1, 320, gyro=None)  # beyond safety.gyro_lost_latch_s = 0.2 s
+    assert sup.state == S.HOLDING and "before its stream was steady" in sup.status.reason
+    assert sup.status.faults_latched == 0
+    assert all(np.all(o.torque_sat_nm == 0.0) for o in outs[60:])
+    outs = _run(sup, 320, 400)  # it comes: re-initialised, ramped in from zero
+    assert sup.state == S.NORMAL and sup.status.faults_latched == 0
+    assert outs[0].torque_sat_nm.tolist() == [[0.0, 0.0]]
+    _run(sup, 400, 650, gyro=None)  # armed now: the same silence latches
+    assert sup.state == S.FAULT and "gyro lost (no valid sample" in sup.status.reason
 
 
 def test_gyro_lost_briefly_zero_torque_then_reinit_and_ramp() -> None:

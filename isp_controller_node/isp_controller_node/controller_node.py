@@ -91,6 +91,11 @@ LAG_BACKLOG_SAMPLES = 4
 #: std_srvs/Trigger service that unlatches a safety fault (relative name, like the topics).
 CLEAR_FAULT_SERVICE = "isp/controller/clear_fault"
 
+#: Non-zero drive echoes (2 s at the encoder rate) that matched no command sent, none
+#: having matched, before the one warning that the command age is unknown: a driver
+#: publishing a measured torque (K_T * i), not the applied command (docs/HARDWARE.md).
+ECHO_UNMATCHED_WARN = 250
+
 
 def _scenario_specs() -> tuple[Any, ...]:
     from isp_core.config import ParamSpec
@@ -196,6 +201,7 @@ class ControllerNode(IspNode):
         self.command_age_max = 0  # [periods]
         self.echoes_matched = 0
         self.echoes_unmatched = 0
+        self._echoes_unmatched_nonzero = 0  # zero is ambiguous (no command, a fault)
         self._first_wait_wall: float | None = None  # inputs matched, no sample yet
         self._first_wait_warned = False
         self.stale_steps = 0
@@ -336,10 +342,31 @@ class ControllerNode(IspNode):
         if age is None:
             self.echoes_unmatched += int(applied is not None)
             self.command_age_s = 0.0
+            if applied is not None and np.any(applied != 0.0):
+                self._echoes_unmatched_nonzero += 1
+                if (
+                    self._echoes_unmatched_nonzero == ECHO_UNMATCHED_WARN
+                    and self.echoes_matched == 0
+                ):
+                    self.get_logger().warning(
+                        f"drive echo: {ECHO_UNMATCHED_WARN} efforts in the drive's joint "
+                        "state matched no command sent (a measured torque, not the applied "
+                        "command?): how old the commands the drive runs on are is unknown, "
+                        "only this controller's own lateness starts the lag fallback "
+                        "(docs/HARDWARE.md)"
+                    )
             return
         self.echoes_matched += 1
         self.command_age_max = max(self.command_age_max, age)
         self.command_age_s = age * self.dt_s
+
+    def _echo_state(self) -> str:
+        """What the drive echo tells (/diagnostics key ``drive_echo``)."""
+        if self.echoes_matched:
+            return "matched: command age known"
+        if self._echoes_unmatched_nonzero >= ECHO_UNMATCHED_WARN:
+            return "no match (a measured torque?): command age unknown"
+        return "none yet"
 
     def _on_reference(self, raw: bytes) -> None:
         try:
@@ -817,6 +844,7 @@ class ControllerNode(IspNode):
                 ("command_age_max_periods", self.command_age_max),
                 ("drive_echoes_matched", self.echoes_matched),
                 ("drive_echoes_unmatched", self.echoes_unmatched),
+                ("drive_echo", self._echo_state()),
                 ("nonfinite_torques_replaced", self.nonfinite_torques),
                 ("nonfinite_gyro_without_supervisor", self.nonfinite_gyro_unsupervised),
                 ("type", self.kind),

@@ -116,7 +116,11 @@ class FakePlant:
         return self.diag.get("isp_controller: safety")
 
     def publish(
-        self, k: int, gyro: tuple[float, float, float], enc: tuple[float, float] | None
+        self,
+        k: int,
+        gyro: tuple[float, float, float],
+        enc: tuple[float, float] | None,
+        effort: tuple[float, float] | None = None,
     ) -> None:
         sec, nsec = divmod(k * DT_NS, 1_000_000_000)
         if enc is not None:
@@ -124,6 +128,8 @@ class FakePlant:
             m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
             m.name = JOINTS
             m.position = list(enc)
+            if effort is not None:  # the drive's echo of the torque it applied
+                m.effort = list(effort)
             self.enc_pub.publish(m)
         g = self._Imu()
         g.header.stamp.sec, g.header.stamp.nanosec = sec, nsec
@@ -154,6 +160,7 @@ class FakePlant:
         n: int,
         gyro: Callable[[int], tuple[float, float, float]] = lambda k: (0.0, 0.0, 0.0),
         encoder: bool = True,
+        effort: Callable[[int], tuple[float, float]] | None = None,
     ) -> int:
         """Publish samples ``k0 .. k0+n-1`` paced at 1 kHz wall; returns the next k."""
         import rclpy
@@ -161,7 +168,8 @@ class FakePlant:
         t0 = time.monotonic()
         for i in range(n):
             k = k0 + i
-            self.publish(k, gyro(k), (0.1, 0.0) if encoder and k % 8 == 0 else None)
+            enc = (0.1, 0.0) if encoder and k % 8 == 0 else None
+            self.publish(k, gyro(k), enc, None if effort is None else effort(k))
             due = t0 + (i + 1) * DT_S
             while (left := due - time.monotonic()) > 0:
                 rclpy.spin_once(self.node, timeout_sec=left)
@@ -391,6 +399,35 @@ def test_time_jump_back_reinitialises_and_ramps(fake: tuple[FakePlant, Any]) -> 
     )
     jump = jumps()
     assert len(jump) == 1 and cmds[jump[0]][1] < 400, jump
+
+
+@NO_DROPOUT
+def test_a_measured_torque_echo_is_named(fake: tuple[FakePlant, Any]) -> None:
+    """A driver whose joint state carries a measured torque (K_T * i), never a command
+    sent bit for bit: one warning that the command age is unknown, /diagnostics says so,
+    and the loop runs on (docs/HARDWARE.md)."""
+    plant, ctrl = fake
+
+    def main() -> dict[str, str]:
+        entry = plant.diag.get("isp_controller: /isp_controller")
+        return {} if entry is None else entry[2]
+
+    def measured(k: int) -> tuple[float, float]:
+        return (0.01 + 1e-7 * k, -0.02)
+
+    k = plant.stream_until(
+        plant.next_k,
+        lambda: main().get("drive_echo", "").startswith("no match"),
+        30.0,
+        "no 'drive_echo: no match' on /diagnostics",
+        effort=measured,
+    )
+    ctrl.wait_for(r"drive echo: 250 efforts .* matched no command sent", timeout_s=10.0)
+    assert main()["drive_echoes_matched"] == "0", main()
+    assert int(main()["drive_echoes_unmatched"]) >= 250, main()
+    plant.stream(k, 300, effort=measured)
+    assert len(re.findall("drive echo: 250 efforts", ctrl.output())) == 1
+    assert _normal(plant), plant.safety()
 
 
 @NO_DROPOUT

@@ -140,6 +140,15 @@ isp_controller:
       # Fallback T = -K [omega_Px, omega_Az]: K = J * 100 rad/s on J = [4.0e-3, 1.46e-2]
       # kg m^2, a rate loop of 100 rad/s (a third of the PID rate loop's) [N m s/rad].
       fallback_damping_nm_s_rad: [0.4, 1.46]
+      # The lag fallback also pulls back the LOS angle the held torque lets drift:
+      # T = T_held - K (omega + w z1), z1 the controller's tracking error, a PD with its
+      # zero at w = 60 rad/s below the damping's 100 rad/s. Its phase lead eats delay
+      # margin (13.7 of the 16 ms at 20 rad/s), so w tapers from whole at 7 ms of delay
+      # to none at 17 ms. Offline (BSMC-NN, 7 periods behind for 0.17 s at 10 phases of
+      # the base cycle) a 2 s window went from 16.4 to 9.5 mrad/s on average, its worst
+      # from 64 to 20 (docs/SAFETY.md).
+      fallback_angle_zero_rad_s: 60.0
+      fallback_angle_delay_s: [0.007, 0.017]
       # Real time: a sample processed more than 4 ms (4 periods) after its on-time arrival,
       # inside a backlog, is beyond the delay margin the gains are tuned for (3 periods +
       # 1 of jitter, TUNING.md): FALLBACK holds the last torque with the damping above about

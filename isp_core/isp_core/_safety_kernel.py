@@ -71,7 +71,8 @@ F_TRACK_ERR = 22  # |z1| when the tracking-error rule fired [rad]
 F_TRACK_FOR = 23  # ... and how long it had been beyond the bound [s]
 F_BIAS = 24  # lag fallback: the torque held under the damping, 2 columns [N m]
 F_GYRO_SINCE = 26  # start of the gyro stream without a gap beyond gyro_timeout_s [s]
-NF = 27
+F_DELAY = 27  # the loop's delay as set_lag told it, max(lag, command age) [s]
+NF = 28
 
 # ---- int state columns (0/1 flags, the mode)
 L_FAULT = 0  # latched fault
@@ -127,7 +128,9 @@ P_ENC_HI = 13  # 2
 P_KD = 15  # 2
 P_TRACK_MAX = 17
 P_TRACK_TIME = 18
-NP = 19
+P_ANGLE_ZERO = 19
+P_ANGLE_DELAY = 20  # 2
+NP = 22
 
 # ---- modes (SafetyState values)
 NORMAL = 0
@@ -157,6 +160,8 @@ def pack_params(
     fallback_damping_nm_s_rad: tuple[float, float],
     tracking_error_max_rad: float,
     tracking_error_time_s: float,
+    fallback_angle_zero_rad_s: float,
+    fallback_angle_delay_s: tuple[float, float],
 ) -> FloatArray:
     """The parameter vector ``par`` of the kernels (``P_*`` order)."""
     par = np.empty(NP)
@@ -176,6 +181,8 @@ def pack_params(
     par[P_KD : P_KD + 2] = fallback_damping_nm_s_rad
     par[P_TRACK_MAX] = tracking_error_max_rad
     par[P_TRACK_TIME] = tracking_error_time_s
+    par[P_ANGLE_ZERO] = fallback_angle_zero_rad_s
+    par[P_ANGLE_DELAY : P_ANGLE_DELAY + 2] = fallback_angle_delay_s
     return par
 
 
@@ -190,6 +197,15 @@ def new_state(encoder_rad: FloatArray) -> tuple[FloatArray, IntArray, IntArray]:
     fs[:, F_ERR_SINCE] = np.nan
     fs[:, F_GYRO_SINCE] = np.nan
     return fs, np.zeros((n, NL), dtype=np.int64), np.zeros(NC, dtype=np.int64)
+
+
+@jit
+def _angle_weight(par, delay_s):  # type: ignore[no-untyped-def]
+    """The lag fallback's angle gain over its damping at ``delay_s`` [rad/s]."""
+    lo = par[P_ANGLE_DELAY]
+    hi = par[P_ANGLE_DELAY + 1]
+    w = (hi - delay_s) / (hi - lo)
+    return par[P_ANGLE_ZERO] * min(max(w, 0.0), 1.0)
 
 
 @jit
@@ -480,6 +496,10 @@ def post_step(t, a, has_out, t_cmd, t_sat, z1, wn, par, fs, fl, cnt, torque, sat
                 u = -par[P_KD + j] * rate
                 if fl[i, L_LAG] != 0:
                     u += fs[i, F_BIAS + j]
+                    if has_out and math.isfinite(z1[i, j]):
+                        # the angle the held torque lets drift, pulled back with a zero
+                        # below the damping's bandwidth; tapered off with the delay
+                        u -= _angle_weight(par, fs[i, F_DELAY]) * par[P_KD + j] * z1[i, j]
             elif mode == HOLDING:
                 u = fs[i, F_TORQUE + j]
             if fl[i, L_GYRO_OUT] != 0 or mode == FAULT:
@@ -504,7 +524,24 @@ def load() -> None:
     for a compilation (about a minute) or a cache load (a fraction of a second).
     """
     par = pack_params(
-        1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.1, 0.1, 1.0, 1.0, (-1, -1), (1, 1), (0, 0), 1.0, 1.0
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        0.5,
+        0.1,
+        0.1,
+        1.0,
+        1.0,
+        (-1, -1),
+        (1, 1),
+        (0, 0),
+        1.0,
+        1.0,
+        0.0,
+        (0.0, 1.0),
     )
     fs, fl, cnt = new_state(np.zeros((1, 2)))
     g, e, z = np.zeros((1, 3)), np.zeros((1, 2)), np.zeros((1, 2))

@@ -210,6 +210,23 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         length=2,
     ),
     ParamSpec(
+        "safety.fallback_angle_zero_rad_s",
+        "double",
+        "lag fallback: T = T_held - K (omega + w z1), the angle term's zero w at short delays"
+        " (z1 the controller's tracking error; 0: rate damping only) [rad/s]",
+        0.0,
+        1e3,
+    ),
+    ParamSpec(
+        "safety.fallback_angle_delay_s",
+        "double_array",
+        "lag fallback: the angle term is whole up to the first delay and tapers linearly to"
+        " none at the second (its phase lead would eat the damping's delay margin) [s]",
+        0.0,
+        10.0,
+        length=2,
+    ),
+    ParamSpec(
         "safety.lag_limit_s",
         "double",
         "real time: a sample the controller processes this long after its on-time arrival,"
@@ -304,6 +321,8 @@ class SafetyParams:
     encoder_max_rad: tuple[float, float]
     max_time_step_s: float
     fallback_damping_nm_s_rad: tuple[float, float]
+    fallback_angle_zero_rad_s: float
+    fallback_angle_delay_s: tuple[float, float]
     lag_limit_s: float
     takeover_ramp_s: float
 
@@ -320,9 +339,20 @@ class SafetyParams:
 
         p = validate_params({k: v for k, v in flat.items() if k.startswith(_P)}, PARAM_SPECS)
         vals = {s.name[len(_P) :]: p[s.name] for s in PARAM_SPECS}
-        for key in ("encoder_min_rad", "encoder_max_rad", "fallback_damping_nm_s_rad"):
+        for key in (
+            "encoder_min_rad",
+            "encoder_max_rad",
+            "fallback_damping_nm_s_rad",
+            "fallback_angle_delay_s",
+        ):
             vals[key] = tuple(vals[key])
         out = cls(**vals)
+        lo, hi = out.fallback_angle_delay_s
+        if not lo < hi:
+            raise ConfigError(
+                f"safety.fallback_angle_delay_s: the first delay ({lo}) must be below the "
+                f"second ({hi})"
+            )
         for j in range(2):
             if not out.encoder_min_rad[j] < out.encoder_max_rad[j]:
                 raise ConfigError(
@@ -435,6 +465,8 @@ class SafetySupervisor:
             params.fallback_damping_nm_s_rad,
             params.tracking_error_max_rad,
             params.tracking_error_time_s,
+            params.fallback_angle_zero_rad_s,
+            params.fallback_angle_delay_s,
         )
         _sk.load()
         self.time_jumps = 0
@@ -602,6 +634,7 @@ class SafetySupervisor:
         worst = max(lag_s, command_age_s)
         lag = worst > 0.5 * limit if was else ((backlog and lag_s > limit) or command_age_s > limit)
         self._fl[:, _sk.L_LAG] = int(lag)
+        self._fs[:, _sk.F_DELAY] = worst  # the fallback's angle term tapers with it
         self._lag_s = float(lag_s)
         self._command_age_s = float(command_age_s)
 

@@ -446,6 +446,15 @@ class OracleSupervisor:
         if g_use is not None and stale.any():
             rates = los_axis_rates(g_use, self._last_enc[:, 0])
             fallback = -self._kd * rates + (self._bias if self._lag else 0.0)
+            if self._lag and out is not None:
+                # the angle term, tapered with the loop's delay
+                lo, hi = self.params.fallback_angle_delay_s
+                delay = max(self._lag_s, self._command_age_s)
+                w = self.params.fallback_angle_zero_rad_s * min(
+                    max((hi - delay) / (hi - lo), 0.0), 1.0
+                )
+                z1 = np.asarray(out.signals["z1"], dtype=np.float64)
+                fallback = fallback - np.where(np.isfinite(z1), w * self._kd * z1, 0.0)
             torque = np.where((modes == SafetyState.FALLBACK)[:, None], fallback, torque)
         torque = np.where((modes == SafetyState.HOLDING)[:, None], self._last_torque, torque)
         torque = np.where(self._gyro_out[:, None], 0.0, torque)

@@ -56,6 +56,8 @@ def _run(sup: SafetySupervisor, k0: int, k1: int, **kw: Any) -> list[Any]:
 def test_params_and_levels() -> None:
     with pytest.raises(ConfigError, match="below"):
         SafetyParams.from_params(_flat(encoder_min_rad=[1.0, 0.0], encoder_max_rad=[0.5, 1.0]))
+    with pytest.raises(ConfigError, match="fallback_angle_delay_s: the first delay"):
+        SafetyParams.from_params(_flat(fallback_angle_delay_s=[0.02, 0.02]))
     assert [s.level for s in S] == [0, 0, 1, 1, 2]
     np.testing.assert_allclose(
         ramp_factor(1.0, np.array([0.9, 0.98, -np.inf]), 0.04), [1.0, 0.5, 1.0], rtol=1e-12
@@ -379,11 +381,12 @@ def test_saturated_recovery_is_not_lost_but_growth_is() -> None:
 
 def test_lag_fallback_holds_the_torque_with_damping_then_ramps_back() -> None:
     """set_lag: beyond lag_limit_s inside a backlog -> FALLBACK (the torque of the step
-    before plus rate damping), named; a late sample that came spaced does not enter;
-    back within half the limit -> RECOVERING, then NORMAL; counted apart from the
-    encoder's fallbacks."""
-    sup = _sup()
+    before plus rate damping and the angle term on the controller's z1, tapered with the
+    delay), named; a late sample that came spaced does not enter; back within half the
+    limit -> RECOVERING, then NORMAL; counted apart from the encoder's fallbacks."""
+    sup = _sup(fallback_angle_zero_rad_s=50.0, fallback_angle_delay_s=[0.006, 0.016])
     limit = sup.params.lag_limit_s
+    assert limit == 0.004  # the tapers below: 8 ms -> 4/5 of w, 2.4 ms -> all of it
     _run(sup, 0, 40)
     sup.set_lag(2.0 * limit, backlog=False)  # the source paused: not a lag
     held = _run(sup, 40, 41)[0].torque_sat_nm.copy()
@@ -395,17 +398,23 @@ def test_lag_fallback_holds_the_torque_with_damping_then_ramps_back() -> None:
     out = sup.step(41 * DT, g, None, _ref())
     assert sup.state == S.FALLBACK
     assert sup.status.reason.startswith("behind the gyro: a sample processed")
-    # the torque of the step before holds, with the damping about it
-    np.testing.assert_allclose(out.torque_sat_nm, held - kd * rates, rtol=1e-12)
+    # the torque of the step before holds, with the damping and the angle term about it
+    z1 = out.signals["z1"]
+    assert np.all(np.abs(z1) > 1e-5)
+    np.testing.assert_allclose(out.torque_sat_nm, held - kd * (rates + 40.0 * z1), rtol=1e-12)
     sup.set_lag(0.6 * limit, backlog=False)  # still behind: stays (hysteresis)
     out = sup.step(42 * DT, 2.0 * g, None, _ref())
     assert sup.state == S.FALLBACK
-    np.testing.assert_allclose(out.torque_sat_nm, held - 2.0 * kd * rates, rtol=1e-12)
+    z1 = out.signals["z1"]
+    np.testing.assert_allclose(out.torque_sat_nm, held - kd * (2.0 * rates + 50.0 * z1), rtol=1e-12)
+    sup.set_lag(0.02, backlog=True)  # beyond the taper: rate damping only
+    out = sup.step(43 * DT, g, None, _ref())
+    np.testing.assert_allclose(out.torque_sat_nm, held - kd * rates, rtol=1e-12)
     sup.set_lag(0.4 * limit, backlog=False)  # back within half the limit
-    _run(sup, 43, 44)
+    _run(sup, 44, 45)
     assert sup.state == S.RECOVERING
     sup.set_lag(0.0, backlog=False)
-    _run(sup, 44, 120)
+    _run(sup, 45, 120)
     assert sup.state == S.NORMAL
     assert sup.status.lag_fallbacks == 1 and sup.status.encoder_fallbacks == 0
 
@@ -472,6 +481,38 @@ def test_controller_behind_goes_to_the_lag_fallback_and_holds(kind: str) -> None
     assert sat0 > 0.001 and err0 > 2.0 * err1, (kind, err0, sat0)  # unnoticed: oscillates
     # and back to normal control after it
     assert np.all(told[0, runs[True].t_s > 2.6] == S.NORMAL)
+
+
+@pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])
+def test_the_lag_fallback_pulls_back_the_angle_that_drifts(kind: str) -> None:
+    """Case 1, the controller 7 periods behind for 0.17 s (soak 16's episode, STATUS.md),
+    told, at 10 phases of the 0.5 s base cycle: the angle term of the lag fallback
+    (``safety.fallback_angle_zero_rad_s``) cuts the 2 s window's RMS LOS rate on average
+    and most at the worst phase, against rate damping alone (measured: BSMC-NN 0.58 and
+    0.31 of it, PID 0.77 and 0.38)."""
+    base = Scenario.load([SCEN / "case1.yaml"]).with_controller(kind)
+    rms: dict[float, list[float]] = {60.0: [], 0.0: []}
+    for start in np.arange(2.0, 2.5, 0.05):
+        for zero in rms:
+            over = {
+                "scenario.duration_s": 3.5,
+                "safety.enabled": True,
+                "safety.fallback_angle_zero_rad_s": zero,
+                "faults.command_link.enabled": True,
+                "faults.command_link.delay_steps": 7,
+                "faults.command_link.jitter_steps": 0,
+                "faults.command_link.loss_probability": 0.0,
+                "faults.command_link.start_s": float(start),
+                "faults.command_link.duration_s": 0.17,
+                "faults.command_link.in_controller": True,
+            }
+            r = simulate(base.with_overrides("/**", over))
+            w = r.t_s > 1.5
+            rms[zero].append(float(np.sqrt(np.mean(r.los_rate_rad_s[0, w, 0] ** 2))))
+            assert r.safety_state is not None and not np.any(r.safety_state == S.FAULT)
+    on, off = np.array(rms[60.0]), np.array(rms[0.0])
+    assert on.mean() < 0.85 * off.mean(), (kind, on, off)
+    assert on.max() < 0.5 * off.max(), (kind, on, off)
 
 
 @pytest.mark.parametrize("kind", ["bsmc_nn", "pid"])

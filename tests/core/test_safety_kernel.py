@@ -120,9 +120,9 @@ def _inputs(rng: np.random.Generator, n: int, k: int, t: float) -> tuple[Any, ..
     lag = (0.0, False, 0.0)
     if 1000 <= k % 1200 < 1100:
         if k % 50 < 25:
-            lag = (0.01 * r[5], r[6] < 0.7, 0.0)
+            lag = (0.02 * r[5], r[6] < 0.7, 0.0)  # across the angle term's taper
         else:  # the drive applying old commands (its echo), the controller on time
-            lag = (0.0, False, 0.01 * r[5])
+            lag = (0.0, False, 0.02 * r[5])
             if k % 50 == 25:
                 action = "clear"  # out of a latched fault, else nothing shows
     return t, gyro, enc, action, lag

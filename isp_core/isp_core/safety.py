@@ -23,10 +23,11 @@ encoder frozen         identical value for ``encoder_stale_s``     same (``FALLB
                        while the gyro integrates more than
                        ``encoder_stale_motion_rad``
 controller behind      a sample processed more than                the last torque held with
-                       ``lag_limit_s`` after its on-time arrival   rate damping about it
-                       inside a backlog, or the drive applying a   (``FALLBACK``) until
-                       command more than that after its sample     within ``lag_limit_s / 2``
-                       (:meth:`set_lag`, real time)
+                       ``lag_limit_s`` after its on-time arrival   rate damping and an angle
+                       inside a backlog, or the drive applying a   term (tapered with the
+                       command more than that after its sample     delay) about it
+                       (:meth:`set_lag`, real time)                (``FALLBACK``) until
+                                                                   within ``lag_limit_s / 2``
 encoder out of range   outside ``[encoder_min_rad, max_rad]``      zero torque, latched
                                                                    (``FAULT``)
 time jump              ``t`` not increasing, or a step above       re-init the controller,
@@ -406,7 +407,10 @@ def _lag_reason(lag_s: float, command_age_s: float, limit_s: float) -> str:
         what = f"commands applied {command_age_s * 1e3:.1f} ms after their sample by the drive"
     else:
         what = f"behind the gyro: a sample processed {lag_s * 1e3:.1f} ms after its on-time arrival"
-    return f"{what} (safety.lag_limit_s = {limit_s * 1e3:g} ms): last torque held with rate damping"
+    return (
+        f"{what} (safety.lag_limit_s = {limit_s * 1e3:g} ms): last torque held with rate "
+        "damping and the angle pulled back"
+    )
 
 
 class SafetySupervisor:
@@ -615,8 +619,10 @@ class SafetySupervisor:
         echo measures whatever the cause), to the first step with both within half of
         that, every member is in ``FALLBACK``: the torque of the step before holds, with
         rate damping (``safety.fallback_damping_nm_s_rad``) about it, which keeps a delay
-        margin of about ``pi / 2`` over the damping bandwidth; then the controller's
-        torque ramps back in. Offline, ``simulate`` calls it for
+        margin of about ``pi / 2`` over the damping bandwidth, and an angle term on the
+        controller's ``z1`` (``safety.fallback_angle_zero_rad_s``, tapered off with
+        ``max(lag_s, command_age_s)`` over ``safety.fallback_angle_delay_s``); then the
+        controller's torque ramps back in. Offline, ``simulate`` calls it for
         ``faults.command_link.in_controller``; the controller node calls it in real time.
 
         Parameters

@@ -314,7 +314,7 @@ class OracleSupervisor:
                     )
                 reasons[i] = (
                     f"{what} (safety.lag_limit_s = {p.lag_limit_s * 1e3:g} ms): last torque "
-                    "held with rate damping"
+                    "held with rate damping and the angle pulled back"
                 )
             elif stale[i]:
                 why = (

@@ -210,6 +210,8 @@ class ControllerNode(IspNode):
         self.time_jumps_seen = 0
         self.gyro_timeouts = 0
         self.virtual_steps = 0
+        self._real_steps = 0  # steps on a received gyro sample
+        self._unsteady_warned = False
         self.nonfinite_torques = 0
         self.nonfinite_gyro_unsupervised = 0
         self.fault_clears = 0
@@ -474,6 +476,7 @@ class ControllerNode(IspNode):
                 if publish:
                     self._last_publish_wall = now
             self._control(k, gyro, enc, ref, publish=publish)
+            self._real_steps += 1
             if stale:
                 # (after the command went out) the loop has that much more delay than
                 # the gains were tuned for (docs/STATUS.md: 10 ms of it made BSMC-NN
@@ -592,6 +595,20 @@ class ControllerNode(IspNode):
         else:
             log.info(text)
 
+    def _note_unsteady_start(self, now_s: float) -> None:
+        """The start rule: before the gyro has streamed for gyro_timeout_s, a silence is
+        a source (or a transport) still starting, not a lost gyro: no stand-in steps,
+        whose commands would name samples the plant may not have sent; said once."""
+        assert self.gyro_timeout_s is not None
+        elapsed = now_s - self._last_gyro_wall
+        if elapsed > self.gyro_timeout_s and not self._unsteady_warned:
+            self._unsteady_warned = True
+            self.get_logger().warning(
+                f"no gyro sample for {elapsed * 1e3:.1f} ms after the first "
+                f"{self._real_steps}, before the stream was steady (safety.gyro_timeout_s = "
+                f"{self.gyro_timeout_s * 1e3:g} ms): waiting for it, no stand-in steps"
+            )
+
     def _gyro_timeout_check(self, now_s: float) -> float:
         """Real time: step with ``gyro=None`` when no sample came for gyro_timeout_s.
 
@@ -683,7 +700,10 @@ class ControllerNode(IspNode):
             and self.n_stepped > 0
             and self.next_k < self.n_steps
         ):
-            wait = self._gyro_timeout_check(now_s)
+            if self._real_steps * self.dt_s >= self.gyro_timeout_s:
+                wait = self._gyro_timeout_check(now_s)
+            else:
+                self._note_unsteady_start(now_s)
         if self._cmd_pub is None:
             if not self._inputs_matched():
                 self.wait_note("inputs", "waiting for the gyro, encoder and reference publishers")

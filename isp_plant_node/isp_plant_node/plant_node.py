@@ -238,6 +238,7 @@ class PlantNode(IspNode):
         self.enc_rate = RateMeter()
         self.sim_rate = RateMeter()
         self.refused = 0
+        self.future_ignored = 0  # commands for samples not sent yet (stand-ins)
         self.last_refusal = ""
         self.commands_rx = 0
         self.saturated_steps = 0
@@ -309,6 +310,18 @@ class PlantNode(IspNode):
             return
         torque = joint_vector(msg, "effort", JOINT_NAMES)
         self.commands_rx += 1
+        newest = self.k if self.sample_sent else self.k - 1
+        if k > newest:
+            # It answers no sample: a controller's stand-in for samples it did not get
+            # (this plant paused or started late). Held as "the newest", it would shadow
+            # the real answers behind it (a start-up once ran 326 ms on stand-in zeros).
+            self.future_ignored += 1
+            self.log_throttled(
+                "future",
+                f"command for sample {k} ignored: that sample was not sent yet (newest sent: "
+                f"{newest}; {self.future_ignored} such commands so far); keeping the last one",
+            )
+            return
         if torque is None:
             self._refuse(
                 f"command for sample {k} refused (need finite efforts for {list(JOINT_NAMES)}, "
@@ -606,6 +619,7 @@ class PlantNode(IspNode):
             ("sim_steps_per_wall_s", self.sim_rate.rate_hz()),
             ("commands_received", self.commands_rx),
             ("commands_refused", self.refused),
+            ("commands_for_unsent_samples", self.future_ignored),
             ("last_refusal", self.last_refusal),
             ("saturation_time_share", self.saturated_steps / steps),
             ("watchdog", "TRIPPED" if self.watchdog_active else "ok"),

@@ -82,6 +82,60 @@ def test_nan_command_refused_and_lockstep_goes_on(
     assert plant.proc.poll() is None
 
 
+def test_a_command_for_a_sample_not_sent_yet_is_ignored(
+    launch: object, ros_node: object, tmp_path: Path
+) -> None:
+    """A command stamped for a sample the plant has not sent (a controller's stand-in
+    after a silence) answers nothing: ignored and said, not held as the newest command
+    ahead of the real answers (a start-up once ran 326 ms on stand-in zeros so)."""
+    from isp_ros_common.qos import reliable_qos
+    from sensor_msgs.msg import Imu, JointState
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    from isp_ros_common import wire
+
+    over = write_params(tmp_path / "o.yaml", {"scenario.duration_s": 1.0})
+    plant = launch("isp_plant", SCENARIO, over)  # type: ignore[operator]
+    launch("isp_swing_table", SCENARIO, over)  # type: ignore[operator]
+    node = ros_node
+    qos = reliable_qos(10)
+    applied: dict[int, list[float]] = {}
+    cmd_pub = node.create_publisher(JointState, "isp/torque_command", qos)  # type: ignore[attr-defined]
+
+    def command(k: int, effort: list[float]) -> None:
+        cmd = JointState()
+        cmd.header.stamp.sec, cmd.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+        cmd.name = ["elevation_joint", "azimuth_joint"]
+        cmd.effort = effort
+        cmd_pub.publish(cmd)
+
+    def answer(msg: Imu) -> None:
+        k = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000
+        if k == 0:
+            command(20, [0.3, 0.0])  # ahead of its sample
+        command(k, [0.01, 0.0])
+
+    def on_truth(m: Float64MultiArray) -> None:
+        for t_s, rows in wire.read_multiarray(m):
+            applied[round(t_s * 1e3)] = [float(x) for x in rows["torque_applied_nm"]]
+
+    node.create_subscription(Imu, "isp/gyro", answer, qos)  # type: ignore[attr-defined]
+    node.create_subscription(JointState, "isp/joint_states", lambda m: None, qos)  # type: ignore[attr-defined]
+    node.create_subscription(  # type: ignore[attr-defined]
+        JointTrajectory, "isp/reference", lambda m: None, reliable_qos(100)
+    )
+    node.create_subscription(Float64MultiArray, "isp/truth", on_truth, reliable_qos(100))  # type: ignore[attr-defined]
+    _spin_until(node, lambda: len(applied) >= 40, 60.0, "40 truth samples not received")
+    plant.wait_for(
+        r"command for sample 20 ignored: that sample was not sent yet \(newest sent: 0",
+        timeout_s=10.0,
+    )
+    # the applied torque over the period of sample k is the answer to k, 20 included
+    assert all(applied[k] == [0.01, 0.0] for k in range(1, 40)), applied
+    assert plant.proc.poll() is None
+
+
 def test_realtime_watchdog_zeroes_torque_when_commands_stop(
     launch: object, ros_node: object, tmp_path: Path
 ) -> None:

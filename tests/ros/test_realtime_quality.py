@@ -51,11 +51,23 @@ NOTICE_STEPS = 100
 
 
 def _kept_real_time(plant: dict[str, str]) -> tuple[bool, int, float]:
-    """(kept, watchdog trips, p99 [ms]) of the plant's last diagnostics."""
+    """(kept, watchdog trips, p99 [ms]) of the plant's last diagnostics.
+
+    Not kept either with a single step on a command 5 or more periods old (beyond
+    safety.lag_limit_s): such an episode is what the lag fallback is for, and one at a
+    friction reversal costs a 20 s run 1.35x (measured in CI-like runs here, 15 such
+    steps; SAFETY.md "What the fallback cannot hold"), whatever the controller.
+    """
     trips = int(float(plant.get("watchdog_trips", "0")))
     p99_ms = float(plant.get("command_latency_run_p99_ms", "nan"))
     beyond = int(float(plant.get("steps_beyond_delay_margin", "0")))
-    kept = trips == 0 and p99_ms <= MAX_P99_MS and beyond <= MAX_STEPS_BEYOND_MARGIN
+    over_limit = sum(_ages(plant)[5:])
+    kept = (
+        trips == 0
+        and p99_ms <= MAX_P99_MS
+        and beyond <= MAX_STEPS_BEYOND_MARGIN
+        and over_limit == 0
+    )
     return kept, trips, p99_ms
 
 
@@ -173,8 +185,9 @@ def test_realtime_matches_offline(
         _noticed_or_skip(
             case,
             f"the machine did not keep real time in this run (needs no watchdog trip, "
-            f"p99 <= {MAX_P99_MS} ms and <= {MAX_STEPS_BEYOND_MARGIN} steps beyond the "
-            f"delay margin) and the figures are off ({kind})",
+            f"p99 <= {MAX_P99_MS} ms, <= {MAX_STEPS_BEYOND_MARGIN} steps beyond the "
+            f"delay margin and none on a command 5 or more periods old) and the figures "
+            f"are off ({kind})",
         )
     assert abs(case.ratio - 1.0) <= TOLERANCE, detail
     assert case.rt.saturation_pct is not None and case.rt.saturation_pct < 1.0, detail

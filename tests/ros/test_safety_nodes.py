@@ -289,6 +289,30 @@ def test_matched_but_silent_inputs_are_named(launch: Any, ros_node: Any, tmp_pat
     assert len(re.findall("no gyro, encoder, reference sample", ctrl.output())) == 1
 
 
+def test_a_silence_before_the_gyro_is_steady_has_no_stand_ins(
+    launch: Any, ros_node: Any, tmp_path: Path
+) -> None:
+    """The start rule: a gyro that stops after its first few samples (a source, or a
+    transport, still starting) gets no stand-in steps: their commands would name samples
+    the plant may not have sent. Said once; the controller answers when samples come."""
+    over = write_params(tmp_path / "rt.yaml", RT)
+    ctrl = launch("isp_controller", SCENARIO, over)
+    plant = FakePlant(ros_node)
+    ctrl.wait_for(r"isp_controller ready: .*safety supervisor on", timeout_s=60.0)
+    k = 0
+    deadline = time.monotonic() + 60.0
+    while not plant.commands and time.monotonic() < deadline:
+        k = plant.stream(k, 2)  # a few samples at a time until the first answer
+    assert plant.commands, "no torque command"
+    if k > 40:
+        pytest.skip(f"the controller answered only after {k} samples (a slow start)")
+    plant.spin_for(0.3)  # the silence (the fault), beyond safety.gyro_timeout_s
+    ctrl.wait_for(r"before the stream was steady .*: waiting for it, no stand-in steps", 10.0)
+    assert max(c[1] for c in plant.commands) < k, plant.commands[-5:]
+    plant.stream_until(k, lambda: max(c[1] for c in plant.commands) >= k + 20, 30.0, "answers")
+    assert ctrl.proc.poll() is None, ctrl.output()[-3000:]
+
+
 def test_gyro_dropout_latches_fault_and_zero_torque(fake: tuple[FakePlant, Any]) -> None:
     plant, ctrl = fake
     k = plant.stream_until(plant.next_k, lambda: _normal(plant), 30.0, "safety not NORMAL")

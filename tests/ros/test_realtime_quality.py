@@ -61,12 +61,11 @@ def _kept_real_time(plant: dict[str, str]) -> tuple[bool, int, float]:
     trips = int(float(plant.get("watchdog_trips", "0")))
     p99_ms = float(plant.get("command_latency_run_p99_ms", "nan"))
     beyond = int(float(plant.get("steps_beyond_delay_margin", "0")))
-    over_limit = sum(_ages(plant)[5:])
     kept = (
         trips == 0
         and p99_ms <= MAX_P99_MS
         and beyond <= MAX_STEPS_BEYOND_MARGIN
-        and over_limit == 0
+        and _steps_over_limit(plant) == 0
     )
     return kept, trips, p99_ms
 
@@ -77,6 +76,11 @@ def _ages(plant: dict[str, str]) -> list[int]:
     return [int(float(x)) for x in text.split(",") if x.strip()]
 
 
+def _steps_over_limit(plant: dict[str, str]) -> int:
+    """The plant's steps on a command 5 or more periods old (beyond safety.lag_limit_s)."""
+    return sum(_ages(plant)[5:])
+
+
 def _noticed_or_skip(case: _Case1, why: str) -> None:
     """A run the machine did not keep in real time: its figures are not the
     controller's, but the stack must have noticed what it could not hold (no silent
@@ -85,7 +89,7 @@ def _noticed_or_skip(case: _Case1, why: str) -> None:
     safety = case.run.summary.diagnostics.get("isp_controller: safety", {})
     fallbacks = int(float(safety.get("lag_fallbacks", "0")))
     faults = int(float(safety.get("faults_latched", "0")))
-    late = sum(_ages(case.plant)[5:])
+    late = _steps_over_limit(case.plant)
     detail = f"{case.detail()}; the controller: {fallbacks} lag fallbacks, {faults} faults"
     if late >= NOTICE_STEPS:
         assert fallbacks + faults >= 1, f"{late} steps on commands >= 5 periods old: {detail}"

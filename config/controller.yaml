@@ -113,6 +113,10 @@ isp_controller:
       # caught in well under 0.5 s).
       tracking_error_max_rad: 0.05
       tracking_error_time_s: 0.5
+      # A break starts the dwell anew only once |z1| stayed within the bound for 50 ms:
+      # a loop oscillating beyond it passes through zero twice a cycle (a real-time run
+      # thrashing between lag fallbacks swung +-600 mrad and nothing latched).
+      tracking_error_break_s: 0.05
       # Gyro dropout: hold the last torque up to 50 ms (the disturbance torque of a 1 Hz
       # base changes little in that time: holding costs far less tracking error than
       # zero torque, docs/SAFETY.md); longer, a stale torque would drive the gimbal: zero

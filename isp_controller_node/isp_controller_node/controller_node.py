@@ -172,6 +172,7 @@ class ControllerNode(IspNode):
         )
         self._cmd_w = wire.JointStateWriter(JOINT_NAMES, "effort")
         self._sig_w = wire.MultiArrayWriter(SIGNALS_LAYOUT, JOINT_NAMES, self.block)
+        self._sig_listened = False  # someone subscribed to the signals (per block)
         # validated once in the on-set callback, applied in the post-set callback
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -535,12 +536,12 @@ class ControllerNode(IspNode):
     ) -> None:
         """One control step ``k`` and its publications (command first, then signals)."""
         t = self.t_s(k)
-        if enc is not None and np.isfinite(enc).all():
+        if enc is not None and _finite(enc):
             self._last_enc = enc.copy()
         if self.supervisor is not None:
             out = self.supervisor.step(t, gyro, enc, ref)
             self._note_safety()
-        elif gyro is None or not np.isfinite(gyro).all():
+        elif gyro is None or not _finite(gyro):
             # nothing can use a missing gyro sample without the supervisor: zero torque
             self.nonfinite_gyro_unsupervised += 1
             self.log_throttled(
@@ -561,10 +562,10 @@ class ControllerNode(IspNode):
                 bumpless_reset(self.inner, ref, self._last_enc, self._last_los)
             out = self.inner.step(t, gyro, enc, ref)
         los = out.signals.get("los_est_rad")
-        if los is not None and np.isfinite(los).all():
+        if los is not None and _finite(los):
             self._last_los = np.array(los, dtype=np.float64)
         torque = np.asarray(out.torque_sat_nm, dtype=np.float64)
-        if not np.isfinite(torque).all():
+        if not _finite(torque):
             # belt and braces: the supervisor never returns one, a bare controller might
             self.nonfinite_torques += 1
             self.log_throttled(
@@ -576,7 +577,7 @@ class ControllerNode(IspNode):
         if publish:
             self._cmd_pub.publish(self._cmd_w.fill(self.t_ns(k), torque))
             if not self.lockstep:
-                self._echo.sent(k, torque.reshape(-1))
+                self._echo.sent(k, torque.ravel().tolist())
             self._publish_signals(k, out, torque)
 
     def _note_safety(self) -> None:
@@ -658,11 +659,14 @@ class ControllerNode(IspNode):
     def _publish_signals(
         self, k: int, out: controllers.ControlOutput, torque_sent: np.ndarray
     ) -> None:
-        if bool(np.any(out.torque_cmd_nm != out.torque_sat_nm)):
+        if np.asarray(out.torque_cmd_nm).tolist() != np.asarray(out.torque_sat_nm).tolist():
             self.saturated_steps += 1
         # Analysis-only topic: nothing is built or sent while no one subscribes
-        # (volatile QoS: a subscriber that is not there would not get it anyway).
-        if self._sig_pub.get_subscription_count() == 0:
+        # (volatile QoS: a subscriber that is not there would not get it anyway); asked
+        # once a block, not every step (it costs microseconds)
+        if self._sig_w.pending == 0:
+            self._sig_listened = self._sig_pub.get_subscription_count() > 0
+        if not self._sig_listened:
             return
         sig = out.signals
         rows = []
@@ -672,8 +676,8 @@ class ControllerNode(IspNode):
             elif name == "torque_sat_nm":
                 rows.append(torque_sent)
             elif name == "safety_state":
-                code = -1.0 if self.supervisor is None else float(self.supervisor.state)
-                rows.append(np.full((1, 2), code))
+                code = -1 if self.supervisor is None else int(self.supervisor.state)
+                rows.append(_STATE_ROWS[code])
             else:
                 rows.append(sig[name])
         block = self._sig_w.add(self.t_s(k), rows)
@@ -905,6 +909,15 @@ class ControllerNode(IspNode):
                 ],
             )
         ]
+
+
+def _finite(a: np.ndarray) -> bool:
+    """Every element of a small array finite (a fifth of numpy's reduction cost here)."""
+    return all(map(math.isfinite, a.ravel().tolist()))
+
+
+#: The signals' safety_state row per state code (-1: no supervisor).
+_STATE_ROWS = {code: np.full((1, 2), float(code)) for code in range(-1, max(SafetyState) + 1)}
 
 
 def _nonfinite_positions(msg: Any) -> np.ndarray | None:

@@ -72,7 +72,10 @@ F_TRACK_FOR = 23  # ... and how long it had been beyond the bound [s]
 F_BIAS = 24  # lag fallback: the torque held under the damping, 2 columns [N m]
 F_GYRO_SINCE = 26  # start of the gyro stream without a gap beyond gyro_timeout_s [s]
 F_DELAY = 27  # the loop's delay as set_lag told it, max(lag, command age) [s]
-NF = 28
+F_ERR_LAGS = 28  # lag-fallback entries (C_LAGS) when |z1| went beyond its bound
+F_TRACK_LAGS = 29  # ... entries within the dwell when the tracking-error rule fired
+F_ERR_WITHIN = 30  # since when |z1| is back within the bound inside a dwell [s] (NaN: not)
+NF = 31
 
 # ---- int state columns (0/1 flags, the mode)
 L_FAULT = 0  # latched fault
@@ -130,7 +133,8 @@ P_TRACK_MAX = 17
 P_TRACK_TIME = 18
 P_ANGLE_ZERO = 19
 P_ANGLE_DELAY = 20  # 2
-NP = 22
+P_TRACK_BREAK = 22
+NP = 23
 
 # ---- modes (SafetyState values)
 NORMAL = 0
@@ -162,6 +166,7 @@ def pack_params(
     tracking_error_time_s: float,
     fallback_angle_zero_rad_s: float,
     fallback_angle_delay_s: tuple[float, float],
+    tracking_error_break_s: float,
 ) -> FloatArray:
     """The parameter vector ``par`` of the kernels (``P_*`` order)."""
     par = np.empty(NP)
@@ -183,6 +188,7 @@ def pack_params(
     par[P_TRACK_TIME] = tracking_error_time_s
     par[P_ANGLE_ZERO] = fallback_angle_zero_rad_s
     par[P_ANGLE_DELAY : P_ANGLE_DELAY + 2] = fallback_angle_delay_s
+    par[P_TRACK_BREAK] = tracking_error_break_s
     return par
 
 
@@ -195,6 +201,7 @@ def new_state(encoder_rad: FloatArray) -> tuple[FloatArray, IntArray, IntArray]:
     fs[:, F_ENC : F_ENC + 2] = encoder_rad
     fs[:, F_RAMP] = 1.0
     fs[:, F_ERR_SINCE] = np.nan
+    fs[:, F_ERR_WITHIN] = np.nan
     fs[:, F_GYRO_SINCE] = np.nan
     return fs, np.zeros((n, NL), dtype=np.int64), np.zeros(NC, dtype=np.int64)
 
@@ -324,7 +331,7 @@ def pre_step(t, dt, has_gyro, gyro, has_enc, enc, par, fs, fl, cnt, g_use, e_use
 
 
 @jit
-def check_lost(t, a, t_c, z1, wn, in_control, par, fs, fl, cnt):  # type: ignore[no-untyped-def]
+def check_lost(t, a, t_c, z1, wn, in_control, in_loop, par, fs, fl, cnt):  # type: ignore[no-untyped-def]
     """The lost-gimbal rules on one step's output, every member (``SafetySupervisor``).
 
     Parameters
@@ -342,6 +349,11 @@ def check_lost(t, a, t_c, z1, wn, in_control, par, fs, fl, cnt):  # type: ignore
         NN weight norms (the largest counts).
     in_control : ndarray of bool (N,)
         Members whose torque is the controller's this step (the others start anew).
+    in_loop : ndarray of bool (N,)
+        Members whose ``z1`` is the loop's own tracking error this step: those in
+        control and those in the lag fallback (a loop that cannot keep up with its
+        samples, thrashing between the fallback and the ramp back, loses the gimbal as
+        surely as one in control); the tracking-error rule counts through them.
     """
     n = fs.shape[0]
     for i in range(n):
@@ -368,17 +380,30 @@ def check_lost(t, a, t_c, z1, wn, in_control, par, fs, fl, cnt):  # type: ignore
             fs[i, F_LOST_ERR] = err
             _latch(fl, cnt, i, CAUSE_LOST)
         # a tracking error held beyond its bound, saturated or not (a loop that
-        # oscillates or sticks far off the reference within the torque limit)
-        if in_control[i] and err > par[P_TRACK_MAX]:
+        # oscillates or sticks far off the reference within the torque limit); a break
+        # counts once |z1| stayed within the bound for P_TRACK_BREAK (an oscillation's
+        # |z1| passes through zero twice a cycle)
+        if in_loop[i] and err > par[P_TRACK_MAX]:
+            fs[i, F_ERR_WITHIN] = math.nan
             if math.isnan(fs[i, F_ERR_SINCE]):
                 fs[i, F_ERR_SINCE] = t
+                fs[i, F_ERR_LAGS] = cnt[C_LAGS]
             elif t - fs[i, F_ERR_SINCE] >= par[P_TRACK_TIME]:
                 fl[i, L_EVENT] |= EV_TRACK
                 fs[i, F_TRACK_ERR] = err
                 fs[i, F_TRACK_FOR] = t - fs[i, F_ERR_SINCE]
+                fs[i, F_TRACK_LAGS] = cnt[C_LAGS] - fs[i, F_ERR_LAGS]
                 _latch(fl, cnt, i, CAUSE_TRACKING)
+        elif in_loop[i] and not math.isnan(fs[i, F_ERR_SINCE]):
+            # within the bound (or NaN) inside a dwell: a break once it lasts
+            if math.isnan(fs[i, F_ERR_WITHIN]):
+                fs[i, F_ERR_WITHIN] = t
+            if t - fs[i, F_ERR_WITHIN] >= par[P_TRACK_BREAK]:
+                fs[i, F_ERR_SINCE] = math.nan
+                fs[i, F_ERR_WITHIN] = math.nan
         else:
             fs[i, F_ERR_SINCE] = math.nan
+            fs[i, F_ERR_WITHIN] = math.nan
         w = wn[i, 0]
         for j in range(1, wn.shape[1]):
             if math.isnan(wn[i, j]) or wn[i, j] > w:
@@ -417,14 +442,11 @@ def post_step(t, a, has_out, t_cmd, t_sat, z1, wn, par, fs, fl, cnt, torque, sat
     if has_out:
         # only where the controller's own torque goes out this step
         in_control = np.empty(n, dtype=np.bool_)
+        in_loop = np.empty(n, dtype=np.bool_)
         for i in range(n):
-            in_control[i] = (
-                fl[i, L_HOLDING] == 0
-                and fl[i, L_STALE] == 0
-                and fl[i, L_LAG] == 0
-                and fl[i, L_FAULT] == 0
-            )
-        check_lost(t, a, t_cmd, z1, wn, in_control, par, fs, fl, cnt)
+            in_loop[i] = fl[i, L_HOLDING] == 0 and fl[i, L_STALE] == 0 and fl[i, L_FAULT] == 0
+            in_control[i] = in_loop[i] and fl[i, L_LAG] == 0
+        check_lost(t, a, t_cmd, z1, wn, in_control, in_loop, par, fs, fl, cnt)
     lim = par[P_LIMIT]
     ramp_s = par[P_RAMP_S]
     all_normal = True
@@ -542,6 +564,7 @@ def load() -> None:
         1.0,
         0.0,
         (0.0, 1.0),
+        0.0,
     )
     fs, fl, cnt = new_state(np.zeros((1, 2)))
     g, e, z = np.zeros((1, 3)), np.zeros((1, 2)), np.zeros((1, 2))

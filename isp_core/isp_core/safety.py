@@ -135,6 +135,14 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         100.0,
     ),
     ParamSpec(
+        "safety.tracking_error_break_s",
+        "double",
+        "... where a break counts only once |z1| stayed within the bound this long (an"
+        " oscillation's |z1| passes through zero twice a cycle) [s]",
+        0.0,
+        100.0,
+    ),
+    ParamSpec(
         "safety.gyro_timeout_s",
         "double",
         "gyro dropout: hold the last torque this long, then zero torque; a gyro that has"
@@ -312,6 +320,7 @@ class SafetyParams:
     saturation_error_rad: float
     tracking_error_max_rad: float
     tracking_error_time_s: float
+    tracking_error_break_s: float
     gyro_timeout_s: float
     gyro_lost_latch_s: float
     gyro_max_rad_s: float
@@ -471,6 +480,7 @@ class SafetySupervisor:
             params.tracking_error_time_s,
             params.fallback_angle_zero_rad_s,
             params.fallback_angle_delay_s,
+            params.tracking_error_break_s,
         )
         _sk.load()
         self.time_jumps = 0
@@ -597,7 +607,9 @@ class SafetySupervisor:
     @property
     def state(self) -> SafetyState:
         """Worst member state."""
-        return SafetyState(int(self._fl[:, _sk.L_MODE].max()))
+        modes = self._fl[:, _sk.L_MODE]
+        # (a node asks every step: one member needs no reduction)
+        return _STATES[int(modes[0]) if modes.shape[0] == 1 else int(modes.max())]
 
     @property
     def member_states(self) -> NDArray[np.int64]:
@@ -680,7 +692,7 @@ class SafetySupervisor:
                 why = (
                     f"gimbal lost: tracking error {f[_sk.F_TRACK_ERR] * 1e3:.3g} mrad beyond "
                     f"safety.tracking_error_max_rad = {p.tracking_error_max_rad:g} rad for "
-                    f"{f[_sk.F_TRACK_FOR]:.3g} s"
+                    f"{f[_sk.F_TRACK_FOR]:.3g} s" + _through_lags(int(f[_sk.F_TRACK_LAGS]))
                 )
             elif cause == _sk.CAUSE_NN:
                 f = fs[int(np.flatnonzero(ev & _sk.EV_NN)[0])]
@@ -787,7 +799,7 @@ class SafetySupervisor:
             self._latch(np.ones(n, dtype=bool), f"controller error: {exc}")
         if out is not None:
             los = out.signals.get("los_est_rad")
-            if los is not None and np.isfinite(los).all():
+            if los is not None and all(map(math.isfinite, los.ravel().tolist())):
                 self._last_los = np.array(los, dtype=np.float64)
         return self._output(t, dt, out, jump, faults)
 
@@ -795,7 +807,13 @@ class SafetySupervisor:
         """Weight of a step of ``dt`` in the lost rule's exponential window."""
         return -math.expm1(-dt / self.params.saturation_window_s) if dt > 0.0 else 0.0
 
-    def _check_lost(self, out: ControlOutput, dt: float, in_control: BoolArray) -> None:
+    def _check_lost(
+        self,
+        out: ControlOutput,
+        dt: float,
+        in_control: BoolArray,
+        in_loop: BoolArray | None = None,
+    ) -> None:
         """Latch a lost gimbal: sustained saturation with an error, a tracking error held
         beyond its bound, or NN weights too large.
 
@@ -807,7 +825,9 @@ class SafetySupervisor:
         A ``|z1|`` above ``tracking_error_max_rad`` for ``tracking_error_time_s`` without
         a break is lost too, saturated or not (a loop oscillating or stuck far off the
         reference within the limit). Members whose torque is not the controller's this
-        step (``in_control`` False: holding, fallback, fault) start both anew.
+        step (``in_control`` False: holding, fallback, fault) start both anew, but the
+        tracking-error rule counts through the lag fallback (``in_loop``, by default
+        ``in_control``): a loop thrashing between it and the ramp back is lost too.
         """
         self._fl[:, _sk.L_CAUSE] = 0
         self._fl[:, _sk.L_EVENT] = 0
@@ -819,6 +839,7 @@ class SafetySupervisor:
             z1,
             wn,
             np.ascontiguousarray(in_control, dtype=np.bool_),
+            np.ascontiguousarray(in_control if in_loop is None else in_loop, dtype=np.bool_),
             self._par,
             self._fs,
             self._fl,
@@ -914,6 +935,17 @@ class SafetySupervisor:
                 return f"{jump}: controller re-initialised"
             return f"ramping in the controller torque ({fs[i, _sk.F_RAMP] * 100:.0f} %)"
         return ""
+
+
+#: SafetyState by value (an enum call costs microseconds per step).
+_STATES = tuple(SafetyState(v) for v in range(max(SafetyState) + 1))
+
+
+def _through_lags(lags: int) -> str:
+    """What the tracking-error reason adds when the loop fell behind in its dwell."""
+    if lags <= 0:
+        return ""
+    return f", through {lags} lag fallbacks (the controller behind its samples)"
 
 
 def _as_rows(a: Any, n: int, k: int, name: str) -> FloatArray:

@@ -445,9 +445,10 @@ class PlantNode(IspNode):
         )
         if block is not None:
             self._truth_pub.publish(block)
-        if k > 0 and bool(np.any(tr.saturated)):
+        # (ndarray.any: a third of np.any's cost per call, twice a period)
+        if k > 0 and tr.saturated.any():
             self.saturated_steps += 1
-        if k > 0 and bool(np.any(tr.at_stop)):
+        if k > 0 and tr.at_stop.any():
             self.at_stop_steps += 1
         self.sample_sent = True
         if k >= self.n_steps:

@@ -102,7 +102,7 @@ class CommandEcho:
 
     def sent(self, k: int, torque_nm: Sequence[float]) -> None:
         """The command of sample ``k`` went out (``torque_nm``, the values sent)."""
-        key = tuple(float(x) for x in torque_nm)
+        key = tuple(map(float, torque_nm))
         self._newest[key] = int(k)  # a repeated value: the newest (the age errs low)
         self._order.append((int(k), key))
         if len(self._order) > self.depth:

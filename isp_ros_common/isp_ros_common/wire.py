@@ -357,6 +357,11 @@ class BaseMotionWriter:
             sample.specific_force_b_m_s2.reshape(1, 3),
         )
 
+    @property
+    def pending(self) -> int:
+        """Samples added since the last message (0: the next ``add`` starts a block)."""
+        return self._n
+
     def flush(self) -> bytes | None:
         n, self._n = self._n, 0
         if n == 0:
@@ -540,6 +545,11 @@ class MultiArrayWriter:
         self._n = j + 1
         return self.flush() if self._n == self.block else None
 
+    @property
+    def pending(self) -> int:
+        """Samples added since the last message (0: the next ``add`` starts a block)."""
+        return self._n
+
     def flush(self) -> bytes | None:
         n, self._n = self._n, 0
         if n == 0:
@@ -698,9 +708,84 @@ class _Reader:
         self.pos += 8 * n
         return out
 
+    def f64_seq_at(self) -> tuple[tuple[float, ...], int]:
+        """A double sequence and the offset of its first element (its count's end when
+        empty: a zero-length span)."""
+        n = self.u32()
+        if not n:
+            return (), self.pos
+        vals = self.f64s(n)
+        return vals, self.pos - 8 * n
+
     def f64_seq(self) -> tuple[float, ...]:
         n = self.u32()
         return self.f64s(n) if n else ()
+
+
+class _Layout:
+    """The bytes of one message apart from its numbers, for the readers' fast path.
+
+    A per-step message differs from the one before only in its numbers (stamp, values):
+    when a message has the length of one already parsed and the same bytes everywhere
+    else (encapsulation, strings, counts, padding), its layout is the same, so the
+    numbers are read at the recorded offsets with precompiled structs, and all the
+    checks of the full parse hold (they depend on those bytes and the length only).
+    ``spans``: (offset, size) of every number field, in order; ``extra``: what the
+    reader keeps of the full parse (frame id, names, offsets).
+    """
+
+    __slots__ = ("extra", "fixed")
+
+    def __init__(self, raw: bytes, spans: Sequence[tuple[int, int]], extra: Any) -> None:
+        fixed: list[tuple[int, int, bytes]] = []
+        pos = 0
+        for off, size in sorted(spans):
+            if off > pos:
+                fixed.append((pos, off, bytes(raw[pos:off])))
+            pos = max(pos, off + size)
+        if pos < len(raw):
+            fixed.append((pos, len(raw), bytes(raw[pos:])))
+        self.fixed = tuple(fixed)
+        self.extra = extra
+
+    def matches(self, raw: bytes) -> bool:
+        for a, b, seg in self.fixed:
+            if raw[a:b] != seg:
+                return False
+        return True
+
+
+class _Layouts:
+    """Recent layouts of one message type, by message length (a few at most)."""
+
+    __slots__ = ("_by_len",)
+    LIMIT = 8
+
+    def __init__(self) -> None:
+        self._by_len: dict[int, _Layout] = {}
+
+    def get(self, raw: bytes) -> Any:
+        """The ``extra`` of a layout ``raw`` matches, else None."""
+        lay = self._by_len.get(len(raw))
+        return lay.extra if lay is not None and lay.matches(raw) else None
+
+    def put(self, raw: bytes, spans: Sequence[tuple[int, int]], extra: Any) -> None:
+        if len(self._by_len) >= self.LIMIT:
+            self._by_len.clear()  # a source that keeps changing its layout: start anew
+        self._by_len[len(raw)] = _Layout(raw, spans, extra)
+
+
+def _f64_struct(n: int) -> struct.Struct | None:
+    return struct.Struct(f"<{n}d") if n else None
+
+
+def _unpack(st: struct.Struct | None, raw: bytes, off: int) -> tuple[float, ...]:
+    return st.unpack_from(raw, off) if st is not None else ()
+
+
+_IMU_LAYOUTS = _Layouts()
+_JOINT_STATE_LAYOUTS = _Layouts()
+_TRAJECTORY_LAYOUTS = _Layouts()
 
 
 def stamp_ns(raw: bytes) -> int:
@@ -718,22 +803,46 @@ def read_clock(raw: bytes) -> int:
 
 def read_imu(raw: bytes) -> ImuData:
     """sensor_msgs/Imu, every field."""
-    r = _Reader(raw, "sensor_msgs/Imu")
-    stamp = r.stamp_ns()
-    frame = r.string()
-    r.align(8)
-    r.need(_D37.size)
-    d = _D37.unpack_from(r.buf, r.pos)
+    lay = _IMU_LAYOUTS.get(raw)
+    if lay is not None:
+        frame, off = lay
+        sec, nsec = _STAMP.unpack_from(raw, _HDR)
+        stamp = sec * _NS + nsec
+    else:
+        r = _Reader(raw, "sensor_msgs/Imu")
+        stamp = r.stamp_ns()
+        frame = r.string()
+        r.align(8)
+        r.need(_D37.size)
+        off = r.pos
+        _IMU_LAYOUTS.put(raw, ((_HDR, 8), (off, _D37.size)), (frame, off))
+    d = _D37.unpack_from(raw, off)
     return ImuData(stamp, frame, d[0:4], d[4:13], d[13:16], d[16:25], d[25:28], d[28:37])
 
 
 def read_joint_state(raw: bytes) -> JointStateData:
     """sensor_msgs/JointState; works with :func:`convert.joint_vector` (same field names)."""
+    lay = _JOINT_STATE_LAYOUTS.get(raw)
+    if lay is not None:
+        frame, names, (p_st, p_off), (v_st, v_off), (e_st, e_off) = lay
+        sec, nsec = _STAMP.unpack_from(raw, _HDR)
+        return JointStateData(
+            sec * _NS + nsec,
+            frame,
+            names,
+            _unpack(p_st, raw, p_off),
+            _unpack(v_st, raw, v_off),
+            _unpack(e_st, raw, e_off),
+        )
     r = _Reader(raw, "sensor_msgs/JointState")
     stamp = r.stamp_ns()
     frame = r.string()
     names = r.strings()
-    return JointStateData(stamp, frame, names, r.f64_seq(), r.f64_seq(), r.f64_seq())
+    seqs = [r.f64_seq_at() for _ in range(3)]
+    spans = [(_HDR, 8)] + [(off, 8 * len(vals)) for vals, off in seqs]
+    extra = (frame, names, *((_f64_struct(len(vals)), off) for vals, off in seqs))
+    _JOINT_STATE_LAYOUTS.put(raw, spans, extra)
+    return JointStateData(stamp, frame, names, seqs[0][0], seqs[1][0], seqs[2][0])
 
 
 def _trajectory_head(r: _Reader, min_point: int) -> tuple[int, str, tuple[str, ...], int]:
@@ -749,12 +858,29 @@ def _trajectory_head(r: _Reader, min_point: int) -> tuple[int, str, tuple[str, .
 
 def read_joint_trajectory(raw: bytes) -> JointTrajectoryData:
     """trajectory_msgs/JointTrajectory, every point."""
+    lay = _TRAJECTORY_LAYOUTS.get(raw)
+    if lay is not None:
+        frame, names, layout = lay
+        sec, nsec = _STAMP.unpack_from(raw, _HDR)
+        fast = []
+        for seqs, t_off in layout:
+            fields = [_unpack(st, raw, off) for st, off in seqs]
+            t_sec, t_nsec = _STAMP.unpack_from(raw, t_off)
+            fast.append(TrajectoryPointData(*fields, t_sec * _NS + t_nsec))
+        return JointTrajectoryData(sec * _NS + nsec, frame, names, tuple(fast))
     r = _Reader(raw, "trajectory_msgs/JointTrajectory")
     stamp, frame, names, n_points = _trajectory_head(r, 16)  # 4 counts + duration
     points = []
+    spans = [(_HDR, 8)]
+    point_layout = []
     for _ in range(n_points):
-        p, v, a, e = r.f64_seq(), r.f64_seq(), r.f64_seq(), r.f64_seq()
-        points.append(TrajectoryPointData(p, v, a, e, r.stamp_ns()))
+        seqs = [r.f64_seq_at() for _ in range(4)]
+        r.align(4)
+        t_off = r.pos
+        points.append(TrajectoryPointData(*(vals for vals, _ in seqs), r.stamp_ns()))
+        spans += [(off, 8 * len(vals)) for vals, off in seqs] + [(t_off, 8)]
+        point_layout.append((tuple((_f64_struct(len(vals)), off) for vals, off in seqs), t_off))
+    _TRAJECTORY_LAYOUTS.put(raw, spans, (frame, names, tuple(point_layout)))
     return JointTrajectoryData(stamp, frame, names, tuple(points))
 
 

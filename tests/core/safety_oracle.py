@@ -95,7 +95,9 @@ class OracleSupervisor:
         self._reinit_pending = False
         self._sat_share = np.zeros(n)  # saturated-time share, exponential window
         self._err_avg = np.zeros(n)  # |z1| over the same window
+        self._err_lags = np.zeros(n)  # lag fallbacks so far when it went beyond
         self._err_since = np.full(n, np.nan)  # |z1| beyond tracking_error_max_rad since
+        self._err_within = np.full(n, np.nan)  # ... back within it (inside a dwell) since
         self._gyro_out = np.zeros(n, dtype=bool)  # lost beyond gyro_timeout_s, not latched
         self._gyro_since = np.full(n, np.nan)  # start of the gap-free gyro stream
         self._armed = np.zeros(n, dtype=bool)  # the gyro-lost latch (the start rule)
@@ -283,7 +285,8 @@ class OracleSupervisor:
             if los is not None and np.isfinite(los).all():
                 self._last_los = np.array(los, dtype=np.float64)
             # only where the controller's own torque goes out this step
-            self._check_lost(out, dt, ~holding & ~stale & ~self._fault & (not self._lag))
+            in_loop = ~holding & ~stale & ~self._fault
+            self._check_lost(out, dt, in_loop & (not self._lag), in_loop)
 
         # ---- per-member reasons
         for i in range(n):
@@ -327,7 +330,13 @@ class OracleSupervisor:
                 reasons[i] = f"{jump}: controller re-initialised"
         return self._output(t, out, reasons, holding, stale, g_use)
 
-    def _check_lost(self, out: ControlOutput, dt: float, in_control: BoolArray) -> None:
+    def _check_lost(
+        self,
+        out: ControlOutput,
+        dt: float,
+        in_control: BoolArray,
+        in_loop: BoolArray | None = None,
+    ) -> None:
         """Latch a lost gimbal: sustained saturation with an error, or NN weights too large.
 
         The saturated share is an exponential average of "some axis of ``T_c`` beyond the
@@ -336,9 +345,12 @@ class OracleSupervisor:
         average over the window (growing, not being brought back) the controller has lost
         the gimbal (a healthy loop saturates only in the first catch of a moving base).
         Members whose torque is not the controller's this step (``in_control`` False:
-        holding, fallback, fault) start the share anew.
+        holding, fallback, fault) start the share anew; the tracking-error rule counts
+        through the lag fallback (``in_loop``, by default ``in_control``).
         """
         p = self.params
+        if in_loop is None:
+            in_loop = in_control
         t_c = np.asarray(out.torque_cmd_nm, dtype=np.float64)
         saturated = _any_rows(np.abs(t_c) > self._lim)
         err = np.max(np.abs(np.asarray(out.signals["z1"], dtype=np.float64)), axis=1)
@@ -364,17 +376,31 @@ class OracleSupervisor:
                 f"{p.saturation_window_s:g} s with a tracking error of {err[i] * 1e3:.3g} mrad",
             )
         t = self._t_prev if self._t_prev is not None else 0.0
-        beyond = in_control & (err > p.tracking_error_max_rad)
-        self._err_since = np.where(beyond & np.isnan(self._err_since), t, self._err_since)
+        beyond = in_loop & (err > p.tracking_error_max_rad)
+        start = beyond & np.isnan(self._err_since)
+        self._err_lags = np.where(start, float(self.lag_fallbacks), self._err_lags)
+        self._err_since = np.where(start, t, self._err_since)
         held = beyond & (t - self._err_since >= p.tracking_error_time_s)
-        self._err_since = np.where(beyond, self._err_since, np.nan)
+        # within the bound inside a dwell: a break only once it lasts tracking_error_break_s
+        inside = in_loop & ~beyond & ~np.isnan(self._err_since)
+        self._err_within = np.where(
+            inside, np.where(np.isnan(self._err_within), t, self._err_within), np.nan
+        )
+        broken = inside & (t - self._err_within >= p.tracking_error_break_s)
+        self._err_since = np.where(~in_loop | broken, np.nan, self._err_since)
+        self._err_within[broken] = np.nan
         if held.any():
             i = int(np.flatnonzero(held)[0])
             self._latch(
                 held,
                 f"gimbal lost: tracking error {err[i] * 1e3:.3g} mrad beyond "
                 f"safety.tracking_error_max_rad = {p.tracking_error_max_rad:g} rad for "
-                f"{t - self._err_since[i]:.3g} s",
+                f"{t - self._err_since[i]:.3g} s"
+                + (
+                    f", through {lags} lag fallbacks (the controller behind its samples)"
+                    if (lags := self.lag_fallbacks - int(self._err_lags[i])) > 0
+                    else ""
+                ),
             )
         wn = np.max(np.asarray(out.signals["nn_weight_norm"], dtype=np.float64), axis=1)
         over = in_control & (wn > self._max_wn * (1.0 + 1e-9))

@@ -77,11 +77,12 @@ def _flat() -> dict[str, Any]:
             "safety.encoder_stale_s": 0.02,
             "safety.encoder_stale_motion_rad": 0.004,
             "safety.saturation_window_s": 0.05,
-            "safety.saturation_share": 0.6,
+            "safety.saturation_share": 0.3,
             "safety.saturation_error_rad": 0.02,
             "safety.takeover_ramp_s": 0.01,
             "safety.tracking_error_max_rad": 0.03,
             "safety.tracking_error_time_s": 0.02,
+            "safety.tracking_error_break_s": 0.005,
         }
     )
     return flat
@@ -211,14 +212,28 @@ class FixedErrorController(StubController):
 @pytest.mark.parametrize("cls", [SafetySupervisor, OracleSupervisor])
 def test_tracking_error_held_beyond_its_bound_latches(cls: Any) -> None:
     """|z1| above safety.tracking_error_max_rad for tracking_error_time_s without a break
-    latches, unsaturated; a shorter excursion, or one with a break, does not."""
+    latches, unsaturated; a shorter excursion, or one with a break of
+    tracking_error_break_s, does not; a shorter break (an oscillation's zero crossing)
+    is no break."""
     flat = load_node_params("isp_controller")
     params = SafetyParams.from_params(flat)
     bound, dwell = params.tracking_error_max_rad, params.tracking_error_time_s
     steps = round(dwell / 1e-3)
+    pause = round(params.tracking_error_break_s / 1e-3)
+    assert pause >= 10
     big = 2.0 * bound
+    # through a short dip (no break) the dwell goes on and latches
+    errors = [big] * (steps // 2) + [0.0] * (pause - 5) + [big] * steps
+    sup = cls(FixedErrorController(errors), params, LIMIT_NM)
+    sup.reset(np.zeros((1, 2)), np.zeros((1, 2)))
+    ref = ReferenceSample(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
+    for k in range(len(errors)):
+        sup.step(k * 1e-3, np.zeros((1, 3)), np.zeros((1, 2)) if k % 8 == 0 else None, ref)
+        if int(sup.member_states[0]) == 4:
+            break
+    assert abs(k - steps) <= 2, (k, steps)
     # beyond for dwell - 1 ms, a break, beyond again for the whole dwell
-    errors = [big] * steps + [0.0] + [big] * (steps + 2)
+    errors = [big] * steps + [0.0] * (pause + 1) + [big] * (steps + 2)
     sup = cls(FixedErrorController(errors), params, LIMIT_NM)
     sup.reset(np.zeros((1, 2)), np.zeros((1, 2)))
     ref = ReferenceSample(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
@@ -228,7 +243,7 @@ def test_tracking_error_held_beyond_its_bound_latches(cls: Any) -> None:
         states.append(int(sup.member_states[0]))
     first = states.index(4)  # FAULT
     # the dwell counts from the break, not before it (one step of float rounding at the end)
-    assert first in (2 * steps + 1, 2 * steps + 2), (first, steps)
+    assert first in (2 * steps + pause + 1, 2 * steps + pause + 2), (first, steps)
     np.testing.assert_array_equal(out.torque_sat_nm, 0.0)
     reason = sup.status.reason
     m = re.fullmatch(
@@ -238,3 +253,43 @@ def test_tracking_error_held_beyond_its_bound_latches(cls: Any) -> None:
     )
     assert m is not None, reason
     assert dwell <= float(m[1]) <= dwell + 2e-3, reason
+
+
+@pytest.mark.parametrize("cls", [SafetySupervisor, OracleSupervisor])
+def test_a_loop_thrashing_through_lag_fallbacks_far_off_is_lost(cls: Any) -> None:
+    """A controller that cannot keep up with its samples goes in and out of the lag
+    fallback (each one ends in a ramp back): with the tracking error beyond its bound
+    all along, the tracking-error rule counts through the fallbacks and latches, naming
+    them; the same error for as long in the gyro-dropout hold does not latch."""
+    flat = load_node_params("isp_controller")
+    params = SafetyParams.from_params(flat)
+    bound, dwell = params.tracking_error_max_rad, params.tracking_error_time_s
+    steps = round(2 * dwell / 1e-3)
+    sup = cls(FixedErrorController([2.0 * bound] * steps), params, LIMIT_NM)
+    sup.reset(np.zeros((1, 2)), np.zeros((1, 2)))
+    ref = ReferenceSample(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
+    behind = 2.0 * params.lag_limit_s
+    states = []
+    for k in range(steps):
+        # 40 ms behind inside a backlog, then 20 ms on time (the ramp back), and again
+        lag = behind if k % 60 < 40 else 0.0
+        sup.set_lag(lag, backlog=lag > 0.0)
+        sup.step(k * 1e-3, np.zeros((1, 3)), np.zeros((1, 2)) if k % 8 == 0 else None, ref)
+        states.append(int(sup.member_states[0]))
+    assert 2 in states and 1 in states  # FALLBACK and RECOVERING both happened
+    first = states.index(4)  # FAULT
+    assert abs(first - round(dwell / 1e-3)) <= 2, first
+    m = re.fullmatch(
+        r"gimbal lost: tracking error 100 mrad beyond safety.tracking_error_max_rad = "
+        r"\S+ rad for \S+ s, through (\d+) lag fallbacks \(the controller behind its samples\)",
+        sup.status.reason,
+    )
+    assert m is not None, sup.status.reason
+    assert int(m[1]) == 9, sup.status.reason  # k = 0, 60, ..., 480 within the 0.5 s dwell
+    # the gyro-dropout hold is not the loop's own error: it starts the dwell anew
+    sup = cls(FixedErrorController([2.0 * bound] * steps), params, LIMIT_NM)
+    sup.reset(np.zeros((1, 2)), np.zeros((1, 2)))
+    for k in range(steps):
+        gyro = None if k % 60 < 40 else np.zeros((1, 3))
+        sup.step(k * 1e-3, gyro, np.zeros((1, 2)) if k % 8 == 0 else None, ref)
+        assert int(sup.member_states[0]) != 4, (k, sup.status.reason)

@@ -546,3 +546,80 @@ def test_readers_refuse_malformed_payloads() -> None:
         wire.ReferenceWriter(["a"], 0)
     with pytest.raises(ValueError, match="NUL"):
         wire.JointStateWriter(["a\x00b"], "effort")
+
+
+# ----------------------------------------------------------------------------- fast path
+def test_readers_reuse_a_layout_only_where_every_other_byte_matches() -> None:
+    """The readers' fast path (a message of a parsed one's length, equal to it apart from
+    its numbers) reads what the full parse reads; a change of any other byte (another
+    name of the same length, a broken string) takes the full parse, with its errors."""
+    rng = _rng(11)
+    for _ in range(40):
+        names = [_text(rng, 9) + "j" for _ in range(int(rng.integers(1, 4)))]
+        frame = _text(rng)
+        seen = []
+        for rep in range(3):  # the first parse records the layout, the others reuse it
+            js = JointState(name=names, effort=_floats(rng, len(names)))
+            js.position = _floats(rng, len(names))
+            js.header.frame_id = frame
+            t_ns = _stamp_ns(rng)
+            _set_stamp(js.header.stamp, t_ns)
+            raw_js = serialize(js)
+            # from the second on, the fast path answers (white box: the layout cache)
+            assert (wire._JOINT_STATE_LAYOUTS.get(raw_js) is not None) == (rep > 0)
+            d = wire.read_joint_state(raw_js)
+            assert d.stamp_ns == t_ns and list(d.name) == names and d.frame_id == frame
+            assert _same_floats(d.effort, js.effort) and _same_floats(d.position, js.position)
+            seen.append(d)
+        # the same length, another name: not the cached names
+        other = JointState(name=[("x" if n[0] != "x" else "y") + n[1:] for n in names])
+        other.effort = list(js.effort)
+        other.position = list(js.position)
+        other.header.frame_id = frame
+        d = wire.read_joint_state(serialize(other))
+        assert list(d.name) == list(other.name) != names
+        # the same length with a string no longer NUL-terminated: refused as before
+        raw = bytearray(serialize(js))
+        name_end = 4 + 8 + 4 + len(frame) + 1
+        name_end += -(name_end - 4) % 4 + 4 + 4 + len(names[0])  # count, length, bytes
+        raw[name_end] = ord("z")  # the first name's NUL
+        with pytest.raises(wire.CdrError, match="NUL"):
+            wire.read_joint_state(bytes(raw))
+        # Imu and JointTrajectory: numbers changed, layout kept
+        for rep in range(3):
+            imu = Imu()
+            imu.header.frame_id = frame
+            av = imu.angular_velocity
+            av.x, av.y, av.z = _floats(rng, 3)
+            t_ns = _stamp_ns(rng)
+            _set_stamp(imu.header.stamp, t_ns)
+            raw_imu = serialize(imu)
+            if rep > 0:
+                assert wire._IMU_LAYOUTS.get(raw_imu) is not None
+            di = wire.read_imu(raw_imu)
+            assert di.stamp_ns == t_ns and di.frame_id == frame
+            assert _same_floats(di.angular_velocity, [av.x, av.y, av.z])
+            tr = JointTrajectory(joint_names=names)
+            tr.header.frame_id = frame
+            t_ns = _stamp_ns(rng)
+            _set_stamp(tr.header.stamp, t_ns)
+            tr.points = [
+                JointTrajectoryPoint(
+                    positions=_floats(rng, len(names)),
+                    velocities=_floats(rng, len(names)),
+                    accelerations=[],
+                    time_from_start=_duration(int(rng.integers(0, 10**9)) * j),
+                )
+                for j in range(4)
+            ]
+            raw_tr = serialize(tr)
+            if rep > 0:
+                assert wire._TRAJECTORY_LAYOUTS.get(raw_tr) is not None
+            dt = wire.read_joint_trajectory(raw_tr)
+            assert dt.stamp_ns == t_ns and list(dt.joint_names) == names
+            for dp, mp in zip(dt.points, tr.points, strict=True):
+                assert _same_floats(dp.positions, mp.positions)
+                assert _same_floats(dp.velocities, mp.velocities)
+                assert dp.accelerations == () and dp.effort == ()
+                tfs = mp.time_from_start
+                assert dp.time_from_start_ns == tfs.sec * 1_000_000_000 + tfs.nanosec

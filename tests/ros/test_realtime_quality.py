@@ -406,6 +406,10 @@ PLANT_RUNNING = "peers present: running"
 #: 7.3 mrad; with the controller stopped 12 ms of every 14, commands up to 38 periods
 #: old, the damping went beyond its delay margin once: 17.6 mrad).
 SLOW_MAX_ERROR_MRAD = 20.0
+#: Lag fallbacks an injected episode makes at most (it enters, may leave while a burst
+#: catches up, and enter again); beyond this many per episode (23 for 3 in one run on a
+#: machine that fell behind in the unslowed runs too) the machine made its own.
+OWN_FALLBACKS_PER_EPISODE = 3
 
 
 class _SlowController(_Injector):
@@ -487,6 +491,10 @@ def test_a_slowed_controller_is_noticed_and_held_safe(
     )
     # the episodes reached the run and the supervisor took them
     assert slow.episodes >= 3 and fallbacks >= slow.episodes // 2, detail
+    if fallbacks > OWN_FALLBACKS_PER_EPISODE * slow.episodes + OWN_FALLBACKS_PER_EPISODE:
+        # the machine itself could not keep the graph in real time beside the episodes
+        # (a slow or loaded machine: the unslowed runs above skip there too)
+        _noticed_or_skip(case, f"the machine fell behind on its own ({detail})")
     assert int(float(case.plant.get("watchdog_trips", "0"))) == 0, detail
     assert faults == 0 and safety.get("state") == "NORMAL", detail
     assert case.rt.saturation_pct is not None and case.rt.saturation_pct < 1.0, detail

@@ -29,10 +29,14 @@ seconds it prints:
 
 The observer runs at the support priority (ten below the nodes' SCHED_FIFO), as the
 launcher's recorder does: at normal scheduling beside SCHED_FIFO nodes it starved and
-lost most messages; if the kernel refuses SCHED_FIFO it says so.
+lost most messages; if the kernel refuses SCHED_FIFO it says so. On a machine too slow
+for the graph the nodes fill both cores and starve it even there: when its newest
+sample is short of ``OBSERVER_SEEN_SHARE`` of the run's wall time it says how much of
+the run it saw, and the soak does not pass.
 
-Exit code 1 when a reliable topic lost a message, a node grew beyond the bound, fewer
-than ``--on-time`` of the commands were on time, or a window lost the gimbal.
+Exit code 1 when the observer fell behind, a reliable topic lost a message, a node grew
+beyond the bound, fewer than ``--on-time`` of the commands were on time, or a window
+lost the gimbal.
 """
 
 from __future__ import annotations
@@ -62,6 +66,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: In-flight margin at the end [samples]: what was still on the wire at the stop.
 MARGIN = 200
+#: Share of the run's wall time the observer's newest gyro sample must reach (the
+#: plant pauses its emulated time at an overrun, a few seconds in a 600 s run at most):
+#: below it the observer fell behind and the run is not judged.
+OBSERVER_SEEN_SHARE = 0.9
 #: Topics published per controller step (not per sample of the plant).
 CONTROLLER_TOPICS = ("isp/torque_command", "isp/controller/signals")
 
@@ -266,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     ready = None
     rss0: dict[str, int] = {}
     rss1: dict[str, int] = {}
-    t_start = t_rss0 = float("nan")
+    t_start = t_rss0 = ran_s = float("nan")
     try:
         for pkg, exe, name in NODES:
             log = open(out / f"{name}.log", "wb")
@@ -303,6 +311,7 @@ def main(argv: list[str] | None = None) -> int:
         rss1 = {n: rss_kb(p.pid) for n, p in procs.items()}
         rss1["observer"] = rss_kb(os.getpid())
         t_rss1 = time.monotonic()
+        ran_s = t_rss1 - t_start  # wall seconds of the run the observer waited for
         t_drain = time.monotonic() + 0.5
         while time.monotonic() < t_drain:
             executor.spin_once(timeout_sec=0.02)
@@ -325,6 +334,16 @@ def main(argv: list[str] | None = None) -> int:
         "isp/truth": range(0, k_end + 1),
         "isp/controller/signals": range(0, k_end + 1),
     }
+    # An observer starved beside the SCHED_FIFO nodes (a slow machine: they fill both
+    # cores) falls behind the run and sees only its start: said, and not passed.
+    seen_s = (k_end + MARGIN) * dt_ns * 1e-9
+    blind = seen_s < OBSERVER_SEEN_SHARE * ran_s
+    if blind:
+        print(
+            f"\nthe observer saw the run only up to {seen_s:.1f} s of {ran_s:.0f} s wall: it "
+            "fell behind (starved of CPU beside the SCHED_FIFO nodes); every figure below "
+            "is of what it saw, the rest of the run was not judged"
+        )
     print(f"\nmessages up to sample {k_end} (last gyro sample - {MARGIN} in flight):")
     print(f"{'topic':26s} {'sent':>9s} {'received':>9s} {'lost':>7s}")
     lost_any = False
@@ -433,6 +452,7 @@ def main(argv: list[str] | None = None) -> int:
         on_time = float("nan")
     late = not on_time >= args.on_time
     bad = {
+        f"the observer saw only {seen_s:.0f} s of the run": blind,
         "messages lost": lost_any,
         "memory grew": grew,
         f"commands on time {on_time:.4f} < {args.on_time:g}": late,

@@ -494,7 +494,8 @@ def test_a_slowed_controller_is_noticed_and_held_safe(
     if fallbacks > OWN_FALLBACKS_PER_EPISODE * slow.episodes + OWN_FALLBACKS_PER_EPISODE:
         # the machine itself could not keep the graph in real time beside the episodes
         # (a slow or loaded machine: the unslowed runs above skip there too)
-        _noticed_or_skip(case, f"the machine fell behind on its own ({detail})")
+        why = f"{fallbacks} lag fallbacks for {slow.episodes} episodes injected"
+        _noticed_or_skip(case, f"the machine fell behind on its own ({why})")
     assert int(float(case.plant.get("watchdog_trips", "0"))) == 0, detail
     assert faults == 0 and safety.get("state") == "NORMAL", detail
     assert case.rt.saturation_pct is not None and case.rt.saturation_pct < 1.0, detail

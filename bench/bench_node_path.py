@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,20 @@ class _SimClock:
     @staticmethod
     def monotonic() -> float:
         return _SimClock.now
+
+
+def _best_cpu(step: Callable[[int], None], k: int, samples: int, repeat: int) -> tuple[float, int]:
+    """Best thread CPU per call of ``step(k)`` [s] over ``repeat`` rounds of ``samples``
+    calls after one round of warm-up, ``k`` counting on; and the next ``k``."""
+    best = np.inf
+    for r in range(repeat + 1):
+        c0 = time.thread_time()
+        for _ in range(samples):
+            step(k)
+            k += 1
+        if r:
+            best = min(best, (time.thread_time() - c0) / samples)
+    return best, k
 
 
 def _init(node: str, workdir: Path) -> None:
@@ -100,15 +115,7 @@ def _controller(samples: int, repeat: int, workdir: Path) -> tuple[float, float]
         _SimClock.now = t0 + k * 1e-3 + 2e-4  # on time
         node._on_gyro(gyro_w.fill(k * NS, zero3))
 
-    k = 0
-    best = np.inf
-    for r in range(repeat + 1):  # the first round warms up
-        c0 = time.thread_time()
-        for _ in range(samples):
-            sample(k)
-            k += 1
-        if r:
-            best = min(best, (time.thread_time() - c0) / samples)
+    best, k = _best_cpu(sample, 0, samples, repeat)
     assert node.n_stepped == k, (node.n_stepped, k)
     assert node.supervisor is not None and int(node.supervisor.state) == 0
     # the baseline: the same supervised controller step alone
@@ -163,15 +170,7 @@ def _plant(samples: int, repeat: int, workdir: Path) -> tuple[float, float]:
         _SimClock.now = t0 + (k + 1) * 1e-3 + 1e-5
         node._tick_realtime(_SimClock.now)
 
-    k = 1
-    best = np.inf
-    for r in range(repeat + 1):  # the first round warms up
-        c0 = time.thread_time()
-        for _ in range(samples):
-            period(k)
-            k += 1
-        if r:
-            best = min(best, (time.thread_time() - c0) / samples)
+    best, k = _best_cpu(period, 1, samples, repeat)
     assert node.phase == "running" and node.slips == 0 and node.missed == 0, (
         node.phase,
         node.slips,

@@ -304,10 +304,14 @@ def test_a_silence_before_the_gyro_is_steady_has_no_stand_ins(
     while not plant.commands and time.monotonic() < deadline:
         k = plant.stream(k, 2)  # a few samples at a time until the first answer
     assert plant.commands, "no torque command"
-    # (a controller that starts late begins with the newest sample: its answers, not the
-    # samples streamed, are the steps it has made)
-    if len(plant.commands) > 40:
-        pytest.skip(f"{len(plant.commands)} answers already: the stream was steady")
+    # (a controller that starts late begins with the newest sample it has, then steps
+    # every one streamed after it, answered yet or still in flight: those are its steps)
+    first = min(c[1] for c in plant.commands)
+    if k - first > 40:
+        pytest.skip(
+            f"the controller began at sample {first} with {k - first} samples streamed "
+            "from there: the stream was steady before the silence"
+        )
     plant.spin_for(0.3)  # the silence (the fault), beyond safety.gyro_timeout_s
     ctrl.wait_for(r"before the stream was steady .*: waiting for it, no stand-in steps", 10.0)
     assert max(c[1] for c in plant.commands) < k, plant.commands[-5:]

@@ -807,13 +807,7 @@ class SafetySupervisor:
         """Weight of a step of ``dt`` in the lost rule's exponential window."""
         return -math.expm1(-dt / self.params.saturation_window_s) if dt > 0.0 else 0.0
 
-    def _check_lost(
-        self,
-        out: ControlOutput,
-        dt: float,
-        in_control: BoolArray,
-        in_loop: BoolArray | None = None,
-    ) -> None:
+    def _check_lost(self, out: ControlOutput, dt: float, in_control: BoolArray) -> None:
         """Latch a lost gimbal: sustained saturation with an error, a tracking error held
         beyond its bound, or NN weights too large.
 
@@ -825,21 +819,22 @@ class SafetySupervisor:
         A ``|z1|`` above ``tracking_error_max_rad`` for ``tracking_error_time_s`` without
         a break is lost too, saturated or not (a loop oscillating or stuck far off the
         reference within the limit). Members whose torque is not the controller's this
-        step (``in_control`` False: holding, fallback, fault) start both anew, but the
-        tracking-error rule counts through the lag fallback (``in_loop``, by default
-        ``in_control``): a loop thrashing between it and the ramp back is lost too.
+        step (``in_control`` False: holding, fallback, fault) start both anew. (The
+        compiled step's tracking-error rule also counts through the lag fallback:
+        ``_sk.post_step``.)
         """
         self._fl[:, _sk.L_CAUSE] = 0
         self._fl[:, _sk.L_EVENT] = 0
         t_cmd, _, z1, wn = self._output_arrays(out)
+        mask = np.ascontiguousarray(in_control, dtype=np.bool_)  # in control = in the loop
         _sk.check_lost(
             self._t_prev if self._t_prev is not None else 0.0,
             self._window_weight(dt),
             t_cmd,
             z1,
             wn,
-            np.ascontiguousarray(in_control, dtype=np.bool_),
-            np.ascontiguousarray(in_control if in_loop is None else in_loop, dtype=np.bool_),
+            mask,
+            mask,
             self._par,
             self._fs,
             self._fl,

@@ -357,11 +357,6 @@ class BaseMotionWriter:
             sample.specific_force_b_m_s2.reshape(1, 3),
         )
 
-    @property
-    def pending(self) -> int:
-        """Samples added since the last message (0: the next ``add`` starts a block)."""
-        return self._n
-
     def flush(self) -> bytes | None:
         n, self._n = self._n, 0
         if n == 0:

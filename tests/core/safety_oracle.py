@@ -331,11 +331,7 @@ class OracleSupervisor:
         return self._output(t, out, reasons, holding, stale, g_use)
 
     def _check_lost(
-        self,
-        out: ControlOutput,
-        dt: float,
-        in_control: BoolArray,
-        in_loop: BoolArray | None = None,
+        self, out: ControlOutput, dt: float, in_control: BoolArray, in_loop: BoolArray
     ) -> None:
         """Latch a lost gimbal: sustained saturation with an error, or NN weights too large.
 
@@ -346,11 +342,9 @@ class OracleSupervisor:
         the gimbal (a healthy loop saturates only in the first catch of a moving base).
         Members whose torque is not the controller's this step (``in_control`` False:
         holding, fallback, fault) start the share anew; the tracking-error rule counts
-        through the lag fallback (``in_loop``, by default ``in_control``).
+        through the lag fallback (``in_loop``: also the members in it).
         """
         p = self.params
-        if in_loop is None:
-            in_loop = in_control
         t_c = np.asarray(out.torque_cmd_nm, dtype=np.float64)
         saturated = _any_rows(np.abs(t_c) > self._lim)
         err = np.max(np.abs(np.asarray(out.signals["z1"], dtype=np.float64)), axis=1)

@@ -493,6 +493,20 @@ class Checker:
                     best = (kk, q)
         return None if best is None else best[1]
 
+    def _swing(
+        self, before: tuple[float, float] | None, first_k: int, last_k: int
+    ) -> tuple[float, float] | None:
+        """Largest |position - before| per axis over encoder samples ``first_k..last_k``."""
+        if before is None or first_k < 0 or last_k < first_k:
+            return None
+        worst = [0.0, 0.0]
+        for t_ns, q in zip(self.enc_ns, self.enc_pos, strict=True):
+            if first_k <= t_ns // self.dt_ns <= last_k:
+                for i in range(2):
+                    if math.isfinite(q[i]):
+                        worst[i] = max(worst[i], abs(q[i] - before[i]))
+        return worst[0], worst[1]
+
     def _refusals_seen(self) -> bool:
         return self._refusal_increase()[0] >= 3
 
@@ -836,6 +850,11 @@ class Checker:
         if before is not None and half is not None:
             d1 = (half[0] - before[0], half[1] - before[1])
             pulse += f"; after the first four [{d1[0]:+.4f}, {d1[1]:+.4f}] rad"
+        swing = self._swing(before, a.first_k, rest.last_k)
+        if swing is not None:
+            # the largest excursion shows the pulses moved the device, however unequally
+            # a stall applied them
+            pulse += f"; swung up to [{swing[0]:.4f}, {swing[1]:.4f}] rad"
         if before is None or after is None:
             out.append(ItemResult("limit.returns", False, "not run", "-", pulse))
         else:

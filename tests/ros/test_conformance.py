@@ -190,6 +190,13 @@ def _skip_if_pulses_stalled(report: dict[str, Any]) -> None:
         )
 
 
+def _swing(detail: str) -> float:
+    """The larger axis' excursion during the limit pulses [rad], from the item's detail."""
+    found = re.search(r"swung up to \[([0-9.]+), ([0-9.]+)\] rad", detail)
+    assert found is not None, detail
+    return max(float(g) for g in found.groups())
+
+
 def _failed(report: dict[str, Any]) -> set[str]:
     return {r["item"] for r in report["items"] if not r["passed"]}
 
@@ -255,8 +262,7 @@ def test_simulated_plant_realtime_passes(
     _skip_if_pulses_stalled(report)
     assert code == 0 and report["passed"], _table(report)
     detail = {r["item"]: r for r in report["items"]}["limit.returns"]["detail"]
-    half = re.search(r"after the first four \[([-+.0-9]+), ([-+.0-9]+)\]", detail)
-    assert half is not None and max(abs(float(g)) for g in half.groups()) > 0.1, detail
+    assert _swing(detail) > 0.1, detail
     assert "applied net impulse" in detail, detail
 
 
@@ -314,9 +320,10 @@ def test_skeleton_from_hardware_md_passes(
     _skip_if_pulses_stalled(report)
     assert code == 0 and report["passed"], _table(report) + "\n" + log[-2000:]
     items = {r["item"]: r for r in report["items"]}
-    # the pulses did move it (the return is measured, not trivially zero)
-    half = re.search(r"after the first four \[([-+.0-9]+), ", items["limit.returns"]["detail"])
-    assert half is not None and abs(float(half.group(1))) > 0.1, items["limit.returns"]
+    # the pulses did move it (the return is measured, not trivially zero); the swing, not
+    # the position after the first four pulses, which a stall between them can bring near
+    # zero (CI, 2026-12-17: -0.066 rad after four, 0.17 rad moved at the end)
+    assert _swing(items["limit.returns"]["detail"]) > 0.1, items["limit.returns"]
 
 
 def test_fake_driver_faults_fail_exactly_their_items(

@@ -13,7 +13,8 @@
       # "lockstep" (deterministic, equal to the offline simulation) or "realtime".
       time_mode: "lockstep"
       # A peer that stops answering mid-run ends the wait with an error after this
-      # wall time [s]. Before the run starts, nodes wait for their peers indefinitely.
+      # wall time [s] (the node's own stalls beyond 0.5 s not counted). Before the run
+      # starts, nodes wait for their peers indefinitely.
       peer_timeout_s: 5.0
       # Control steps the swing table publishes ahead of /clock (off the critical path).
       lockstep_window_steps: 50

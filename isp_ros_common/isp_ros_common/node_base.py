@@ -27,7 +27,7 @@ from isp_ros_common.rt import set_fifo_priority, support_priority
 from isp_ros_common.spin import PeerLostError
 from isp_ros_common.topics import DEFAULT_NAMESPACE
 
-__all__ = ["TIMING_SPECS", "UNMATCHED_GRACE_S", "IspNode"]
+__all__ = ["OWN_STALL_S", "TIMING_SPECS", "UNMATCHED_GRACE_S", "IspNode"]
 
 #: Shared timing / scenario parameters every node needs (values in gimbal.yaml and
 #: scenario.yaml, section /**). Core modules may declare the same names; identical
@@ -65,6 +65,12 @@ UNMATCHED_GRACE_S = 5.0
 
 #: Shortest interval between two lines of one :meth:`IspNode.log_throttled` key [s].
 THROTTLE_S = 1.0
+
+#: Longest gap between two turns of a node's loop that still counts against its peers
+#: [s]. The loop turns at least every 50 ms; a longer gap is the node's own stall
+#: (starved of the cores, the machine frozen), in which it could not take what the
+#: peers sent.
+OWN_STALL_S = 0.5
 
 
 class IspNode(Node):
@@ -149,6 +155,10 @@ class IspNode(Node):
         self._throttled_logged: dict[str, float] = {}  # log_throttled: key -> last
         self._unmatched_since: dict[str, float] = {}
         self._last_progress = time.monotonic()
+        self._last_loop_s: float | None = None
+        #: Own stalls excluded from the peer timeout: count and seconds (note_loop).
+        self.own_stalls = 0
+        self.own_stall_s = 0.0
         self.diagnostics: DiagnosticsReporter | None = None
 
     def drive_own_clock(self) -> bool:
@@ -187,7 +197,8 @@ class IspNode(Node):
 
         def status() -> Status:
             level, message, values = self.status()
-            return level, message, [*values, ("scheduling", self.scheduling)]
+            own = f"{self.own_stalls} ({self.own_stall_s:.2f} s)"
+            return level, message, [*values, ("scheduling", self.scheduling), ("own_stalls", own)]
 
         self.diagnostics = DiagnosticsReporter(
             self, float(self.flat["ros.diagnostics_period_s"]), status
@@ -258,8 +269,32 @@ class IspNode(Node):
         """Mark that the run moved on (resets the peer timeout)."""
         self._last_progress = time.monotonic()
 
+    def note_loop(self, now_s: float) -> None:
+        """Called by :func:`isp_ros_common.spin.run_node` before every ``tick``.
+
+        A gap beyond :data:`OWN_STALL_S` since the previous call is the node's own stall
+        (what its peers sent meanwhile may still be queued): it does not count against
+        ``ros.peer_timeout_s`` (added to the last progress) and is said once a second.
+        """
+        last, self._last_loop_s = self._last_loop_s, now_s
+        if last is None or now_s - last <= OWN_STALL_S:
+            return
+        gap = now_s - last
+        self.own_stalls += 1
+        self.own_stall_s += gap
+        self._last_progress = min(self._last_progress + gap, now_s)
+        self.log_throttled(
+            "own_stall",
+            f"this node did not run for {gap:.2f} s (starved of the CPU, or the machine "
+            f"froze): not counted against ros.peer_timeout_s ({self.own_stalls} such "
+            f"stalls, {self.own_stall_s:.2f} s so far)",
+        )
+
     def check_peer(self, now_s: float, waiting_for: str) -> None:
-        """Raise PeerLostError if nothing progressed for ``ros.peer_timeout_s``."""
+        """Raise PeerLostError if nothing progressed for ``ros.peer_timeout_s``.
+
+        Only the time the node itself ran counts (:meth:`note_loop`).
+        """
         if now_s - self._last_progress > self.peer_timeout_s:
             raise PeerLostError(
                 f"{self.get_name()}: {waiting_for} did not arrive within "

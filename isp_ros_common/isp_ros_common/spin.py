@@ -110,6 +110,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         executor = make_executor()
         executor.add_node(node)
         tick = getattr(node, "tick", None)
+        note_loop = getattr(node, "note_loop", None)
         timeout = 0.0
         profiler = _start_profiler()
         while stop["signal"] is None and rclpy.ok():
@@ -121,7 +122,10 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
             else:
                 executor.spin_once(timeout_sec=min(timeout, MAX_SLEEP_S))
             if tick is not None:
-                timeout = tick(time.monotonic())
+                now = time.monotonic()
+                if note_loop is not None:
+                    note_loop(now)
+                timeout = tick(now)
             exit_code = getattr(node, "exit_code", None)
             if exit_code is not None:
                 code = int(exit_code)

@@ -232,3 +232,43 @@ def test_log_throttled_says_each_key_once_a_second(ros_env: dict[str, str]) -> N
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_a_node_stalled_itself_does_not_blame_its_peer(ros_env: dict[str, str]) -> None:
+    """IspNode.note_loop: a gap in the node's own loop is not the peer's silence.
+
+    Soak 21: the swing table (SCHED_FIFO 40) was held off both cores by the nodes above
+    it for seconds, then quit "peer lost: /clock ... did not arrive within 5 s".
+    """
+    import rclpy
+    from isp_ros_common.node_base import OWN_STALL_S, IspNode
+    from isp_ros_common.spin import PeerLostError
+
+    rclpy.init(args=["exe", "--ros-args", "-p", "ros.realtime_priority:=0"])
+    try:
+        node = IspNode("isp_swing_table", ())
+        timeout = node.peer_timeout_s
+
+        def turn(t0: float, t1: float) -> None:  # the loop turning every 50 ms
+            for i in range(int((t1 - t0) / 0.05) + 1):
+                node.note_loop(t0 + i * 0.05)
+
+        node._last_progress = 100.0
+        turn(100.0, 101.0)
+        node.note_loop(101.0 + timeout)  # the node itself did not run for the timeout
+        node.check_peer(101.0 + timeout, "/clock")  # 1 s of its own time: no verdict
+        assert node.own_stalls == 1 and abs(node.own_stall_s - timeout) < 1e-9
+        # awake: 1 s before the stall and the time since it
+        turn(101.0 + timeout, 99.9 + 2 * timeout)
+        node.check_peer(99.9 + 2 * timeout, "/clock")  # 0.1 s short of the timeout
+        turn(99.9 + 2 * timeout, 100.2 + 2 * timeout)
+        with pytest.raises(PeerLostError, match="did not arrive within"):
+            node.check_peer(100.2 + 2 * timeout, "/clock")
+        # a gap within OWN_STALL_S counts against the peer
+        node.note_loop(200.0)  # (a stall: 90 s since the last turn)
+        node._last_progress = 200.0
+        node.note_loop(200.0 + OWN_STALL_S)
+        assert node.own_stalls == 2 and node._last_progress == 200.0
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

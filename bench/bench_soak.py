@@ -60,6 +60,7 @@ from isp_bringup.graph import (
     stop_process,
     write_overrides,
 )
+from isp_ros_common.rt import densest_arc
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -99,17 +100,6 @@ def watchdog_phases(plant_log: Path) -> np.ndarray:
         return np.zeros(0)
     stamps = re.findall(r"\[(\d+\.\d+)\] \[[^]]*\]: watchdog: no command", text)
     return np.sort(np.array([float(t) % 1.0 for t in stamps]))
-
-
-def densest_arc(phases: np.ndarray, arc_s: float = 0.06) -> tuple[int, float]:
-    """Most phases within one ``arc_s`` of the 1 s circle, and where that arc starts [s]."""
-    if phases.size == 0:
-        return 0, float("nan")
-    p = np.sort(phases % 1.0)
-    ext = np.concatenate([p, p + 1.0])
-    counts = np.searchsorted(ext, p + arc_s, side="right") - np.arange(p.size)
-    i = int(np.argmax(counts))
-    return int(counts[i]), float(p[i])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -212,6 +212,7 @@ class ControllerNode(IspNode):
         self.gyro_timeouts = 0
         self.virtual_steps = 0
         self._real_steps = 0  # steps on a received gyro sample
+        self._was_stale = False
         self._unsteady_warned = False
         self.nonfinite_torques = 0
         self.nonfinite_gyro_unsupervised = 0
@@ -455,6 +456,9 @@ class ControllerNode(IspNode):
                 now = time.monotonic()
                 late = self._arrival.lateness(self.t_s(k), now, STALE_PERIODS * self.dt_s)
                 stale = late > STALE_PERIODS * self.dt_s
+                if stale and not self._was_stale:
+                    self.note_freeze(late)  # the first sample after a freeze
+                self._was_stale = stale
                 self.stale_steps += int(stale)
                 self.inner.hold_adaptation(stale)
                 self._unspaced_run = 0 if self._arrival.last_spaced else self._unspaced_run + 1

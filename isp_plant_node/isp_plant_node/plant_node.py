@@ -504,6 +504,7 @@ class PlantNode(IspNode):
                 # stale commands, which no physical gimbal would see.
                 self.slips += 1
                 self.slipped_s += late
+                self.note_freeze(late)
                 self._t0_wall += late
                 # the watchdog counts emulated time without a command: a controller
                 # frozen with the emulator (a whole-machine stall) did not miss anything

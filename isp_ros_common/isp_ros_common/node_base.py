@@ -23,7 +23,7 @@ from isp_ros_common import topics
 from isp_ros_common.convert import dt_ns_of
 from isp_ros_common.diagnostics import DiagnosticsReporter, Status
 from isp_ros_common.params import ROS_SPECS, collect_specs, declare_node_params, strip_ros
-from isp_ros_common.rt import set_fifo_priority, support_priority
+from isp_ros_common.rt import FreezePhases, set_fifo_priority, support_priority
 from isp_ros_common.spin import PeerLostError
 from isp_ros_common.topics import DEFAULT_NAMESPACE
 
@@ -156,6 +156,7 @@ class IspNode(Node):
         self._unmatched_since: dict[str, float] = {}
         self._last_progress = time.monotonic()
         self._last_loop_s: float | None = None
+        self._freezes = FreezePhases()
         #: Own stalls excluded from the peer timeout: count and seconds (note_loop).
         self.own_stalls = 0
         self.own_stall_s = 0.0
@@ -198,7 +199,18 @@ class IspNode(Node):
         def status() -> Status:
             level, message, values = self.status()
             own = f"{self.own_stalls} ({self.own_stall_s:.2f} s)"
-            return level, message, [*values, ("scheduling", self.scheduling), ("own_stalls", own)]
+            phase = self._freezes.phase_s
+            throttled = "not seen" if phase is None else f"suspected (freezes end at {phase:.3f} s)"
+            return (
+                level,
+                message,
+                [
+                    *values,
+                    ("scheduling", self.scheduling),
+                    ("own_stalls", own),
+                    ("rt_throttling", throttled),
+                ],
+            )
 
         self.diagnostics = DiagnosticsReporter(
             self, float(self.flat["ros.diagnostics_period_s"]), status
@@ -289,6 +301,15 @@ class IspNode(Node):
             f"froze): not counted against ros.peer_timeout_s ({self.own_stalls} such "
             f"stalls, {self.own_stall_s:.2f} s so far)",
         )
+
+    def note_freeze(self, freeze_s: float, wall_s: float | None = None) -> None:
+        """A real-time delay of ``freeze_s`` [s] that ends now (a plant overrun, a late
+        sample; ``wall_s``: the wall-clock time, ``time.time()`` when omitted). Once such
+        freezes end at one phase of the wall-clock second, says once that this looks like
+        real-time throttling (:class:`isp_ros_common.rt.FreezePhases`).
+        """
+        if self._freezes.add(time.time() if wall_s is None else wall_s, freeze_s):
+            self.get_logger().warning(self._freezes.explain())
 
     def check_peer(self, now_s: float, waiting_for: str) -> None:
         """Raise PeerLostError if nothing progressed for ``ros.peer_timeout_s``.

@@ -272,3 +272,32 @@ def test_a_node_stalled_itself_does_not_blame_its_peer(ros_env: dict[str, str]) 
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_freezes_at_one_phase_of_the_second_are_named_throttling(ros_env: dict[str, str]) -> None:
+    """IspNode.note_freeze: one warning, and the diagnostics key rt_throttling."""
+    import rclpy
+    from isp_ros_common.node_base import IspNode
+
+    rclpy.init(args=["exe", "--ros-args", "-p", "ros.realtime_priority:=0"])
+    try:
+        node = IspNode("isp_swing_table", ())
+        node.start_diagnostics()
+        lines: list[str] = []
+
+        class _Logger:
+            def warning(self, text: str) -> None:
+                lines.append(text)
+
+        node.get_logger = lambda: _Logger()  # type: ignore[method-assign]
+        assert node.diagnostics is not None
+        values = dict(node.diagnostics._status()[2])
+        assert values["rt_throttling"] == "not seen"
+        for s in range(10):
+            node.note_freeze(0.045, wall_s=5000.0 + s + 0.796)
+        assert len(lines) == 1 and "real-time throttling" in lines[0], lines
+        values = dict(node.diagnostics._status()[2])
+        assert values["rt_throttling"].startswith("suspected (freezes end at 0.79")
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -8,7 +8,9 @@ import subprocess
 import sys
 import textwrap
 
-from isp_ros_common.rt import set_fifo_priority
+import numpy as np
+import pytest
+from isp_ros_common.rt import FreezePhases, densest_arc, rt_runtime_share, set_fifo_priority
 
 PROBE = textwrap.dedent(
     """
@@ -88,3 +90,39 @@ def test_reset_scheduling_puts_every_thread_back(ros_env: dict[str, str]) -> Non
     assert out.returncode == 0, out.stderr
     n, policies = out.stdout.split(" ", 1)
     assert int(n) >= 1 and policies.strip() == f"[{os.SCHED_OTHER}]", out.stdout
+
+
+def test_densest_arc_wraps_around_the_second() -> None:
+    count, start = densest_arc(np.array([0.98, 0.99, 0.01, 0.5, 3.02]))
+    assert count == 4 and abs(start - 0.98) < 1e-9  # 3.02 is 0.02 into its second
+    assert densest_arc(np.array([])) == (0, pytest.approx(float("nan"), nan_ok=True))
+
+
+def test_freezes_ending_at_one_phase_are_throttling_and_others_not() -> None:
+    """Soak 21's signature: 35-50 ms freezes ending at x.796 s, every second."""
+    rng = np.random.default_rng(7)
+    watch = FreezePhases()
+    found = [watch.add(1000.0 + s + 0.796 + rng.uniform(-0.008, 0.008), 0.04) for s in range(8)]
+    assert found == [False] * 5 + [True] + [False] * 2  # said once, on the sixth second
+    assert watch.phase_s is not None and abs(watch.phase_s - 0.796) < 0.02
+    assert "real-time throttling" in watch.explain()
+    # freezes at random phases (a machine's stalls, a late peer), one a second: never
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        other = FreezePhases()
+        assert not any(other.add(s + rng.uniform(0, 1), 0.04) for s in range(60))
+    # short delays and a second freeze within one second do not count
+    watch = FreezePhases()
+    assert not any(watch.add(s + 0.5, 0.005) for s in range(10))
+    assert not any(watch.add(5.5 + 0.001 * i, 0.04) for i in range(10))
+    with pytest.raises(ValueError):
+        FreezePhases(need=9, window=8)
+
+
+def test_rt_runtime_share_reads_the_kernel_limit(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    (tmp_path / "sched_rt_runtime_us").write_text("950000\n")
+    (tmp_path / "sched_rt_period_us").write_text("1000000\n")
+    assert rt_runtime_share(tmp_path) == pytest.approx(0.95)
+    (tmp_path / "sched_rt_runtime_us").write_text("-1\n")
+    assert rt_runtime_share(tmp_path) is None  # unlimited
+    assert rt_runtime_share(tmp_path / "missing") is None

@@ -58,11 +58,12 @@ def rclpy_node(ros_env: dict[str, str]) -> Iterator[Any]:
     rclpy.shutdown(context=ctx)
 
 
-def _spin_until(node: Any, cond: Any, timeout_s: float, what: str) -> None:
+def _spin_until(node: Any, cond: Any, timeout_s: float, what: str, context: Any = None) -> None:
     deadline = time.monotonic() + timeout_s
     while not cond():
         if time.monotonic() > deadline:
-            pytest.fail(f"timed out waiting for {what}")
+            more = f"\n{context()}" if context is not None else ""
+            pytest.fail(f"timed out waiting for {what}{more}")
         node.ex.spin_once(timeout_sec=0.02)
 
 
@@ -306,11 +307,11 @@ def test_player_subset_remap_clock_and_order(
     clock: list[int] = []
     other: list[float] = []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    rclpy_node.create_subscription(
+    sub_a = rclpy_node.create_subscription(
         Float64MultiArray, "/replayed/a", lambda m: got.append(m.data[0]), qos
     )
     rclpy_node.create_subscription(Float64MultiArray, "/b", lambda m: other.append(1.0), qos)
-    rclpy_node.create_subscription(
+    sub_clock = rclpy_node.create_subscription(
         Clock, "/clock", lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec), qos
     )
     play = _tool(
@@ -326,12 +327,33 @@ def test_player_subset_remap_clock_and_order(
             "--rate",
             "4",
             "--wait-for-subscribers",
-            "20",
+            str(WAIT_S),
+            "--wait-for-publisher",
+            "/bag_test/ready",
         ],
         tmp_path / "play.log",
     )
     try:
-        _spin_until(rclpy_node, lambda: len(got) >= n, WAIT_S, "the replayed messages")
+        # the readers matched the player's writers on their side too, as the player's
+        # docstring asks (CI, 2026-12-18: on a loaded machine the player saw its
+        # subscribers and sent all 200 before these readers had matched it: none arrived)
+        _spin_until(
+            rclpy_node,
+            lambda: sub_a.get_publisher_count() > 0 and sub_clock.get_publisher_count() > 0,
+            WAIT_S,
+            "the player's publishers",
+        )
+        rclpy_node.create_publisher(Float64MultiArray, "/bag_test/ready", 1)
+        _spin_until(
+            rclpy_node,
+            lambda: len(got) >= n,
+            WAIT_S,
+            "the replayed messages",
+            lambda: (
+                f"got {len(got)} of {n}; the player's log:\n"
+                + (tmp_path / "play.log").read_text(errors="replace")[-2000:]
+            ),
+        )
         assert play.wait(timeout=WAIT_S) == 0, (tmp_path / "play.log").read_text()
     finally:
         stop_process(play)

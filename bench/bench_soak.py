@@ -1,7 +1,7 @@
 """Soak run of the real-time graph (benchmark, not CI): losses, deadlines, latency, memory.
 
     python bench/bench_soak.py [--duration 600] [--scenario config/scenarios/case1.yaml]
-                               [--rss-growth-mb 16]
+                               [--rss-growth-mb 16] [--light]
 
 Starts ``isp_plant``, ``isp_controller`` and ``isp_swing_table`` in real time in an
 isolated ROS domain, with an observer that announces itself on
@@ -33,6 +33,10 @@ lost most messages; if the kernel refuses SCHED_FIFO it says so. On a machine to
 for the graph the nodes fill both cores and starve it even there: when its newest
 sample is short of ``OBSERVER_SEEN_SHARE`` of the run's wall time it says how much of
 the run it saw, and the soak does not pass.
+
+``--light`` leaves out the torque commands (a 1 kHz topic the soak only counts, and
+the observer's command latency): on a machine where the graph fills nearly both cores,
+the observer's 0.4 of a core adds to the throttling it is there to see (soak 21).
 
 Exit code 1 when the observer fell behind, a reliable topic lost a message, a node grew
 beyond the bound, fewer than ``--on-time`` of the commands were on time, or a window
@@ -117,6 +121,13 @@ def main(argv: list[str] | None = None) -> int:
         help="ros.realtime_priority of the nodes, the observer at its support priority "
         "(0: every process at normal scheduling, as without CAP_SYS_NICE; default: the "
         "configuration's)",
+    )
+    ap.add_argument(
+        "--light",
+        action="store_true",
+        help="do not take the torque commands (1 kHz; only counted, never judged, and the "
+        "observer's command latency): about 0.15 of a core less for the observer on a slow "
+        "machine, where it adds to the load it measures",
     )
     args = ap.parse_args(argv)
     if args.duration <= 0:
@@ -250,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
         "isp/truth": (Float64MultiArray, array_cb),
         "isp/controller/signals": (Float64MultiArray, array_cb),
     }
+    if args.light:
+        del topics["isp/torque_command"]
     subs = [
         node.create_subscription(typ, name, make(name), qos, raw=True)
         for name, (typ, make) in topics.items()
@@ -339,6 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     lost_any = False
     p = diag.get("isp_plant", {})
     for name, ks in expected.items():
+        if name not in topics:
+            print(f"{name:26s} {'-':>9s} {'-':>9s} {'-':>7s}  (not taken: --light)")
+            continue
         got = seen[name]
         rx = int(np.count_nonzero(~np.isnan(got[np.asarray(ks)])))
         if name in CONTROLLER_TOPICS:
@@ -350,7 +366,8 @@ def main(argv: list[str] | None = None) -> int:
         lost_any |= lost > 0
         print(f"{name:26s} {len(ks):9d} {rx:9d} {lost:7d}")
     print(f"(the plant itself received {p.get('commands_received', '?')} commands)")
-    gyro, cmd = seen["isp/gyro"][: k_end + 1], seen["isp/torque_command"][: k_end + 1]
+    gyro = seen["isp/gyro"][: k_end + 1]
+    cmd = seen["isp/torque_command"][: k_end + 1] if "isp/torque_command" in seen else gyro * np.nan
     both = ~np.isnan(gyro) & ~np.isnan(cmd)
     lat = cmd[both] - gyro[both]
     wall = max(t_rss1 - t_start, 1e-9)

@@ -190,6 +190,27 @@ def _skip_if_pulses_stalled(report: dict[str, Any]) -> None:
         )
 
 
+#: The items that judge when the device applied a command: on a host that cannot keep the
+#: driver at 1 kHz they fail by a phase (CI, 2026-12-18: the skeleton at 733 Hz, stamp
+#: latency p99 42 ms, torque.follows off by the whole test torque).
+TIMING_ITEMS = {"torque.follows", "resume.follows", "watchdog.zero", "limit.returns"}
+
+
+def _skip_if_driver_slow(code: int, report: dict[str, Any]) -> None:
+    """Skip when only timing items failed and the driver's gyro ran below MIN_DRIVER_RATE_HZ."""
+    failed = _failed(report)
+    if code == 0 or not failed or not failed <= TIMING_ITEMS:
+        return
+    rate = {r["item"]: r for r in report["items"]}["gyro.rate"]["measured"]
+    found = re.match(r"([0-9.]+) Hz", rate)
+    if found and float(found.group(1)) < MIN_DRIVER_RATE_HZ:
+        pytest.skip(
+            f"the machine did not keep the driver at 1 kHz in this run (gyro {rate}, needs "
+            f">= {MIN_DRIVER_RATE_HZ:g} Hz): {', '.join(sorted(failed))} not judged; every "
+            "other item passed\n" + _table(report)
+        )
+
+
 def _swing(detail: str) -> float:
     """The larger axis' excursion during the limit pulses [rad], from the item's detail."""
     found = re.search(r"swung up to \[([0-9.]+), ([0-9.]+)\] rad", detail)
@@ -318,6 +339,7 @@ def test_skeleton_from_hardware_md_passes(
     log = (tmp_path / "skeleton.log").read_text(errors="replace")
     assert report["feedback_topic"] == "/isp/drive/joint_states", log[-2000:]
     _skip_if_pulses_stalled(report)
+    _skip_if_driver_slow(code, report)
     assert code == 0 and report["passed"], _table(report) + "\n" + log[-2000:]
     items = {r["item"]: r for r in report["items"]}
     # the pulses did move it (the return is measured, not trivially zero); the swing, not

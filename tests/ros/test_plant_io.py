@@ -7,6 +7,7 @@ import os
 import signal
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from conftest import REPO, write_params
@@ -26,6 +27,36 @@ def ros_node(ros_env: dict[str, str]) -> object:
     yield node
     node.destroy_node()
     rclpy.try_shutdown()
+
+
+@pytest.fixture
+def isp_node(ros_env: dict[str, str]) -> object:
+    """A bare IspNode (the swing table's name), at normal scheduling."""
+    import rclpy
+    from isp_ros_common.node_base import IspNode
+
+    rclpy.init(args=["exe", "--ros-args", "-p", "ros.realtime_priority:=0"])
+    try:
+        node = IspNode("isp_swing_table", ())
+        yield node
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def _capture_log(node: object) -> list[tuple[str, str]]:
+    """Replace the node's logger by one that records (level, text) of warnings, errors."""
+    lines: list[tuple[str, str]] = []
+
+    class _Logger:
+        def warning(self, text: str) -> None:
+            lines.append(("warning", text))
+
+        def error(self, text: str) -> None:
+            lines.append(("error", text))
+
+    node.get_logger = lambda: _Logger()  # type: ignore[attr-defined]
+    return lines
 
 
 def _spin_until(node: object, cond: object, timeout_s: float, what: str) -> None:
@@ -200,104 +231,70 @@ def test_a_node_driving_its_own_clock_has_no_clock_subscription(
         rclpy.try_shutdown()
 
 
-def test_log_throttled_says_each_key_once_a_second(ros_env: dict[str, str]) -> None:
+def test_log_throttled_says_each_key_once_a_second(isp_node: Any) -> None:
     """IspNode.log_throttled: the first line of a key at once, the next ones after THROTTLE_S."""
-    import rclpy
-    from isp_ros_common.node_base import THROTTLE_S, IspNode
+    from isp_ros_common.node_base import THROTTLE_S
 
-    rclpy.init(args=["exe", "--ros-args", "-p", "ros.realtime_priority:=0"])
-    try:
-        node = IspNode("isp_swing_table", ())
-        lines: list[tuple[str, str]] = []
-
-        class _Logger:
-            def warning(self, text: str) -> None:
-                lines.append(("warning", text))
-
-            def error(self, text: str) -> None:
-                lines.append(("error", text))
-
-        node.get_logger = lambda: _Logger()  # type: ignore[method-assign]
-        node.log_throttled("a", "first")
-        node.log_throttled("a", "again at once")
-        node.log_throttled("b", "another key", "error")
-        # as if THROTTLE_S had passed since key a's line
-        node._throttled_logged["a"] -= THROTTLE_S
-        node.log_throttled("a", "a second later")
-        assert lines == [
-            ("warning", "first"),
-            ("error", "another key"),
-            ("warning", "a second later"),
-        ]
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
+    node = isp_node
+    lines = _capture_log(node)
+    node.log_throttled("a", "first")
+    node.log_throttled("a", "again at once")
+    node.log_throttled("b", "another key", "error")
+    # as if THROTTLE_S had passed since key a's line
+    node._throttled_logged["a"] -= THROTTLE_S
+    node.log_throttled("a", "a second later")
+    assert lines == [
+        ("warning", "first"),
+        ("error", "another key"),
+        ("warning", "a second later"),
+    ]
 
 
-def test_a_node_stalled_itself_does_not_blame_its_peer(ros_env: dict[str, str]) -> None:
+def test_a_node_stalled_itself_does_not_blame_its_peer(isp_node: Any) -> None:
     """IspNode.note_loop: a gap in the node's own loop is not the peer's silence.
 
     Soak 21: the swing table (SCHED_FIFO 40) was held off both cores by the nodes above
     it for seconds, then quit "peer lost: /clock ... did not arrive within 5 s".
     """
-    import rclpy
-    from isp_ros_common.node_base import OWN_STALL_S, IspNode
+    from isp_ros_common.node_base import OWN_STALL_S
     from isp_ros_common.spin import PeerLostError
 
-    rclpy.init(args=["exe", "--ros-args", "-p", "ros.realtime_priority:=0"])
-    try:
-        node = IspNode("isp_swing_table", ())
-        timeout = node.peer_timeout_s
+    node = isp_node
+    timeout = node.peer_timeout_s
 
-        def turn(t0: float, t1: float) -> None:  # the loop turning every 50 ms
-            for i in range(int((t1 - t0) / 0.05) + 1):
-                node.note_loop(t0 + i * 0.05)
+    def turn(t0: float, t1: float) -> None:  # the loop turning every 50 ms
+        for i in range(int((t1 - t0) / 0.05) + 1):
+            node.note_loop(t0 + i * 0.05)
 
-        node._last_progress = 100.0
-        turn(100.0, 101.0)
-        node.note_loop(101.0 + timeout)  # the node itself did not run for the timeout
-        node.check_peer(101.0 + timeout, "/clock")  # 1 s of its own time: no verdict
-        assert node.own_stalls == 1 and abs(node.own_stall_s - timeout) < 1e-9
-        # awake: 1 s before the stall and the time since it
-        turn(101.0 + timeout, 99.9 + 2 * timeout)
-        node.check_peer(99.9 + 2 * timeout, "/clock")  # 0.1 s short of the timeout
-        turn(99.9 + 2 * timeout, 100.2 + 2 * timeout)
-        with pytest.raises(PeerLostError, match="did not arrive within"):
-            node.check_peer(100.2 + 2 * timeout, "/clock")
-        # a gap within OWN_STALL_S counts against the peer
-        node.note_loop(200.0)  # (a stall: 90 s since the last turn)
-        node._last_progress = 200.0
-        node.note_loop(200.0 + OWN_STALL_S)
-        assert node.own_stalls == 2 and node._last_progress == 200.0
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
+    node._last_progress = 100.0
+    turn(100.0, 101.0)
+    node.note_loop(101.0 + timeout)  # the node itself did not run for the timeout
+    node.check_peer(101.0 + timeout, "/clock")  # 1 s of its own time: no verdict
+    assert node.own_stalls == 1 and abs(node.own_stall_s - timeout) < 1e-9
+    # awake: 1 s before the stall and the time since it
+    turn(101.0 + timeout, 99.9 + 2 * timeout)
+    node.check_peer(99.9 + 2 * timeout, "/clock")  # 0.1 s short of the timeout
+    turn(99.9 + 2 * timeout, 100.2 + 2 * timeout)
+    with pytest.raises(PeerLostError, match="did not arrive within"):
+        node.check_peer(100.2 + 2 * timeout, "/clock")
+    # a gap within OWN_STALL_S counts against the peer
+    node.note_loop(200.0)  # (a stall: 90 s since the last turn)
+    node._last_progress = 200.0
+    node.note_loop(200.0 + OWN_STALL_S)
+    assert node.own_stalls == 2 and node._last_progress == 200.0
 
 
-def test_freezes_at_one_phase_of_the_second_are_named_throttling(ros_env: dict[str, str]) -> None:
+def test_freezes_at_one_phase_of_the_second_are_named_throttling(isp_node: Any) -> None:
     """IspNode.note_freeze: one warning, and the diagnostics key rt_throttling."""
-    import rclpy
-    from isp_ros_common.node_base import IspNode
-
-    rclpy.init(args=["exe", "--ros-args", "-p", "ros.realtime_priority:=0"])
-    try:
-        node = IspNode("isp_swing_table", ())
-        node.start_diagnostics()
-        lines: list[str] = []
-
-        class _Logger:
-            def warning(self, text: str) -> None:
-                lines.append(text)
-
-        node.get_logger = lambda: _Logger()  # type: ignore[method-assign]
-        assert node.diagnostics is not None
-        values = dict(node.diagnostics._status()[2])
-        assert values["rt_throttling"] == "not seen"
-        for s in range(10):
-            node.note_freeze(0.045, wall_s=5000.0 + s + 0.796)
-        assert len(lines) == 1 and "real-time throttling" in lines[0], lines
-        values = dict(node.diagnostics._status()[2])
-        assert values["rt_throttling"].startswith("suspected (freezes end at 0.79")
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
+    node = isp_node
+    node.start_diagnostics()
+    lines = _capture_log(node)
+    assert node.diagnostics is not None
+    values = dict(node.diagnostics._status()[2])
+    assert values["rt_throttling"] == "not seen"
+    for s in range(10):
+        node.note_freeze(0.045, wall_s=5000.0 + s + 0.796)
+    assert len(lines) == 1 and lines[0][0] == "warning", lines
+    assert "real-time throttling" in lines[0][1], lines
+    values = dict(node.diagnostics._status()[2])
+    assert values["rt_throttling"].startswith("suspected (freezes end at 0.79")

@@ -366,10 +366,11 @@ def main(argv: list[str] | None = None) -> int:
         lost_any |= lost > 0
         print(f"{name:26s} {len(ks):9d} {rx:9d} {lost:7d}")
     print(f"(the plant itself received {p.get('commands_received', '?')} commands)")
-    gyro = seen["isp/gyro"][: k_end + 1]
-    cmd = seen["isp/torque_command"][: k_end + 1] if "isp/torque_command" in seen else gyro * np.nan
-    both = ~np.isnan(gyro) & ~np.isnan(cmd)
-    lat = cmd[both] - gyro[both]
+    lat = np.empty(0)  # the observer's command latency (none with --light)
+    if "isp/torque_command" in seen:
+        gyro, cmd = seen["isp/gyro"][: k_end + 1], seen["isp/torque_command"][: k_end + 1]
+        both = ~np.isnan(gyro) & ~np.isnan(cmd)
+        lat = cmd[both] - gyro[both]
     wall = max(t_rss1 - t_start, 1e-9)
     print(f"\nplant: {k_end + MARGIN + 1} samples in {wall:.1f} s wall "
           f"({(k_end + MARGIN + 1) / wall:.0f} Hz of 1000)")  # fmt: skip

@@ -34,9 +34,15 @@ for the graph the nodes fill both cores and starve it even there: when its newes
 sample is short of ``OBSERVER_SEEN_SHARE`` of the run's wall time it says how much of
 the run it saw, and the soak does not pass.
 
-``--light`` leaves out the torque commands (a 1 kHz topic the soak only counts, and
-the observer's command latency): on a machine where the graph fills nearly both cores,
-the observer's 0.4 of a core adds to the throttling it is there to see (soak 21).
+``--light`` takes only the topics sent in blocks of samples (truth, for the LOS rate;
+controller signals, reference and base motion, whose publishers wait for a recorder
+reading them) and /diagnostics: the losses on the gyro and the encoder are then the
+controller's own counts (``*_samples_missing`` on its /diagnostics, up to its last
+report), the torque commands the controller published are set against those the
+plant received, and there is no observer's command latency. On a machine where the
+graph fills nearly both cores, the full observer's 0.4 of a core adds to the
+throttling it is there to see (soak 21).
+Without ``--light`` the nodes' counts are printed beside the observer's.
 
 Exit code 1 when the observer fell behind, a reliable topic lost a message, a node grew
 beyond the bound, fewer than ``--on-time`` of the commands were on time, or a window
@@ -77,6 +83,34 @@ MARGIN = 200
 OBSERVER_SEEN_SHARE = 0.9
 #: Topics published per controller step (not per sample of the plant).
 CONTROLLER_TOPICS = ("isp/torque_command", "isp/controller/signals")
+#: The receiving node's own count of a topic on /diagnostics: node, received, missing.
+NODE_COUNTS = {
+    "isp/gyro": ("isp_controller", "gyro_samples_received", "gyro_samples_missing"),
+    "isp/joint_states": ("isp_controller", "encoder_samples_received", "encoder_samples_missing"),
+    "isp/reference": ("isp_controller", "", "reference_samples_missing"),
+    "isp/base/motion": ("isp_plant", "base_samples_received", "base_samples_missing"),
+}
+
+
+def node_count(diag: dict[str, dict[str, str]], topic: str) -> tuple[int, int] | None:
+    """(received, missing) of ``topic`` by its receiving node's last /diagnostics, or None
+    (no report, or a node without the counts); received is -1 where it is not reported."""
+    name, rx_key, miss_key = NODE_COUNTS[topic]
+    d = diag.get(name, {})
+    try:
+        return (int(d[rx_key]) if rx_key else -1), int(d[miss_key])
+    except (KeyError, ValueError):
+        return None
+
+
+def cpu_s(pid: int) -> float:
+    """CPU time (user + system) of a process so far [s] (NaN if gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    # utime and stime: fields 14 and 15 of proc(5), 12 and 13 after the name
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def rss_kb(pid: int) -> int:
@@ -125,9 +159,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--light",
         action="store_true",
-        help="do not take the torque commands (1 kHz; only counted, never judged, and the "
-        "observer's command latency): about 0.15 of a core less for the observer on a slow "
-        "machine, where it adds to the load it measures",
+        help="take only the topics sent in blocks and /diagnostics, and judge the gyro's "
+        "and the encoder's losses from the controller's own counts: the observer then "
+        "costs a fraction of its 0.4 of a core on a slow machine, where it adds to the "
+        "load it measures",
     )
     args = ap.parse_args(argv)
     if args.duration <= 0:
@@ -218,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
                 k = round(t_s * 1e9 / dt_ns)
                 if 0 <= k < n_cap:
                     store[k] = now
+                    got_any.add(topic)
                     if is_truth:
                         los_rate[k] = float(rows["los_rate_rad_s"][0])
 
@@ -250,7 +286,11 @@ def main(argv: list[str] | None = None) -> int:
 
     def on_diag(msg: Any) -> None:
         for st in msg.status:
-            diag[st.name.split(":")[0]] = {kv.key: kv.value for kv in st.values}
+            # "<node>: /<node>" is the node's own entry, "<node>: <task>" an extra one
+            node_name, _, task = st.name.partition(": ")
+            diag[node_name if task.startswith("/") else st.name] = {
+                kv.key: kv.value for kv in st.values
+            }
 
     topics = {
         "isp/gyro": (Imu, header_cb),
@@ -262,7 +302,12 @@ def main(argv: list[str] | None = None) -> int:
         "isp/controller/signals": (Float64MultiArray, array_cb),
     }
     if args.light:
-        del topics["isp/torque_command"]
+        # the per-sample topics: the nodes count their own losses on them (/diagnostics);
+        # the blocked ones stay (the swing table waits for a recorder reading its two)
+        for name in ("isp/gyro", "isp/joint_states", "isp/torque_command"):
+            del topics[name]
+    # the stream whose first sample starts the run and whose newest one ends it
+    first_topic = "isp/truth" if args.light else "isp/gyro"
     subs = [
         node.create_subscription(typ, name, make(name), qos, raw=True)
         for name, (typ, make) in topics.items()
@@ -277,6 +322,8 @@ def main(argv: list[str] | None = None) -> int:
     ready = None
     rss0: dict[str, int] = {}
     rss1: dict[str, int] = {}
+    cpu0: dict[str, float] = {}
+    cpu1: dict[str, float] = {}
     t_start = t_rss0 = ran_s = float("nan")
     try:
         for pkg, exe, name in NODES:
@@ -296,12 +343,14 @@ def main(argv: list[str] | None = None) -> int:
             now = time.monotonic()
             if ready is None and all(s.get_publisher_count() > 0 for s in subs):
                 ready = node.create_publisher(Empty, "isp/recorder/ready", 1)
-            if t_start != t_start and "isp/gyro" in got_any:  # NaN: not started yet
+            if t_start != t_start and first_topic in got_any:  # NaN: not started yet
                 t_start = now
             if t_start == t_start and t_rss0 != t_rss0 and now - t_start >= 5.0:
                 t_rss0 = now
                 rss0 = {n: rss_kb(p.pid) for n, p in procs.items()}
                 rss0["observer"] = rss_kb(os.getpid())
+                cpu0 = {n: cpu_s(p.pid) for n, p in procs.items()}
+                cpu0["observer"] = cpu_s(os.getpid())
             if t_start == t_start and now - t_start >= args.duration:
                 break
             if now - t_launch > args.duration + 120.0:
@@ -313,6 +362,8 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
         rss1 = {n: rss_kb(p.pid) for n, p in procs.items()}
         rss1["observer"] = rss_kb(os.getpid())
+        cpu1 = {n: cpu_s(p.pid) for n, p in procs.items()}
+        cpu1["observer"] = cpu_s(os.getpid())
         t_rss1 = time.monotonic()
         ran_s = t_rss1 - t_start  # wall seconds of the run the observer waited for
         t_drain = time.monotonic() + 0.5
@@ -327,7 +378,7 @@ def main(argv: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
 
-    k_end = int(np.flatnonzero(~np.isnan(seen["isp/gyro"])).max()) - MARGIN
+    k_end = int(np.flatnonzero(~np.isnan(seen[first_topic])).max()) - MARGIN
     expected = {
         "isp/gyro": range(0, k_end + 1),
         "isp/joint_states": range(0, k_end + 1, 8),
@@ -347,13 +398,30 @@ def main(argv: list[str] | None = None) -> int:
             "fell behind (starved of CPU beside the SCHED_FIFO nodes); every figure below "
             "is of what it saw, the rest of the run was not judged"
         )
-    print(f"\nmessages up to sample {k_end} (last gyro sample - {MARGIN} in flight):")
+    print(
+        f"\nmessages up to sample {k_end} (last {first_topic.split('/')[-1]} sample - "
+        f"{MARGIN} in flight):"
+    )
     print(f"{'topic':26s} {'sent':>9s} {'received':>9s} {'lost':>7s}")
     lost_any = False
     p = diag.get("isp_plant", {})
+    c = diag.get("isp_controller", {})
     for name, ks in expected.items():
+        own = node_count(diag, name) if name in NODE_COUNTS else None
+        who = NODE_COUNTS[name][0] if name in NODE_COUNTS else ""
         if name not in topics:
-            print(f"{name:26s} {'-':>9s} {'-':>9s} {'-':>7s}  (not taken: --light)")
+            if own is None and name in NODE_COUNTS:
+                lost_any = True  # not judged: a finding, as a loss would be
+                print(f"{name:26s} {'?':>9s} {'?':>9s} {'?':>7s}  (no count from {who})")
+            elif own is not None:
+                rx, miss = own
+                lost_any |= miss > 0
+                sent = f"{rx + miss:9d}" if rx >= 0 else f"{'-':>9s}"
+                rxs = f"{rx:9d}" if rx >= 0 else f"{'-':>9s}"
+                print(f"{name:26s} {sent} {rxs} {miss:7d}  (counted by {who}, to its last "
+                      "report)")  # fmt: skip
+            else:
+                print(f"{name:26s} {'-':>9s} {'-':>9s} {'-':>7s}  (not taken: --light)")
             continue
         got = seen[name]
         rx = int(np.count_nonzero(~np.isnan(got[np.asarray(ks)])))
@@ -364,8 +432,13 @@ def main(argv: list[str] | None = None) -> int:
             continue
         lost = len(ks) - rx
         lost_any |= lost > 0
-        print(f"{name:26s} {len(ks):9d} {rx:9d} {lost:7d}")
-    print(f"(the plant itself received {p.get('commands_received', '?')} commands)")
+        also = f"  ({who} counted {own[1]} missing)" if own is not None else ""
+        print(f"{name:26s} {len(ks):9d} {rx:9d} {lost:7d}{also}")
+    print(
+        f"(torque commands: the controller published {c.get('commands_published', '?')}, "
+        f"the plant received {p.get('commands_received', '?')}, by their last reports; "
+        f"samples the plant got no command for: {p.get('command_samples_unanswered', '?')})"
+    )
     lat = np.empty(0)  # the observer's command latency (none with --light)
     if "isp/torque_command" in seen:
         gyro, cmd = seen["isp/gyro"][: k_end + 1], seen["isp/torque_command"][: k_end + 1]
@@ -389,6 +462,11 @@ def main(argv: list[str] | None = None) -> int:
             f"p50 {q[0]:.2f}  p90 {q[1]:.2f}  p99 {q[2]:.2f}  p99.9 {q[3]:.2f}  "
             f"max {lat.max() * 1e3:.2f} ms"
         )
+    span_s = max(t_rss1 - t_rss0, 1e-9)
+    print(
+        f"\nCPU over {span_s:.0f} s [share of one core]: "
+        + ", ".join(f"{n} {(cpu1[n] - cpu0.get(n, float('nan'))) / span_s:.0%}" for n in cpu1)
+    )
     print(f"\nresident memory (VmRSS) over {t_rss1 - t_rss0:.0f} s:")
     grew = False
     for name in rss1:

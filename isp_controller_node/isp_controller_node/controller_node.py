@@ -43,7 +43,7 @@ import numpy as np
 from isp_core.kinematics import JOINT_NAMES
 from isp_core.safety import SafetyState, SafetySupervisor, bumpless_reset
 from isp_core.trajectory import ReferenceSample
-from isp_ros_common.arrival import ArrivalClock, CommandEcho
+from isp_ros_common.arrival import ArrivalClock, CommandEcho, StreamCount
 from isp_ros_common.convert import SIGNALS_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import OK, WARN, LatencyStats, RateMeter, Status
 from isp_ros_common.node_base import IspNode
@@ -195,6 +195,12 @@ class ControllerNode(IspNode):
         self._last_los: np.ndarray | None = None
         self._reinit_bare = False  # no supervisor: re-initialise at the next step
         self._arrival = ArrivalClock(self.dt_s)
+        # this node's own losses on its inputs, and the commands it sent (/diagnostics):
+        # a soak judges the losses from them without taking the 1 kHz topics itself
+        self.gyro_count = StreamCount()
+        self.encoder_count = StreamCount(self.encoder_every)
+        self.reference_count = StreamCount()
+        self.commands_published = 0
         # real time: the drive's echo of the torque it applied (encoder effort) -> how
         # old the command it runs on is (docs/SAFETY.md "Drive echo")
         self._echo = CommandEcho()
@@ -266,6 +272,7 @@ class ControllerNode(IspNode):
         if got is None:
             return
         msg, k = got
+        self.gyro_count.note(k)
         # A non-finite sample is kept: it is a missing sample for the supervisor (and a
         # zero-torque step without one), so lock-step goes on exactly as offline.
         omega = np.array([msg.angular_velocity], dtype=np.float64)
@@ -324,6 +331,7 @@ class ControllerNode(IspNode):
         if k is None or q is None:
             self._bad("an encoder sample off the sample grid, with wrong joints or not finite")
             return
+        self.encoder_count.note(k)
         if self.lockstep:
             # kept even if older than next_k: after a time jump back it may be the new
             # time line's (stale ones are purged at every step)
@@ -387,6 +395,7 @@ class ControllerNode(IspNode):
             if k is None:
                 self._bad("a reference point off the sample grid")
                 return
+            self.reference_count.note(k)
             if k >= self.next_k or not self.lockstep:
                 self.refs[k] = ReferenceSample(angle, rate, accel)
         self._try_steps()
@@ -580,6 +589,7 @@ class ControllerNode(IspNode):
             torque = np.zeros((1, 2))
         if publish:
             self._cmd_pub.publish(self._cmd_w.fill(self.t_ns(k), torque))
+            self.commands_published += 1
             if not self.lockstep:
                 self._echo.sent(k, torque.ravel().tolist())
             self._publish_signals(k, out, torque)
@@ -875,6 +885,12 @@ class ControllerNode(IspNode):
                 ("drive_echo", self._echo_state()),
                 ("nonfinite_torques_replaced", self.nonfinite_torques),
                 ("nonfinite_gyro_without_supervisor", self.nonfinite_gyro_unsupervised),
+                ("gyro_samples_received", self.gyro_count.received),
+                ("gyro_samples_missing", self.gyro_count.missing),
+                ("encoder_samples_received", self.encoder_count.received),
+                ("encoder_samples_missing", self.encoder_count.missing),
+                ("reference_samples_missing", self.reference_count.missing),
+                ("commands_published", self.commands_published),
                 ("type", self.kind),
                 ("time_mode", self.flat["ros.time_mode"]),
                 ("step", self.next_k),

@@ -40,6 +40,7 @@ import numpy as np
 from isp_core.disturbances import BaseSample
 from isp_core.kinematics import JOINT_NAMES, joint_angles_for_los
 from isp_core.timing import DELAY_MARGIN_PERIODS
+from isp_ros_common.arrival import StreamCount
 from isp_ros_common.convert import TRUTH_LAYOUT, joint_vector
 from isp_ros_common.diagnostics import ERROR, OK, WARN, LatencyStats, RateMeter, Status
 from isp_ros_common.node_base import IspNode
@@ -251,6 +252,10 @@ class PlantNode(IspNode):
         self._last_base: BaseSample | None = None
         self.watchdog_active = False
         self.base_stale = 0  # base samples that arrived after their period was integrated
+        # this node's own losses on its inputs (/diagnostics; docs/INTERFACES.md): the
+        # commands' gaps include the samples the controller did not answer
+        self.base_count = StreamCount()
+        self.command_count = StreamCount()
         self._pub_wall: dict[int, float] = {}  # real time: samples not yet answered
         self._late_wall: dict[int, float] = {}  # ... and those answered after their deadline
         self._last_cmd_wall = 0.0
@@ -286,6 +291,7 @@ class PlantNode(IspNode):
         q, w, f = samples.quat_gb_xyzw, samples.omega_b_rad_s, samples.specific_force_b_m_s2
         for i, t_ns in enumerate(samples.stamps_ns):
             k = t_ns // self.dt_ns
+            self.base_count.note(k)
             if k < self.k:
                 # late (real time): that period is already integrated; keeping it would
                 # grow the buffer for the rest of the run (the soak benchmark caught it).
@@ -310,6 +316,7 @@ class PlantNode(IspNode):
             return
         torque = joint_vector(msg, "effort", JOINT_NAMES)
         self.commands_rx += 1
+        self.command_count.note(k)
         newest = self.k if self.sample_sent else self.k - 1
         if k > newest:
             # It answers no sample: a controller's stand-in for samples it did not get
@@ -621,6 +628,9 @@ class PlantNode(IspNode):
             ("sim_steps_per_wall_s", self.sim_rate.rate_hz()),
             ("commands_received", self.commands_rx),
             ("commands_refused", self.refused),
+            ("command_samples_unanswered", self.command_count.missing),
+            ("base_samples_received", self.base_count.received),
+            ("base_samples_missing", self.base_count.missing),
             ("commands_for_unsent_samples", self.future_ignored),
             ("last_refusal", self.last_refusal),
             ("saturation_time_share", self.saturated_steps / steps),

@@ -24,7 +24,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 
-__all__ = ["ArrivalClock", "CommandEcho"]
+__all__ = ["ArrivalClock", "CommandEcho", "StreamCount"]
 
 
 class ArrivalClock:
@@ -122,3 +122,53 @@ class CommandEcho:
         if j is None or j > k - 1:
             return None
         return k - 1 - j
+
+
+class StreamCount:
+    """Samples of one stamped stream received, and those missing so far.
+
+    A sample is missing when it never arrived while a newer one did: the count covers
+    the samples from the first received to the newest, every ``stride`` samples (the
+    encoder comes every 8 control periods), so what is still in flight is not counted.
+    A sample older than the first one received starts a new time line (a bag that
+    loops, a restarted source); what was missing before is kept.
+
+    Parameters
+    ----------
+    stride : int
+        Samples between two of the stream's [-] (1: every control period).
+    """
+
+    def __init__(self, stride: int = 1) -> None:
+        if stride < 1:
+            raise ValueError(f"stride must be >= 1, got {stride}")
+        self.stride = int(stride)
+        #: Samples received, every time line [-].
+        self.received = 0
+        self._first = -1  # first sample of the current time line (-1: none yet)
+        self._newest = -1
+        self._line_received = 0  # ... received on it
+        self._missing_before = 0  # missing on the time lines before
+
+    def note(self, k: int) -> None:
+        """Sample ``k`` arrived (its index on the control grid)."""
+        self.received += 1
+        if self._first < 0 or k < self._first:
+            self._missing_before = self.missing
+            self._first = self._newest = k
+            self._line_received = 1
+            return
+        if k > self._newest:
+            self._newest = k
+            self._line_received += 1
+        elif self._line_received < self._expected():
+            self._line_received += 1  # a late one that fills a gap (not a duplicate)
+
+    def _expected(self) -> int:
+        return (self._newest - self._first) // self.stride + 1
+
+    @property
+    def missing(self) -> int:
+        """Samples that never arrived while a newer one did, every time line [-]."""
+        line = self._expected() - self._line_received if self._first >= 0 else 0
+        return self._missing_before + max(line, 0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from isp_ros_common.arrival import ArrivalClock, CommandEcho
+from isp_ros_common.arrival import ArrivalClock, CommandEcho, StreamCount
 
 DT = 1e-3
 
@@ -58,3 +58,24 @@ def test_command_echo_gives_the_age_of_the_applied_command() -> None:
     assert e.age(28, (0.13, -0.26)) == 7
     with pytest.raises(ValueError, match="depth"):
         CommandEcho(depth=0)
+
+
+def test_stream_count_names_the_samples_that_never_came() -> None:
+    c = StreamCount(stride=8)
+    assert c.missing == 0 and c.received == 0
+    for k in (16, 24, 40, 48):  # 32 lost; 0 and 8 came before this reader joined
+        c.note(k)
+    assert (c.received, c.missing) == (4, 1)
+    c.note(32)  # late, but it came: it fills the gap
+    assert c.missing == 0
+    c.note(32)  # a duplicate fills nothing
+    assert c.missing == 0
+    c.note(72)  # 56 and 64 not (yet) come
+    assert c.missing == 2
+    # time went back (a bag loops): a new time line, the old one's losses kept
+    for k in (0, 8, 24):
+        c.note(k)
+    assert c.missing == 3
+    assert c.received == 10
+    with pytest.raises(ValueError, match="stride"):
+        StreamCount(stride=0)

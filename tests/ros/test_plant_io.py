@@ -200,6 +200,11 @@ def test_realtime_watchdog_zeroes_torque_when_commands_stop(
     else:
         assert sched.startswith("normal (SCHED_FIFO 50 refused"), sched
         assert actual != os.SCHED_FIFO
+    # its own counts of its inputs: base samples came (their losses are counted), and
+    # the commands' gaps are named
+    assert int(status["base_samples_received"]) > 0, status
+    assert int(status["base_samples_missing"]) >= 0
+    assert int(status["command_samples_unanswered"]) >= 0
     ctrl.signal(signal.SIGKILL)
     _spin_until(node, lambda: status.get("watchdog") == "TRIPPED", 30.0, "watchdog did not trip")
     assert int(status["watchdog_trips"]) >= 1

@@ -346,6 +346,36 @@ def test_gyro_dropout_latches_fault_and_zero_torque(fake: tuple[FakePlant, Any])
     assert back and all(c[2] == [0.0, 0.0] for c in back)
 
 
+def _controller_counts(plant: FakePlant, after_k: int) -> dict[str, int]:
+    """The controller's own input counts from a report made after it stepped ``after_k``."""
+    main = "isp_controller: /isp_controller"
+    plant.until(
+        lambda: main in plant.diag and int(plant.diag[main][2]["step"]) > after_k,
+        10.0,
+        f"no controller report after sample {after_k}",
+    )
+    keys = ("gyro_samples_received", "gyro_samples_missing", "encoder_samples_missing",
+            "reference_samples_missing", "commands_published")  # fmt: skip
+    return {key: int(plant.diag[main][2][key]) for key in keys}
+
+
+@NO_DROPOUT
+def test_the_controller_counts_the_samples_it_never_got(fake: tuple[FakePlant, Any]) -> None:
+    """Its /diagnostics name the gyro, encoder and reference samples lost on the way to
+    it (a soak judges losses from them, bench/bench_soak.py --light)."""
+    plant, _ = fake
+    k = plant.stream_until(plant.next_k, lambda: _normal(plant), 30.0, "safety not NORMAL")
+    before = _controller_counts(plant, k - 1)
+    # samples k .. k + 15 never sent (two encoder samples among them), then 200 more
+    end = plant.stream(k + 16, 200)
+    after = _controller_counts(plant, end - 1)
+    assert after["gyro_samples_received"] - before["gyro_samples_received"] == 200, after
+    assert after["gyro_samples_missing"] - before["gyro_samples_missing"] == 16, (before, after)
+    assert after["encoder_samples_missing"] - before["encoder_samples_missing"] == 2
+    assert after["reference_samples_missing"] - before["reference_samples_missing"] == 16
+    assert after["commands_published"] > before["commands_published"]
+
+
 @NO_DROPOUT
 def test_stale_encoder_falls_back_then_recovers(fake: tuple[FakePlant, Any]) -> None:
     plant, _ = fake

@@ -28,7 +28,8 @@ seconds it prints:
   off the controller once a second; a stall of the whole machine trips nothing).
 
 The observer runs at the support priority (ten below the nodes' SCHED_FIFO), as the
-launcher's recorder does: at normal scheduling beside SCHED_FIFO nodes it starved and
+launcher's recorder does (with ``--light`` at normal scheduling, see below; either
+``--observer-priority``): at normal scheduling beside SCHED_FIFO nodes it starved and
 lost most messages; if the kernel refuses SCHED_FIFO it says so. On a machine too slow
 for the graph the nodes fill both cores and starve it even there: when its newest
 sample is short of ``OBSERVER_SEEN_SHARE`` of the run's wall time it says how much of
@@ -41,7 +42,10 @@ controller's own counts (``*_samples_missing`` on its /diagnostics, up to its la
 report), the torque commands the controller published are set against those the
 plant received, and there is no observer's command latency. On a machine where the
 graph fills nearly both cores, the full observer's 0.4 of a core adds to the
-throttling it is there to see (soak 21).
+throttling it is there to see (soak 21). The light observer (0.2 of a core) runs at
+normal scheduling: it takes the cores' idle share and cannot count towards the real-time
+throttling (60 s here: the plant at 999 Hz and no throttling, against 974 Hz and
+throttling every second with it at SCHED_FIFO 40).
 Without ``--light`` the nodes' counts are printed beside the observer's.
 
 Exit code 1 when the observer fell behind, a reliable topic lost a message, a node grew
@@ -157,6 +161,13 @@ def main(argv: list[str] | None = None) -> int:
         "configuration's)",
     )
     ap.add_argument(
+        "--observer-priority",
+        type=int,
+        help="SCHED_FIFO priority of the observer (0: normal scheduling, where it cannot add "
+        "to the real-time throttling; default: 0 with --light, else the support priority, "
+        "ten below the nodes)",
+    )
+    ap.add_argument(
         "--light",
         action="store_true",
         help="take only the topics sent in blocks and /diagnostics, and judge the gyro's "
@@ -169,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--duration must be > 0")
     if args.realtime_priority is not None and not 0 <= args.realtime_priority <= 99:
         ap.error("--realtime-priority must be in 0 .. 99")
+    if args.observer_priority is not None and not 0 <= args.observer_priority <= 99:
+        ap.error("--observer-priority must be in 0 .. 99")
     # the environment run in (a sourced workspace or the activated .venv), a domain of its own
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(150 + os.getpid() % 80)
@@ -192,7 +205,11 @@ def main(argv: list[str] | None = None) -> int:
     node_prio = args.realtime_priority
     if node_prio is None:
         node_prio = int(load_node_params("isp_plant")["ros.realtime_priority"])
-    prio = support_priority(node_prio)
+    prio = args.observer_priority
+    if prio is None:
+        # light, it needs little and gets it from the cores' idle share; at normal
+        # scheduling it cannot add to the real-time throttling it is there to see
+        prio = 0 if args.light else support_priority(node_prio)
     _, sched = set_fifo_priority(prio)
     print(f"observer scheduling: {sched}", flush=True)
 

@@ -40,6 +40,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from isp_core.controllers.base import all_finite
 from isp_core.kinematics import JOINT_NAMES
 from isp_core.safety import SafetyState, SafetySupervisor, bumpless_reset
 from isp_core.trajectory import ReferenceSample
@@ -549,12 +550,12 @@ class ControllerNode(IspNode):
     ) -> None:
         """One control step ``k`` and its publications (command first, then signals)."""
         t = self.t_s(k)
-        if enc is not None and _finite(enc):
+        if enc is not None and all_finite(enc):
             self._last_enc = enc.copy()
         if self.supervisor is not None:
             out = self.supervisor.step(t, gyro, enc, ref)
             self._note_safety()
-        elif gyro is None or not _finite(gyro):
+        elif gyro is None or not all_finite(gyro):
             # nothing can use a missing gyro sample without the supervisor: zero torque
             self.nonfinite_gyro_unsupervised += 1
             self.log_throttled(
@@ -575,10 +576,10 @@ class ControllerNode(IspNode):
                 bumpless_reset(self.inner, ref, self._last_enc, self._last_los)
             out = self.inner.step(t, gyro, enc, ref)
         los = out.signals.get("los_est_rad")
-        if los is not None and _finite(los):
+        if los is not None and all_finite(los):
             self._last_los = np.array(los, dtype=np.float64)
         torque = np.asarray(out.torque_sat_nm, dtype=np.float64)
-        if not _finite(torque):
+        if not all_finite(torque):
             # belt and braces: the supervisor never returns one, a bare controller might
             self.nonfinite_torques += 1
             self.log_throttled(
@@ -929,11 +930,6 @@ class ControllerNode(IspNode):
                 ],
             )
         ]
-
-
-def _finite(a: np.ndarray) -> bool:
-    """Every element of a small array finite (a fifth of numpy's reduction cost here)."""
-    return all(map(math.isfinite, a.ravel().tolist()))
 
 
 #: The signals' safety_state row per state code (-1: no supervisor).

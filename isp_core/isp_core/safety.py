@@ -66,7 +66,7 @@ from numpy.typing import NDArray
 
 from . import _safety_kernel as _sk
 from .config import ParamSpec, validate_params
-from .controllers.base import SIGNAL_NAMES, Controller, ControlOutput, Reference
+from .controllers.base import SIGNAL_NAMES, Controller, ControlOutput, Reference, all_finite
 from .motor import MotorParams
 
 __all__ = [
@@ -799,7 +799,7 @@ class SafetySupervisor:
             self._latch(np.ones(n, dtype=bool), f"controller error: {exc}")
         if out is not None:
             los = out.signals.get("los_est_rad")
-            if los is not None and all(map(math.isfinite, los.ravel().tolist())):
+            if los is not None and all_finite(los):
                 self._last_los = np.array(los, dtype=np.float64)
         return self._output(t, dt, out, jump, faults)
 

@@ -230,3 +230,13 @@ def test_positive_error_gives_restoring_torque() -> None:
         c.reset(np.array([[0.01, 0.01]]), np.zeros((1, 2)))
         out = c.step(0.0, np.zeros((1, 3)), np.zeros((1, 2)), _ref([0, 0], [0, 0], [0, 0]))
         assert np.all(out.torque_cmd_nm < 0.0), kind
+
+
+def test_all_finite_names_any_nan_or_inf() -> None:
+    from isp_core.controllers.base import all_finite
+
+    assert all_finite(np.zeros((1, 2)))
+    for bad in (math.nan, math.inf, -math.inf):
+        a = np.zeros((3, 2))
+        a[2, 1] = bad
+        assert not all_finite(a)

@@ -18,6 +18,9 @@ seconds it prints:
 * deadline misses, late commands and on-time share (the plant's /diagnostics);
 * command latency percentiles: the plant's (sample published -> command received)
   and the observer's (gyro received -> command received);
+* the CPU share of each process over the same span (``/proc/<pid>/stat``), and the CPU
+  time the hypervisor took from the machine meanwhile (``steal`` in ``/proc/stat``: on
+  a shared virtual machine, time every deadline loses whatever the graph needs);
 * resident memory (``VmRSS`` of ``/proc/<pid>/status``) of each node 5 s into the
   run and at the end, the growth and its rate, against ``--rss-growth-mb``;
 * **the gimbal held**: the elevation RMS LOS rate (the plant's ground truth) over each
@@ -117,6 +120,15 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def steal_s() -> float:
+    """CPU time the hypervisor took from this (virtual) machine so far, all cores [s]."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")  # "cpu user nice ... steal"
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
 def rss_kb(pid: int) -> int:
     """``VmRSS`` of a process [kB] (-1 if gone)."""
     try:
@@ -211,6 +223,10 @@ def main(argv: list[str] | None = None) -> int:
         # scheduling it cannot add to the real-time throttling it is there to see
         prio = 0 if args.light else support_priority(node_prio)
     _, sched = set_fifo_priority(prio)
+    if args.observer_priority == 0:
+        sched = "normal (--observer-priority 0)"
+    elif prio == 0 and args.light and args.observer_priority is None:
+        sched = "normal (--light)"
     print(f"observer scheduling: {sched}", flush=True)
 
     out = args.out or Path(tempfile.mkdtemp(prefix="isp-soak-"))
@@ -341,6 +357,7 @@ def main(argv: list[str] | None = None) -> int:
     rss1: dict[str, int] = {}
     cpu0: dict[str, float] = {}
     cpu1: dict[str, float] = {}
+    steal0 = steal1 = float("nan")
     t_start = t_rss0 = ran_s = float("nan")
     try:
         for pkg, exe, name in NODES:
@@ -368,6 +385,7 @@ def main(argv: list[str] | None = None) -> int:
                 rss0["observer"] = rss_kb(os.getpid())
                 cpu0 = {n: cpu_s(p.pid) for n, p in procs.items()}
                 cpu0["observer"] = cpu_s(os.getpid())
+                steal0 = steal_s()
             if t_start == t_start and now - t_start >= args.duration:
                 break
             if now - t_launch > args.duration + 120.0:
@@ -381,6 +399,7 @@ def main(argv: list[str] | None = None) -> int:
         rss1["observer"] = rss_kb(os.getpid())
         cpu1 = {n: cpu_s(p.pid) for n, p in procs.items()}
         cpu1["observer"] = cpu_s(os.getpid())
+        steal1 = steal_s()
         t_rss1 = time.monotonic()
         ran_s = t_rss1 - t_start  # wall seconds of the run the observer waited for
         t_drain = time.monotonic() + 0.5
@@ -483,6 +502,14 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\nCPU over {span_s:.0f} s [share of one core]: "
         + ", ".join(f"{n} {(cpu1[n] - cpu0.get(n, float('nan'))) / span_s:.0%}" for n in cpu1)
+    )
+    # a virtual machine whose host runs other guests: the time taken from it is time the
+    # graph's deadlines lose, whatever the graph needs (docs/STATUS.md, soak 23)
+    stolen = steal1 - steal0
+    n_cpu = os.cpu_count() or 1
+    print(
+        f"CPU taken from this machine by its hypervisor (steal): {stolen:.1f} s of "
+        f"{n_cpu} x {span_s:.0f} s ({stolen / (n_cpu * span_s):.1%} of the cores)"
     )
     print(f"\nresident memory (VmRSS) over {t_rss1 - t_rss0:.0f} s:")
     grew = False

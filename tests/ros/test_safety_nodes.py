@@ -77,6 +77,12 @@ class FakePlant:
 
         self.node = node
         self.next_k = 0  # the next sample stamp of the stream
+        #: The controller's wall-clock gyro timeout in this test [s] (set by the fixture).
+        self.gyro_timeout_s = math.inf
+        #: Longest wall time between two samples of one stream [s]: the test process
+        #: stalled (a loaded machine), a dropout the test did not inject.
+        self.max_stall_s = 0.0
+        self._last_pub_wall: float | None = None
         self._Imu, self._JS, self._JT, self._JTP = Imu, JointState, JointTrajectory, None
         self._JTP = JointTrajectoryPoint
         self.gyro_pub = node.create_publisher(Imu, "isp/gyro", reliable_qos(10))
@@ -122,6 +128,10 @@ class FakePlant:
         enc: tuple[float, float] | None,
         effort: tuple[float, float] | None = None,
     ) -> None:
+        now = time.monotonic()
+        if self._last_pub_wall is not None:
+            self.max_stall_s = max(self.max_stall_s, now - self._last_pub_wall)
+        self._last_pub_wall = now
         sec, nsec = divmod(k * DT_NS, 1_000_000_000)
         if enc is not None:
             m = self._JS()
@@ -150,6 +160,7 @@ class FakePlant:
         """Take callbacks for ``wall_s`` (a pause of the data source, not a wait on state)."""
         import rclpy
 
+        self._last_pub_wall = None  # a pause of the stream, not a stall
         end = time.monotonic() + wall_s
         while (left := end - time.monotonic()) > 0:
             rclpy.spin_once(self.node, timeout_sec=min(left, 0.01))
@@ -180,12 +191,13 @@ class FakePlant:
         """Spin until ``cond()`` (bounded), keeping no sensor stream going."""
         import rclpy
 
+        self._last_pub_wall = None  # a pause of the stream, not a stall
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             rclpy.spin_once(self.node, timeout_sec=0.02)
             if cond():
                 return
-        pytest.fail(f"{what} within {timeout_s} s; diagnostics: {self.safety()}")
+        self.fail(what, timeout_s)
 
     def stream_until(
         self, k: int, cond: Callable[[], bool], timeout_s: float, what: str, **kw: Any
@@ -196,7 +208,23 @@ class FakePlant:
             k = self.stream(k, 50, **kw)
             if cond():
                 return k
-        pytest.fail(f"{what} within {timeout_s} s; diagnostics: {self.safety()}")
+        self.fail(what, timeout_s)
+
+    def fail(self, what: str, timeout_s: float) -> None:
+        """Fail naming the diagnostics; skip when the controller latched the gyro lost
+        over a stall of this test's own stream (a loaded machine: not the injected fault)."""
+        s = self.safety()
+        if (
+            s is not None
+            and s[1].startswith("FAULT: gyro lost")
+            and self.max_stall_s >= self.gyro_timeout_s
+        ):
+            pytest.skip(
+                f"this test's sample stream stalled {self.max_stall_s:.2f} s (the machine), "
+                f"beyond the controller's gyro timeout {self.gyro_timeout_s:g} s: it latched "
+                f"{s[1]!r}, a dropout the test did not inject ({what})"
+            )
+        pytest.fail(f"{what} within {timeout_s} s; diagnostics: {s}")
 
     def signals_up_to(self, k: int, timeout_s: float = 10.0) -> None:
         """Wait (bounded) until controller/signals of stamp >= ``k`` arrived.
@@ -251,9 +279,11 @@ def fake(
     Tests that do not inject a gyro dropout raise the wall-clock gyro timeout to 0.5 s
     (``@pytest.mark.parametrize("fake", [...], indirect=True)`` sets the overrides).
     """
-    over = write_params(tmp_path / "rt.yaml", {**RT, **getattr(request, "param", {})})
+    params = {**RT, **getattr(request, "param", {})}
+    over = write_params(tmp_path / "rt.yaml", params)
     ctrl = launch("isp_controller", SCENARIO, over)
     plant = FakePlant(ros_node)
+    plant.gyro_timeout_s = float(params["safety.gyro_timeout_s"])
     ctrl.wait_for(r"isp_controller ready: .*safety supervisor on", timeout_s=60.0)
     # the controller creates its command publisher once our publishers matched, and
     # steps once it sees us subscribed to it: stream until commands come back

@@ -6,7 +6,9 @@
 
 Publishes each recorded message (serialized CDR, as stored) at its log time scaled
 by ``1 / rate`` from the start of the replay, with the publisher QoS the bag recorded
-(reliability, durability, depth of the first offered profile). ``--topics`` replays a
+(reliability, durability, depth of the first offered profile; the history at least
+``MIN_DEPTH`` deep: a replay faster than the recording must not drop a reliable
+reader's samples that a short stall of that reader left unacknowledged). ``--topics`` replays a
 subset, ``--remap`` renames topics (exact names, repeatable), ``--loop`` starts over
 at the end, ``--clock`` publishes ``/clock`` with each message's log time (the bag's
 own ``/clock`` is then not replayed). ``--wait-for-subscribers S`` holds the start
@@ -16,8 +18,10 @@ output once its inputs matched (the controller's ``/isp/torque_command``) thereb
 that its readers matched the player's writers on their side too, which a writer
 cannot see (samples sent before are dropped by such a reader); without one within
 ``--wait-for-subscribers`` S seconds (30 if not given) the player exits 2. Exits 0 at
-the end of a one-shot replay, on SIGINT/SIGTERM, and 2 with one line on stderr for a
-bad bag.
+the end of a one-shot replay (once every reliable reader acknowledged the last
+messages, or after ``ACK_TIMEOUT_S`` with a warning naming the topics: exiting at once
+lost the last messages to a reader still behind), on SIGINT/SIGTERM, and 2 with one
+line on stderr for a bad bag.
 """
 
 from __future__ import annotations
@@ -31,7 +35,12 @@ from typing import Any
 
 from isp_core.bag import BagError, BagReader, RawMessage
 
-__all__ = ["main", "make_player_node", "parse_args"]
+__all__ = ["ACK_TIMEOUT_S", "MIN_DEPTH", "main", "make_player_node", "parse_args"]
+
+#: Writer history of every replayed topic, at least [messages].
+MIN_DEPTH = 1000
+#: At the end of a one-shot replay, how long the readers may take to acknowledge [s].
+ACK_TIMEOUT_S = 5.0
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
@@ -110,7 +119,7 @@ def make_player_node(opts: argparse.Namespace) -> Any:
                 q = info.offered_qos_profiles[0] if info.offered_qos_profiles else {}
                 qos = QoSProfile(
                     history=HistoryPolicy.KEEP_LAST,
-                    depth=max(int(q.get("depth", 10) or 10), 1),
+                    depth=max(int(q.get("depth", 10) or 10), MIN_DEPTH),
                     reliability=ReliabilityPolicy.BEST_EFFORT
                     if q.get("reliability") in ("best_effort", 2)
                     else ReliabilityPolicy.RELIABLE,
@@ -180,8 +189,28 @@ def make_player_node(opts: argparse.Namespace) -> Any:
                 self._restart(time.monotonic())
                 return 0.0
             self.get_logger().info(f"replay finished: {self.published} messages")
+            self._wait_for_acks()
             self.exit_code = 0
             return 0.0
+
+        def _wait_for_acks(self) -> None:
+            """Bounded: the reliable readers acknowledged everything sent (else said)."""
+            from rclpy.duration import Duration
+
+            deadline = time.monotonic() + ACK_TIMEOUT_S
+            unacked = []
+            pubs = [(opts.remap_map.get(n, n), p) for n, p in self.pubs.items()]
+            if self.clock_pub is not None:
+                pubs.append(("/clock", self.clock_pub))
+            for name, pub in pubs:
+                left = max(deadline - time.monotonic(), 0.0)
+                if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                    unacked.append(name)
+            if unacked:
+                self.get_logger().warning(
+                    f"not every reader acknowledged the last messages of {', '.join(unacked)} "
+                    f"within {ACK_TIMEOUT_S:g} s: a reader that lags or vanished may miss them"
+                )
 
         def close(self) -> None:
             reader.close()

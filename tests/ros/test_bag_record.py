@@ -350,7 +350,8 @@ def test_player_subset_remap_clock_and_order(
             WAIT_S,
             "the replayed messages",
             lambda: (
-                f"got {len(got)} of {n}; the player's log:\n"
+                f"got {len(got)} of {n} (missing: "
+                f"{sorted(set(range(n)) - {round(x) for x in got})[:20]}); the player's log:\n"
                 + (tmp_path / "play.log").read_text(errors="replace")[-2000:]
             ),
         )

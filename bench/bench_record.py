@@ -88,7 +88,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--compression", nargs="+", default=["zstd", "lz4", "none"])
     args = ap.parse_args()
-    from isp_bringup.graph import find_executable, stop_process
+    from isp_bringup.graph import cpu_seconds, find_executable, stop_process
 
     env = dict(os.environ)  # a sourced workspace or the activated .venv
     env["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 101)
@@ -126,7 +126,7 @@ def main() -> int:
                 text=True,
                 timeout=300,
             )
-            cpu = _cpu(rec.pid)
+            cpu = cpu_seconds(rec.pid)
             os.killpg(rec.pid, signal.SIGINT)
             try:
                 rec.wait(timeout=30)
@@ -147,14 +147,6 @@ def main() -> int:
                 f"{cpu / args.seconds:>9.2f} {size / 1e6 / args.seconds:>6.2f} {late:>11}"
             )
     return 0
-
-
-def _cpu(pid: int) -> float:
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
-        return float("nan")
 
 
 if __name__ == "__main__":

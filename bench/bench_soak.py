@@ -72,6 +72,7 @@ from typing import Any
 import numpy as np
 from isp_bringup.graph import (
     NODES,
+    cpu_seconds,
     find_executable,
     node_command,
     stop_process,
@@ -101,23 +102,16 @@ NODE_COUNTS = {
 
 def node_count(diag: dict[str, dict[str, str]], topic: str) -> tuple[int, int] | None:
     """(received, missing) of ``topic`` by its receiving node's last /diagnostics, or None
-    (no report, or a node without the counts); received is -1 where it is not reported."""
+    (a topic no node counts, no report, or a node without the counts); received is -1
+    where it is not reported."""
+    if topic not in NODE_COUNTS:
+        return None
     name, rx_key, miss_key = NODE_COUNTS[topic]
     d = diag.get(name, {})
     try:
         return (int(d[rx_key]) if rx_key else -1), int(d[miss_key])
     except (KeyError, ValueError):
         return None
-
-
-def cpu_s(pid: int) -> float:
-    """CPU time (user + system) of a process so far [s] (NaN if gone)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return float("nan")
-    # utime and stime: fields 14 and 15 of proc(5), 12 and 13 after the name
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def steal_s() -> float:
@@ -217,16 +211,14 @@ def main(argv: list[str] | None = None) -> int:
     node_prio = args.realtime_priority
     if node_prio is None:
         node_prio = int(load_node_params("isp_plant")["ros.realtime_priority"])
-    prio = args.observer_priority
+    prio, why = args.observer_priority, "--observer-priority 0"
     if prio is None:
         # light, it needs little and gets it from the cores' idle share; at normal
         # scheduling it cannot add to the real-time throttling it is there to see
-        prio = 0 if args.light else support_priority(node_prio)
+        prio, why = (0, "--light") if args.light else (support_priority(node_prio), "")
     _, sched = set_fifo_priority(prio)
-    if args.observer_priority == 0:
-        sched = "normal (--observer-priority 0)"
-    elif prio == 0 and args.light and args.observer_priority is None:
-        sched = "normal (--light)"
+    if prio == 0 and why:
+        sched = f"normal ({why})"
     print(f"observer scheduling: {sched}", flush=True)
 
     out = args.out or Path(tempfile.mkdtemp(prefix="isp-soak-"))
@@ -383,8 +375,8 @@ def main(argv: list[str] | None = None) -> int:
                 t_rss0 = now
                 rss0 = {n: rss_kb(p.pid) for n, p in procs.items()}
                 rss0["observer"] = rss_kb(os.getpid())
-                cpu0 = {n: cpu_s(p.pid) for n, p in procs.items()}
-                cpu0["observer"] = cpu_s(os.getpid())
+                cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
+                cpu0["observer"] = cpu_seconds(os.getpid())
                 steal0 = steal_s()
             if t_start == t_start and now - t_start >= args.duration:
                 break
@@ -397,8 +389,8 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
         rss1 = {n: rss_kb(p.pid) for n, p in procs.items()}
         rss1["observer"] = rss_kb(os.getpid())
-        cpu1 = {n: cpu_s(p.pid) for n, p in procs.items()}
-        cpu1["observer"] = cpu_s(os.getpid())
+        cpu1 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
+        cpu1["observer"] = cpu_seconds(os.getpid())
         steal1 = steal_s()
         t_rss1 = time.monotonic()
         ran_s = t_rss1 - t_start  # wall seconds of the run the observer waited for
@@ -443,10 +435,10 @@ def main(argv: list[str] | None = None) -> int:
     p = diag.get("isp_plant", {})
     c = diag.get("isp_controller", {})
     for name, ks in expected.items():
-        own = node_count(diag, name) if name in NODE_COUNTS else None
-        who = NODE_COUNTS[name][0] if name in NODE_COUNTS else ""
+        own = node_count(diag, name)
+        who = NODE_COUNTS.get(name, ("",))[0]
         if name not in topics:
-            if own is None and name in NODE_COUNTS:
+            if own is None and who:
                 lost_any = True  # not judged: a finding, as a loss would be
                 print(f"{name:26s} {'?':>9s} {'?':>9s} {'?':>7s}  (no count from {who})")
             elif own is not None:

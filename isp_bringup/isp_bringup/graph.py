@@ -42,6 +42,7 @@ __all__ = [
     "NODES",
     "BagSummary",
     "GraphRun",
+    "cpu_seconds",
     "driver_table",
     "find_executable",
     "graph_figures",

@@ -639,7 +639,7 @@ class BaseMotionData(NamedTuple):
 class _Reader:
     """Cursor over one CDR payload (offsets counted from after the header)."""
 
-    __slots__ = ("buf", "pos", "what")
+    __slots__ = ("buf", "pads", "pos", "what")
 
     def __init__(self, buf: bytes, what: str) -> None:
         if len(buf) < _HDR or buf[0] != 0 or buf[1] != 1:
@@ -649,6 +649,9 @@ class _Reader:
         self.buf = buf
         self.pos = _HDR
         self.what = what
+        # (offset, size) of alignment padding: its bytes carry no value and a writer
+        # need not clear them (Fast CDR leaves whatever its buffer held)
+        self.pads: list[tuple[int, int]] = []
 
     def need(self, n: int) -> None:
         if self.pos + n > len(self.buf):
@@ -658,7 +661,16 @@ class _Reader:
             )
 
     def align(self, n: int) -> None:
-        self.pos += -(self.pos - _HDR) % n
+        pad = -(self.pos - _HDR) % n
+        if pad:
+            self.pads.append((self.pos, pad))
+            self.pos += pad
+
+    def free_spans(self) -> list[tuple[int, int]]:
+        """Spans whose bytes the parse never read: the encapsulation options, padding,
+        and whatever follows the last field (a layout match ignores them)."""
+        tail = [(self.pos, len(self.buf) - self.pos)] if self.pos < len(self.buf) else []
+        return [(2, _HDR - 2), *self.pads, *tail]
 
     def fits(self, count: int, min_size: int, what: str) -> None:
         """Refuse a count whose elements (``min_size`` bytes at least) cannot fit."""
@@ -722,11 +734,14 @@ class _Layout:
 
     A per-step message differs from the one before only in its numbers (stamp, values):
     when a message has the length of one already parsed and the same bytes everywhere
-    else (encapsulation, strings, counts, padding), its layout is the same, so the
-    numbers are read at the recorded offsets with precompiled structs, and all the
-    checks of the full parse hold (they depend on those bytes and the length only).
-    ``spans``: (offset, size) of every number field, in order; ``extra``: what the
-    reader keeps of the full parse (frame id, names, offsets).
+    else (encapsulation, strings, counts), its layout is the same, so the numbers are
+    read at the recorded offsets with precompiled structs, and all the checks of the
+    full parse hold (they depend on those bytes and the length only). Alignment padding
+    and bytes after the last field are not compared: the full parse never reads them,
+    and Fast CDR leaves stale buffer bytes in the padding, so one source's messages of
+    one layout differ there. ``spans``: (offset, size) of every number field and of
+    every such unread span; ``extra``: what the reader keeps of the full parse (frame
+    id, names, offsets).
     """
 
     __slots__ = ("extra", "fixed")
@@ -765,7 +780,7 @@ class _Layouts:
         return lay.extra if lay is not None and lay.matches(raw) else None
 
     def put(self, raw: bytes, spans: Sequence[tuple[int, int]], extra: Any) -> None:
-        if len(self._by_len) >= self.LIMIT:
+        if len(self._by_len) >= self.LIMIT and len(raw) not in self._by_len:
             self._by_len.clear()  # a source that keeps changing its layout: start anew
         self._by_len[len(raw)] = _Layout(raw, spans, extra)
 
@@ -810,7 +825,8 @@ def read_imu(raw: bytes) -> ImuData:
         r.align(8)
         r.need(_D37.size)
         off = r.pos
-        _IMU_LAYOUTS.put(raw, ((_HDR, 8), (off, _D37.size)), (frame, off))
+        r.pos += _D37.size
+        _IMU_LAYOUTS.put(raw, [(_HDR, 8), (off, _D37.size), *r.free_spans()], (frame, off))
     d = _D37.unpack_from(raw, off)
     return ImuData(stamp, frame, d[0:4], d[4:13], d[13:16], d[16:25], d[25:28], d[28:37])
 
@@ -834,7 +850,7 @@ def read_joint_state(raw: bytes) -> JointStateData:
     frame = r.string()
     names = r.strings()
     seqs = [r.f64_seq_at() for _ in range(3)]
-    spans = [(_HDR, 8)] + [(off, 8 * len(vals)) for vals, off in seqs]
+    spans = [(_HDR, 8)] + [(off, 8 * len(vals)) for vals, off in seqs] + r.free_spans()
     extra = (frame, names, *((_f64_struct(len(vals)), off) for vals, off in seqs))
     _JOINT_STATE_LAYOUTS.put(raw, spans, extra)
     return JointStateData(stamp, frame, names, seqs[0][0], seqs[1][0], seqs[2][0])
@@ -875,7 +891,7 @@ def read_joint_trajectory(raw: bytes) -> JointTrajectoryData:
         points.append(TrajectoryPointData(*(vals for vals, _ in seqs), r.stamp_ns()))
         spans += [(off, 8 * len(vals)) for vals, off in seqs] + [(t_off, 8)]
         point_layout.append((tuple((_f64_struct(len(vals)), off) for vals, off in seqs), t_off))
-    _TRAJECTORY_LAYOUTS.put(raw, spans, (frame, names, tuple(point_layout)))
+    _TRAJECTORY_LAYOUTS.put(raw, spans + r.free_spans(), (frame, names, tuple(point_layout)))
     return JointTrajectoryData(stamp, frame, names, tuple(points))
 
 

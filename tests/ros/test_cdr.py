@@ -549,10 +549,37 @@ def test_readers_refuse_malformed_payloads() -> None:
 
 
 # ----------------------------------------------------------------------------- fast path
+def _unread_bytes(raw: bytes, msg: object) -> list[int]:
+    """Offsets of the bytes rclpy's own deserializer ignores in ``raw`` (padding, the
+    encapsulation options, slack at the end): flipping one leaves the message equal."""
+    free = []
+    for i in range(len(raw)):
+        b = bytearray(raw)
+        b[i] ^= 0xFF
+        try:
+            same = deserialize(bytes(b), type(msg)) == msg
+        except Exception:  # any refusal means the byte is read
+            same = False
+        if same:
+            free.append(i)
+    return free
+
+
+def _scribble(raw: bytes, free: list[int], rng: np.random.Generator) -> bytes:
+    """``raw`` with random values in the bytes at ``free`` (as Fast CDR leaves stale
+    buffer bytes in its padding)."""
+    b = bytearray(raw)
+    for i in free:
+        b[i] = int(rng.integers(1, 256))
+    return bytes(b)
+
+
 def test_readers_reuse_a_layout_only_where_every_other_byte_matches() -> None:
     """The readers' fast path (a message of a parsed one's length, equal to it apart from
-    its numbers) reads what the full parse reads; a change of any other byte (another
-    name of the same length, a broken string) takes the full parse, with its errors."""
+    its numbers) reads what the full parse reads, whatever the bytes no reader reads
+    hold (padding: Fast CDR does not clear it; CI, 2026-12-18, the fast path missed on a
+    JointState whose padding changed); a change of any other byte (another name of the
+    same length, a broken string) takes the full parse, with its errors."""
     rng = _rng(11)
     for _ in range(40):
         names = [_text(rng, 9) + "j" for _ in range(int(rng.integers(1, 4)))]
@@ -565,6 +592,11 @@ def test_readers_reuse_a_layout_only_where_every_other_byte_matches() -> None:
             t_ns = _stamp_ns(rng)
             _set_stamp(js.header.stamp, t_ns)
             raw_js = serialize(js)
+            if rep == 0:
+                free_js = _unread_bytes(raw_js, js)
+                assert free_js, "a JointState with strings has padding"
+            else:
+                raw_js = _scribble(raw_js, free_js, rng)
             # from the second on, the fast path answers (white box: the layout cache)
             assert (wire._JOINT_STATE_LAYOUTS.get(raw_js) is not None) == (rep > 0)
             d = wire.read_joint_state(raw_js)
@@ -594,7 +626,10 @@ def test_readers_reuse_a_layout_only_where_every_other_byte_matches() -> None:
             t_ns = _stamp_ns(rng)
             _set_stamp(imu.header.stamp, t_ns)
             raw_imu = serialize(imu)
-            if rep > 0:
+            if rep == 0:
+                free_imu = _unread_bytes(raw_imu, imu)
+            else:
+                raw_imu = _scribble(raw_imu, free_imu, rng)
                 assert wire._IMU_LAYOUTS.get(raw_imu) is not None
             di = wire.read_imu(raw_imu)
             assert di.stamp_ns == t_ns and di.frame_id == frame
@@ -613,7 +648,10 @@ def test_readers_reuse_a_layout_only_where_every_other_byte_matches() -> None:
                 for j in range(4)
             ]
             raw_tr = serialize(tr)
-            if rep > 0:
+            if rep == 0:
+                free_tr = _unread_bytes(raw_tr, tr)
+            else:
+                raw_tr = _scribble(raw_tr, free_tr, rng)
                 assert wire._TRAJECTORY_LAYOUTS.get(raw_tr) is not None
             dt = wire.read_joint_trajectory(raw_tr)
             assert dt.stamp_ns == t_ns and list(dt.joint_names) == names

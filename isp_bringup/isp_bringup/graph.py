@@ -66,6 +66,14 @@ NODES: tuple[tuple[str, str, str], ...] = (
 #: Longest wait for isp_record to finish the bag once the last sample was published [s].
 BAG_CLOSE_TIMEOUT_S = 30.0
 
+#: --no-plant: a first gyro stamp past the run's end counts as the relay's own lateness,
+#: not as a driver stamping from the wall clock, when it is no later than the relay's
+#: age plus this [s] (a driver starts at k = 0 when the controller appears, after it).
+RELAY_LATE_SLACK_S = 1.0
+
+#: The shortest wall span a driver's pace is computed over [s].
+MIN_PACE_SPAN_S = 0.1
+
 
 # ----------------------------------------------------------------------------- executables
 def find_executable(package: str, executable: str, env: Mapping[str, str] | None = None) -> Path:
@@ -210,6 +218,7 @@ class _DriverRelay:
         self.clock_every = max(1, int(clock_every))
         self.last_k = -1
         self.received = 0  # gyro messages handled
+        self.created_wall = time.monotonic()
         self.first_wall: float | None = None
         self.last_wall: float | None = None  # the last sample of the run
         self.error = ""  # a driver mistake that ends the run
@@ -254,6 +263,19 @@ class _DriverRelay:
         # past the end on the first sample: stamps not counted from the driver's start;
         # later (a driver that skipped ticks, a relay that lost samples) it ends the run
         if not self.error and (rem or (k > self.n_steps and self.last_k < 0)):
+            waited_s = time.monotonic() - self.created_wall
+            if not rem and t_ns * 1e-9 <= waited_s + RELAY_LATE_SLACK_S:
+                # a stamp no further than this relay's own age: a driver that counted
+                # from its start while this process did not run (a start-up stall),
+                # not stamps from the wall clock
+                self.error = (
+                    f"the launcher's relay took its first {self._topic} sample only at "
+                    f"stamp {t_ns * 1e-9:.3f} s, past the run's end "
+                    f"({self.n_steps * self.dt_ns * 1e-9:g} s), {waited_s:.1f} s after it "
+                    "subscribed: the run's samples went by while this process did not run "
+                    "(starved of the CPU, or the machine froze), not a driver mistake"
+                )
+                return
             why = (
                 f"off the {self.dt_ns} ns sample grid"
                 if rem
@@ -459,8 +481,9 @@ class DriverPace(NamedTuple):
     span_s: float
 
     def rate_hz(self) -> float:
-        """Samples of the grid per wall second (NaN before two samples)."""
-        return (self.steps - 1) / self.span_s if self.span_s > 0.0 else math.nan
+        """Samples of the grid per wall second; NaN over less than
+        ``MIN_PACE_SPAN_S`` (a burst of queued samples says nothing of the pace)."""
+        return (self.steps - 1) / self.span_s if self.span_s >= MIN_PACE_SPAN_S else math.nan
 
 
 @dataclass

@@ -21,12 +21,17 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "GRAVITY_M_S2",
+    "BaseGapFiller",
     "BaseMotionProfile",
     "BaseSample",
     "BaseSeries",
+    "attitude_error_rad",
+    "dead_reckon",
     "euler_rates_to_body",
     "euler_to_quat",
+    "quat_multiply",
     "read_csv_columns",
+    "rotvec_to_quat",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -163,6 +168,166 @@ def _specific_force(angles: FloatArray, accel_z: FloatArray) -> FloatArray:
     sp, cp = np.sin(angles[..., 1]), np.cos(angles[..., 1])
     fz = accel_z + GRAVITY_M_S2
     return np.stack([-sp * fz, sr * cp * fz, cr * cp * fz], axis=-1)
+
+
+# ----------------------------------------------------------------------------- quaternions
+def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton product ``a (x) b`` of (..., 4) quaternions in ROS order (x, y, z, w)."""
+    ax, ay, az, aw = (a[..., i] for i in range(4))
+    bx, by, bz, bw = (b[..., i] for i in range(4))
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+def rotvec_to_quat(theta: FloatArray) -> FloatArray:
+    """Quaternion (..., 4) of rotation vectors (..., 3) [rad] (``exp(theta / 2)``)."""
+    angle = np.linalg.norm(theta, axis=-1)
+    half = 0.5 * angle
+    # sin(a/2)/a, with its series below 1e-4 rad (error < 1e-18 there)
+    small = angle < 1e-4
+    safe = np.where(small, 1.0, angle)
+    k = np.where(small, 0.5 - angle**2 / 48.0, np.sin(half) / safe)
+    return np.concatenate([theta * k[..., None], np.cos(half)[..., None]], axis=-1)
+
+
+def attitude_error_rad(quat_a_xyzw: ArrayLike, quat_b_xyzw: ArrayLike) -> FloatArray:
+    """Angle of the rotation between two attitudes [rad], shapes (..., 4) -> (...).
+
+    ``q`` and ``-q`` are the same attitude (the result is in [0, pi]); the inputs need
+    not be normalised.
+    """
+    a = np.asarray(quat_a_xyzw, dtype=np.float64)
+    b = np.asarray(quat_b_xyzw, dtype=np.float64)
+    a_conj = a * np.array([-1.0, -1.0, -1.0, 1.0])
+    d = quat_multiply(a_conj, b)
+    # atan2 of the vector part's norm over |w|: accurate at small angles, unlike acos
+    angle: FloatArray = 2.0 * np.arctan2(np.linalg.norm(d[..., :3], axis=-1), np.abs(d[..., 3]))
+    return angle
+
+
+def dead_reckon(
+    sample: BaseSample, t_s: float, omega_end_rad_s: ArrayLike | None = None
+) -> BaseSample:
+    """The base at ``t_s`` extrapolated from ``sample``: rate and specific force held,
+    the attitude turned at that rate.
+
+    For a step whose base sample has not come (a real-time plant with a late base
+    source). Holding the attitude as well would make the base turn in the dynamics (its
+    rate) but not in the LOS angle (its attitude): the truth's LOS angle would drift
+    away from the integral of its LOS rate, then jump when the samples resume.
+
+    ``q(t) = q_k (x) exp(omega_b (t - t_k) / 2)``: ``q`` rotates B into G and
+    ``omega_b`` is in B, so ``dq/dt = q (x) (omega_b, 0) / 2``, exact at a constant rate.
+
+    Parameters
+    ----------
+    sample : BaseSample
+        The newest base sample, batch N.
+    t_s : float
+        Time to extrapolate to [s] (``>= sample.t_s`` in use; any value is integrated).
+    omega_end_rad_s : array_like, shape (N, 3), optional
+        The rate at ``t_s`` when known: the attitude then turns at the mean of the two
+        rates (the plant ramps the base rate linearly over a step; to second order).
+
+    Returns
+    -------
+    BaseSample
+        At ``t_s``, the same arrays for the rate and the specific force.
+    """
+    w = np.asarray(sample.omega_b_rad_s, dtype=np.float64)
+    if omega_end_rad_s is not None:
+        w = 0.5 * (w + np.asarray(omega_end_rad_s, dtype=np.float64))
+    turn = rotvec_to_quat(w * (t_s - sample.t_s))
+    quat = quat_multiply(np.asarray(sample.quat_gb_xyzw, dtype=np.float64), turn)
+    return BaseSample(t_s, quat, sample.omega_b_rad_s, sample.specific_force_b_m_s2)
+
+
+class BaseGapFiller:
+    """The base samples a real-time plant integrates when its base source comes late.
+
+    Over a gap each missing sample is dead-reckoned (:func:`dead_reckon`) from the one
+    before. When the source's samples resume, their attitude is turned by the rotation
+    the gap accumulated (``offset``, in G: ``q = offset (x) q_source``) so that the
+    attitude the plant integrates stays continuous. A jump back to the source's
+    attitude would move the truth's LOS angle by the dead-reckoning error, while the
+    gimbal's inertial rate (the gyro) did not: a tracking error no controller could see
+    or correct. A left (G-frame) offset keeps ``dq/dt = q (x) (omega_b, 0) / 2`` with
+    the source's rate. With no gap the source's samples pass through unchanged (the
+    same objects): a plant that never waits on a late sample integrates exactly the
+    offline loop's base motion.
+
+    Parameters
+    ----------
+    first : BaseSample
+        The source's sample of the first step.
+    """
+
+    __slots__ = (
+        "_reckoning",
+        "current",
+        "filled",
+        "max_resync_rad",
+        "offset",
+        "offset_rad",
+        "resyncs",
+    )
+
+    def __init__(self, first: BaseSample) -> None:
+        #: The sample integrated at the current step's start (its ``base_k``).
+        self.current = first
+        #: Samples dead-reckoned so far.
+        self.filled = 0
+        #: Gaps ended so far.
+        self.resyncs = 0
+        #: The largest attitude a gap accumulated [rad].
+        self.max_resync_rad = 0.0
+        #: The G-frame rotation applied to the source's attitude, (N, 4), or None.
+        self.offset: FloatArray | None = None
+        #: Its angle [rad].
+        self.offset_rad = 0.0
+        self._reckoning = False
+
+    def next(self, sample: BaseSample | None, t_s: float) -> BaseSample:
+        """The sample to integrate at the current step's end ``t_s``, from the source's
+        ``sample`` there (None: it has not come); it becomes :attr:`current`."""
+        if sample is None:
+            self.filled += 1
+            self._reckoning = True
+            out = dead_reckon(self.current, t_s)
+        else:
+            if self._reckoning:
+                self._reckoning = False
+                self.resyncs += 1
+                # the step ramps the rate from the held one to the source's: the
+                # attitude turns at their mean (a jump at the held rate: 51 urad of
+                # LOS drift after a 100 ms gap in Case 1)
+                guess = dead_reckon(self.current, t_s, sample.omega_b_rad_s).quat_gb_xyzw
+                src = np.asarray(sample.quat_gb_xyzw, dtype=np.float64)
+                src = src / np.linalg.norm(src, axis=-1, keepdims=True)
+                seen = src if self.offset is None else quat_multiply(self.offset, src)
+                self.max_resync_rad = max(
+                    self.max_resync_rad, float(np.max(attitude_error_rad(seen, guess)))
+                )
+                guess = guess / np.linalg.norm(guess, axis=-1, keepdims=True)
+                self.offset = quat_multiply(guess, src * np.array([-1.0, -1.0, -1.0, 1.0]))
+                self.offset_rad = float(
+                    np.max(attitude_error_rad(self.offset, np.array([0.0, 0.0, 0.0, 1.0])))
+                )
+            out = sample
+            if self.offset is not None:
+                quat = quat_multiply(self.offset, np.asarray(sample.quat_gb_xyzw))
+                out = BaseSample(
+                    sample.t_s, quat, sample.omega_b_rad_s, sample.specific_force_b_m_s2
+                )
+        self.current = out
+        return out
 
 
 # ----------------------------------------------------------------------------- base class

@@ -50,7 +50,9 @@ from .base_motion import (
     BaseMotionProfile,
     BaseSeries,
     euler_to_quat,
+    quat_multiply,
     read_csv_columns,
+    rotvec_to_quat,
 )
 from .config import ParamSpec
 
@@ -62,8 +64,6 @@ __all__ = [
     "CsvRatesProfile",
     "bag_run_params",
     "make_recorded_profile",
-    "quat_multiply",
-    "rotvec_to_quat",
     "slerp",
 ]
 
@@ -133,32 +133,6 @@ _DEG = math.pi / 180.0
 
 
 # ----------------------------------------------------------------------------- quaternions
-def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Hamilton product ``a (x) b`` of (..., 4) quaternions in ROS order (x, y, z, w)."""
-    ax, ay, az, aw = (a[..., i] for i in range(4))
-    bx, by, bz, bw = (b[..., i] for i in range(4))
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
-
-
-def rotvec_to_quat(theta: FloatArray) -> FloatArray:
-    """Quaternion (..., 4) of rotation vectors (..., 3) [rad] (``exp(theta / 2)``)."""
-    angle = np.linalg.norm(theta, axis=-1)
-    half = 0.5 * angle
-    # sin(a/2)/a, with its series below 1e-4 rad (error < 1e-18 there)
-    small = angle < 1e-4
-    safe = np.where(small, 1.0, angle)
-    k = np.where(small, 0.5 - angle**2 / 48.0, np.sin(half) / safe)
-    return np.concatenate([theta * k[..., None], np.cos(half)[..., None]], axis=-1)
-
-
 def slerp(q0: FloatArray, q1: FloatArray, w: FloatArray) -> FloatArray:
     """Spherical interpolation (K, 4) between unit quaternions (K, 4), weights (K,) in [0, 1].
 

@@ -37,6 +37,7 @@ import time
 from typing import Any
 
 import numpy as np
+from isp_core.base_motion import BaseGapFiller
 from isp_core.disturbances import BaseSample
 from isp_core.kinematics import JOINT_NAMES, joint_angles_for_los
 from isp_core.timing import DELAY_MARGIN_PERIODS
@@ -248,8 +249,10 @@ class PlantNode(IspNode):
         self.late = 0
         self.missed = 0  # real time: no new command at all for a period
         self.watchdog_trips = 0
-        self.base_late = 0
-        self._last_base: BaseSample | None = None
+        # real time: the base integrated over late base samples (dead-reckoned, the
+        # attitude kept continuous when they resume); None before the start
+        self._base_fill: BaseGapFiller | None = None
+        self._resync_warned_rad = 0.0
         self.watchdog_active = False
         self.base_stale = 0  # base samples that arrived after their period was integrated
         # this node's own losses on its inputs (/diagnostics; docs/INTERFACES.md): the
@@ -395,7 +398,7 @@ class PlantNode(IspNode):
         return self.resolve_topic_name(name)
 
     def _start(self) -> None:
-        self._last_base = self.base[0]
+        self._base_fill = BaseGapFiller(self.base[0])
         self.core.reset(self.base[0])
         # Real time: sample 0 goes out now and the period clock starts when its command
         # arrives (docs/INTERFACES.md "Start"), so the first period is not lost to the
@@ -543,13 +546,21 @@ class PlantNode(IspNode):
                 torque = self.commands.get(0, np.zeros((1, 2)))
                 if self._latest_cmd_k >= 0:
                     self._count_age(k - self._latest_cmd_k)
-            base_k = self.base.get(k, self._last_base)
-            base_k1 = self.base.get(k + 1)
-            if base_k1 is None:
-                # the swing table is late: hold the newest base sample we have
-                self.base_late += 1
-                base_k1 = base_k
-            self._last_base = base_k1
+            # the swing table late: its sample dead-reckoned (isp_core.base_motion)
+            fill = self._base_fill
+            if fill is None:
+                raise RuntimeError("isp_plant: running before its start")
+            base_k = fill.current
+            base_k1 = fill.next(self.base.get(k + 1), self.t_s(k + 1))
+            if fill.max_resync_rad > 2.0 * self._resync_warned_rad + 1e-3:
+                self._resync_warned_rad = fill.max_resync_rad
+                self.get_logger().warning(
+                    f"base motion came late ({fill.filled} samples dead-reckoned so far): "
+                    f"when it resumed, the dead-reckoned attitude was "
+                    f"{fill.max_resync_rad * 1e3:.2f} mrad off isp_swing_table's; the base "
+                    f"now runs {fill.offset_rad * 1e3:.2f} mrad turned from it (no jump: "
+                    "the LOS truth stays consistent with the gyro)"
+                )
             self._step(torque, base_k, base_k1)
             self.progressed()
             self._publish_sample()
@@ -654,6 +665,7 @@ class PlantNode(IspNode):
                 *((f"faults_{name}", count) for name, count in inj.counts.items()),
             ]
         if not self.lockstep:
+            fill = self._base_fill
             p50, p99 = self.latency.run_quantiles()
             values += [
                 ("command_latency_run_median_ms", p50 * 1e3),
@@ -664,7 +676,10 @@ class PlantNode(IspNode):
                 ("commands_late", self.late),
                 ("deadline_misses", self.missed),
                 ("on_time_share", self.on_time / steps),
-                ("base_samples_late", self.base_late),
+                ("base_samples_late", fill.filled if fill is not None else 0),
+                ("base_gaps_resumed", fill.resyncs if fill is not None else 0),
+                ("base_resync_error_max_mrad", fill.max_resync_rad * 1e3 if fill else 0.0),
+                ("base_attitude_offset_mrad", fill.offset_rad * 1e3 if fill else 0.0),
                 ("base_samples_stale_dropped", self.base_stale),
                 ("overrun_slips", self.slips),
                 ("overrun_slipped_ms", self.slipped_s * 1e3),

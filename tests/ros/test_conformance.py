@@ -20,10 +20,12 @@ plant and the fake driver meet here, still tight enough for each fault to show.
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 from typing import Any
 
@@ -430,6 +432,8 @@ def test_launcher_runs_the_skeleton_driver(
         # the device itself did not deliver the run's samples at 1 kHz (the launcher's
         # relay counts them, bag or no bag): a machine that cannot keep the driver's
         # pace, not the launcher; the same figures ending normally are a failure
+        if "not a driver mistake" in out:  # the launcher's own relay stalled at the start
+            pytest.skip(f"the launcher's relay did not run in time in this run:\n{out}")
         pace = re.search(r"relay: (\d+) received, (\d+) of the grid in \S+ s wall, (\S+) Hz", out)
         assert pace is not None, out
         received, steps, rate_hz = int(pace[1]), int(pace[2]), float(pace[3])
@@ -522,6 +526,7 @@ def test_relay_clock_reaches_the_end_when_the_driver_skips_ticks() -> None:
         sent: list[int] = []
         r.dt_ns, r.n_steps, r.clock_every = 1_000_000, n_steps, 10
         r.last_k, r.received, r.first_wall, r.error, r._topic = -1, 0, None, "", "/isp/gyro"
+        r.created_wall = time.monotonic()
         r._clock = SimpleNamespace(clock=None)
         r._pub = SimpleNamespace(publish=lambda m: sent.append(m.clock.nanosec // 1_000_000))
         return r, sent
@@ -543,3 +548,21 @@ def test_relay_clock_reaches_the_end_when_the_driver_skips_ticks() -> None:
     for k in range(0, 210):
         r._on_gyro(gyro(k))
     assert sent == [*range(0, 201, 10), 205]
+    # the first sample past the run's end: a driver stamping from elsewhere (its stamp
+    # far beyond the relay's age), or the relay itself late (a start-up stall)
+    r, sent = relay(200)
+    r._on_gyro(gyro(5000))  # 5 s into a relay just made
+    assert "not counted from the driver's start" in r.error and not sent
+    r, sent = relay(200)
+    r.created_wall -= 3.3  # subscribed 3.3 s ago, then did not run (CI, 2026-12-17)
+    r._on_gyro(gyro(3238))
+    assert "relay took its first /isp/gyro sample only at stamp 3.238 s" in r.error, r.error
+    assert "not a driver mistake" in r.error and "3.3 s after" in r.error
+
+
+def test_a_burst_says_nothing_of_the_drivers_pace() -> None:
+    from isp_bringup.graph import MIN_PACE_SPAN_S, DriverPace
+
+    assert math.isnan(DriverPace(2042, 3240, 0.004).rate_hz())  # one queued burst
+    assert DriverPace(2001, 2001, 2.0).rate_hz() == 1000.0
+    assert DriverPace(3, 3, MIN_PACE_SPAN_S).rate_hz() == 20.0

@@ -212,6 +212,94 @@ def test_realtime_watchdog_zeroes_torque_when_commands_stop(
     assert plant.wait_exit(timeout_s=10.0) == 0
 
 
+def test_realtime_base_gap_keeps_the_truth_consistent_with_the_gyro(
+    launch: object, ros_node: object, tmp_path: Path
+) -> None:
+    """The swing table stopped (SIGSTOP) for 0.3 s in a real-time run: the plant
+    dead-reckons the base and, when the samples resume, keeps its attitude continuous,
+    so the truth's LOS angle moves with the integral of its LOS rate throughout (the old
+    plant, holding the base then jumping to the swing table's, left it off by the
+    gap's dead-reckoning error, the `base_resync_error_max_mrad` checked here)."""
+    import numpy as np
+    from diagnostic_msgs.msg import DiagnosticArray
+    from isp_ros_common.qos import reliable_qos
+    from sensor_msgs.msg import Imu, JointState
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    from isp_ros_common import wire
+
+    over = write_params(
+        tmp_path / "rt.yaml",
+        {
+            "scenario.duration_s": 300.0,
+            "ros.time_mode": "realtime",
+            "use_sim_time": False,
+            "ros.realtime_priority": 0,
+        },
+    )
+    plant = launch("isp_plant", SCENARIO, over)  # type: ignore[operator]
+    table = launch("isp_swing_table", SCENARIO, over)  # type: ignore[operator]
+    node = ros_node
+    qos = reliable_qos(10)
+    cmd_pub = node.create_publisher(JointState, "isp/torque_command", qos)  # type: ignore[attr-defined]
+    answered: list[bool] = []
+
+    def answer(msg: Imu) -> None:  # sample 0 only: the clock starts, then zero torque
+        if not answered:
+            answered.append(True)
+            cmd = JointState(name=["elevation_joint", "azimuth_joint"], effort=[0.0, 0.0])
+            cmd.header.stamp = msg.header.stamp
+            cmd_pub.publish(cmd)
+
+    truth: dict[int, tuple[list[float], list[float]]] = {}
+    status: dict[str, str] = {}
+
+    def on_truth(m: Float64MultiArray) -> None:
+        for t, rows in wire.read_multiarray(m):
+            truth[round(t * 1000)] = (list(rows["los_rad"]), list(rows["los_rate_rad_s"]))
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name.startswith("isp_plant"):
+                status.clear()
+                status.update({kv.key: kv.value for kv in st.values})
+
+    node.create_subscription(Imu, "isp/gyro", answer, qos)  # type: ignore[attr-defined]
+    node.create_subscription(JointState, "isp/joint_states", lambda m: None, qos)  # type: ignore[attr-defined]
+    node.create_subscription(Float64MultiArray, "isp/truth", on_truth, reliable_qos(1000))  # type: ignore[attr-defined]
+    # the swing table starts once its reference has a reader too (the controller's)
+    node.create_subscription(JointTrajectory, "isp/reference", lambda m: None, reliable_qos(100))  # type: ignore[attr-defined]
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)  # type: ignore[attr-defined]
+    plant.wait_for(r"peers present: running", timeout_s=60.0)
+    _spin_until(node, lambda: len(truth) >= 500, 60.0, "500 truth samples not received")
+    table.signal(signal.SIGSTOP)
+    try:
+        k_stop = max(truth)
+        # the gap: 0.3 s of the plant's own time (far beyond the table's 50-sample lead)
+        _spin_until(node, lambda: max(truth) >= k_stop + 300, 30.0, "the plant stopped")
+    finally:
+        table.signal(signal.SIGCONT)
+    k_end = max(truth) + 700
+    _spin_until(node, lambda: max(truth) >= k_end, 30.0, "the plant stopped after the gap")
+    _spin_until(node, lambda: int(status.get("base_gaps_resumed", "0")) >= 1, 30.0, "no resync")
+    plant.signal(signal.SIGINT)
+    assert plant.wait_exit(timeout_s=10.0) == 0
+    assert int(status["base_samples_late"]) >= 200, status
+    err_mrad = float(status["base_resync_error_max_mrad"])
+    assert err_mrad > 0.3, status  # what the old plant would have left in the truth
+    assert float(status["base_attitude_offset_mrad"]) > 0.0
+    ks = sorted(truth)
+    lost = sorted(set(range(ks[0], ks[-1] + 1)) - set(ks))
+    assert not lost, f"truth samples lost by this test's reader: {lost[:20]}"
+    los = np.array([truth[k][0] for k in ks])
+    rate = np.array([truth[k][1] for k in ks])
+    integ = np.concatenate([[[0.0, 0.0]], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * 1e-3, axis=0)])
+    drift_mrad = float(np.abs((los - los[0]) - integ).max()) * 1e3
+    assert drift_mrad < 0.1 * err_mrad, (drift_mrad, err_mrad)
+    assert any("dead-reckoned" in line for line in plant.output().splitlines()) or err_mrad < 1.0
+
+
 @pytest.mark.parametrize("sim_time", [True, False])
 def test_a_node_driving_its_own_clock_has_no_clock_subscription(
     ros_env: dict[str, str], sim_time: bool

@@ -45,6 +45,20 @@ def test_dead_reckoning_turns_the_attitude_at_the_body_rate() -> None:
     np.testing.assert_allclose(np.linalg.norm(out.quat_gb_xyzw, axis=1), 1.0, atol=1e-12)
 
 
+def test_the_hamilton_product_composes_rotations() -> None:
+    from isp_core.base_motion import quat_multiply
+
+    rng = np.random.default_rng(5)
+    a, b = Rotation.random(6, random_state=1), Rotation.random(6, random_state=2)
+    np.testing.assert_allclose(
+        attitude_error_rad(quat_multiply(a.as_quat(), b.as_quat()), (a * b).as_quat()),
+        0.0,
+        atol=1e-12,
+    )
+    x, y = rng.normal(size=(3, 4)), rng.normal(size=(3, 4))  # bilinear, not only on units
+    np.testing.assert_allclose(quat_multiply(2.0 * x, y), 2.0 * quat_multiply(x, y))
+
+
 def test_attitude_error_is_the_rotation_angle() -> None:
     q = euler_to_quat(np.array([[0.1, -0.2, 0.3]]))
     turned = (Rotation.from_quat(q) * Rotation.from_rotvec([0.0, 0.3, 0.0])).as_quat()

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from isp_core.base_motion import quat_multiply as _qmul  # checked against scipy in test_base_gaps
 from isp_core.disturbances import (
     GRAVITY_M_S2,
     ISO8608_GD_N0_M3,
@@ -31,20 +32,6 @@ def _params(**over: object) -> dict[str, object]:
     flat = load_node_params("isp_swing_table", [p for p in default_files() if p.exists()])
     flat.update({f"profile.{k.replace('__', '.')}": v for k, v in over.items()})
     return flat
-
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
 
 
 def _omega_from_quat_fd(profile, t: np.ndarray, n: int, h: float = 1e-6) -> np.ndarray:

@@ -20,8 +20,10 @@ safe torque is kept (a diagnostic counts it). Base motion comes from ``base/moti
 Lock-step (``ros.time_mode: lockstep``): the plant advances ``t_k -> t_{k+1}`` only
 when it holds the command of sample ``k`` and the base samples ``k`` and ``k+1``,
 exactly the offline order of docs/DESIGN.md. Real time: a steady-clock tick every
-``dt`` integrates with the command held (the newest received), and a watchdog sets
-the torque to zero when commands stop for ``ros.watchdog_ms``.
+``dt`` integrates with the command held (the newest received), a base sample not
+there in time is dead-reckoned with the attitude kept continuous
+(``isp_core.base_motion.BaseGapFiller``, docs/INTERFACES.md "Late base samples"), and
+a watchdog sets the torque to zero when commands stop for ``ros.watchdog_ms``.
 
 Fault injection (``faults.*``, docs/SAFETY.md): an ``isp_core.faults.FaultInjector``
 alters the gyro and encoder samples before they are published and the command and

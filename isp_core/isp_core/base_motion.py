@@ -275,7 +275,6 @@ class BaseGapFiller:
         "filled",
         "max_resync_rad",
         "offset",
-        "offset_rad",
         "resyncs",
     )
 
@@ -290,9 +289,14 @@ class BaseGapFiller:
         self.max_resync_rad = 0.0
         #: The G-frame rotation applied to the source's attitude, (N, 4), or None.
         self.offset: FloatArray | None = None
-        #: Its angle [rad].
-        self.offset_rad = 0.0
         self._reckoning = False
+
+    @property
+    def offset_rad(self) -> float:
+        """Angle of :attr:`offset` [rad] (the largest over the batch; 0 without one)."""
+        if self.offset is None:
+            return 0.0
+        return float(np.max(attitude_error_rad(self.offset, np.array([0.0, 0.0, 0.0, 1.0]))))
 
     def next(self, sample: BaseSample | None, t_s: float) -> BaseSample:
         """The sample to integrate at the current step's end ``t_s``, from the source's
@@ -317,9 +321,6 @@ class BaseGapFiller:
                 )
                 guess = guess / np.linalg.norm(guess, axis=-1, keepdims=True)
                 self.offset = quat_multiply(guess, src * np.array([-1.0, -1.0, -1.0, 1.0]))
-                self.offset_rad = float(
-                    np.max(attitude_error_rad(self.offset, np.array([0.0, 0.0, 0.0, 1.0])))
-                )
             out = sample
             if self.offset is not None:
                 quat = quat_multiply(self.offset, np.asarray(sample.quat_gb_xyzw))

@@ -680,8 +680,11 @@ class PlantNode(IspNode):
                 ("on_time_share", self.on_time / steps),
                 ("base_samples_late", fill.filled if fill is not None else 0),
                 ("base_gaps_resumed", fill.resyncs if fill is not None else 0),
-                ("base_resync_error_max_mrad", fill.max_resync_rad * 1e3 if fill else 0.0),
-                ("base_attitude_offset_mrad", fill.offset_rad * 1e3 if fill else 0.0),
+                (
+                    "base_resync_error_max_mrad",
+                    fill.max_resync_rad * 1e3 if fill is not None else 0.0,
+                ),
+                ("base_attitude_offset_mrad", fill.offset_rad * 1e3 if fill is not None else 0.0),
                 ("base_samples_stale_dropped", self.base_stale),
                 ("overrun_slips", self.slips),
                 ("overrun_slipped_ms", self.slipped_s * 1e3),

@@ -220,13 +220,17 @@ def make_player_node(opts: argparse.Namespace) -> Any:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``isp_play``."""
+    from isp_ros_common.spin import run_node
     from rclpy.utilities import remove_ros_args
-
-    from isp_recorder.recorder_node import spin_node
 
     args = list(sys.argv if argv is None else argv)
     opts = parse_args(remove_ros_args(args)[1:])
-    return spin_node(lambda: make_player_node(opts), args)
+    return run_node(
+        lambda: make_player_node(opts),
+        args,
+        check_args=False,
+        usage_errors=(BagError, ValueError, OSError),
+    )
 
 
 if __name__ == "__main__":

@@ -41,7 +41,6 @@ __all__ = [
     "make_recorder_node",
     "parse_args",
     "qos_dict",
-    "spin_node",
 ]
 
 
@@ -307,74 +306,6 @@ def make_recorder_node(opts: argparse.Namespace) -> Any:
     return _Recorder()
 
 
-def spin_node(make_node: Any, args: Sequence[str], events: bool = True) -> int:
-    """Run a node until SIGINT/SIGTERM or its ``exit_code``; always calls ``close()``.
-
-    A ``spin_once(timeout)`` loop (``EventsExecutor.spin()`` busy-loops and ignores
-    SIGTERM) calling the node's ``tick(now)`` hook between events. Returns the
-    exit code: 0 after a signal or a normal end, 1 after an error, 2 for a bag error.
-    """
-    import signal
-    import traceback
-
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=list(args), signal_handler_options=SignalHandlerOptions.NO)
-    stop: dict[str, Any] = {"sig": None}
-
-    def on_signal(signum: int, _frame: object) -> None:
-        stop["sig"] = signum
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node: Any = None
-    executor: Any = None
-    code = 0
-    try:
-        node = make_node()
-        if events:
-            from rclpy.experimental import EventsExecutor
-
-            executor = EventsExecutor()
-        else:
-            executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        timeout = 0.0
-        while stop["sig"] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=min(max(timeout, 0.0), 0.05))
-            timeout = node.tick(time.monotonic())
-            if node.exit_code is not None:
-                code = int(node.exit_code)
-                break
-    except (BagError, ValueError, OSError) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"{Path(str(args[0])).name}: error: {msg}", file=sys.stderr, flush=True)
-        code = 2
-    except KeyboardInterrupt:
-        code = 0
-    except Exception:
-        print(traceback.format_exc(), file=sys.stderr, flush=True)
-        code = 1
-    finally:
-        # our handler stays while the bag is closed: a launcher's second signal (SIGTERM
-        # after SIGINT on a slow machine) must not kill the process half-way through it
-        if node is not None:
-            try:
-                node.close()
-            except Exception:
-                print("error while closing:\n" + traceback.format_exc(), file=sys.stderr)
-                code = code or 1
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, h in old.items():
-            signal.signal(s, h)
-    return code
-
-
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     """Options of the record mode (ROS arguments already removed)."""
     ap = argparse.ArgumentParser(
@@ -502,7 +433,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             (log.info if sched.startswith("SCHED_FIFO") else log.warning)(f"scheduling: {sched}")
         return node
 
-    return spin_node(make, args, events=not opts.message_info)
+    from isp_ros_common.spin import run_node
+
+    # the params files it reads are the nodes' (for ros.realtime_priority): not checked
+    # as this process's own
+    return run_node(
+        make,
+        args,
+        events=not opts.message_info,
+        check_args=False,
+        usage_errors=(BagError, ValueError, OSError),
+    )
 
 
 if __name__ == "__main__":

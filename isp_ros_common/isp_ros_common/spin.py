@@ -7,7 +7,10 @@ busy-loops and ignores SIGTERM. Between events the node's ``tick(now)`` hook run
 sleep before calling it again.
 
 Exit codes: 0 after SIGINT/SIGTERM or a normal end, :data:`EXIT_CONFIG` for a bad
-parameter set, :data:`EXIT_PEER_LOST` when a peer vanished mid-run.
+parameter set (or a tool's bad input), :data:`EXIT_PEER_LOST` when a peer vanished
+mid-run, :data:`EXIT_ERROR` after an unexpected error or a failed ``close()``. Every
+node and tool of the project (the three nodes, ``isp_record``, ``isp_play``) runs
+through :func:`run_node`.
 """
 
 from __future__ import annotations
@@ -61,17 +64,30 @@ class TickedNode(Protocol):
         ...
 
 
-def make_executor() -> Executor:
-    """EventsExecutor when available, else the default single-threaded one."""
-    try:
-        from rclpy.experimental import EventsExecutor
+def make_executor(events: bool = True) -> Executor:
+    """EventsExecutor when available (and ``events``), else the default single-threaded one.
 
-        return EventsExecutor()
-    except Exception:
-        return SingleThreadedExecutor()
+    The default executor is for nodes that need what the EventsExecutor does not give
+    (``isp_record --message-info`` reads each message's info).
+    """
+    if events:
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except Exception:
+            pass
+    return SingleThreadedExecutor()
 
 
-def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def run_node(
+    make_node: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    *,
+    events: bool = True,
+    check_args: bool = True,
+    usage_errors: tuple[type[Exception], ...] = (),
+) -> int:
     """Run one node until SIGINT/SIGTERM, a fatal error or its own end.
 
     Parameters
@@ -80,6 +96,14 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         Builds the node (after ``rclpy.init``); may raise ConfigError.
     args : sequence of str, optional
         Command line (``sys.argv`` when omitted), ROS arguments included.
+    events : bool
+        Use the EventsExecutor (False: the default executor, see :func:`make_executor`).
+    check_args : bool
+        Refuse params files and ``-p`` names no node reads (:func:`check_ros_args`)
+        before the node exists; False for tools that take other nodes' files.
+    usage_errors : tuple of exception types
+        Errors of the tool's own input (a bad bag, a missing file): reported on stderr as
+        ``<prog>: error: <first line>``, exit code :data:`EXIT_CONFIG`, no traceback.
 
     Returns
     -------
@@ -101,13 +125,14 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     try:
         # a typo in a params file or -p would otherwise be ignored by rclpy (the node
         # declares only the names it knows): refused before the node exists
-        check_ros_args(argv)
+        if check_args:
+            check_ros_args(argv)
         node = make_node()
         # What start-up built (modules, numba dispatchers, messages) lives to the end:
         # out of the collector's way, so that its passes during the run stay short.
         gc.collect()
         gc.freeze()
-        executor = make_executor()
+        executor = make_executor(events)
         executor.add_node(node)
         tick = getattr(node, "tick", None)
         note_loop = getattr(node, "note_loop", None)
@@ -138,13 +163,18 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         code = EXIT_PEER_LOST
     except KeyboardInterrupt:
         code = 0
+    except usage_errors as exc:
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"{os.path.basename(argv[0])}: error: {text}", file=sys.stderr, flush=True)
+        code = EXIT_CONFIG
     except Exception:
         _log(node, "unexpected error:\n" + traceback.format_exc())
         code = EXIT_ERROR
     finally:
         _stop_profiler(profiler, node)
         # our handler stays through the clean-up: a stop signal now (a launcher stopping a
-        # node that is already ending) must not raise KeyboardInterrupt inside rclpy's destroy
+        # node that is already ending, SIGTERM after SIGINT on a slow machine) must not
+        # raise KeyboardInterrupt inside rclpy's destroy or half-way through closing a bag
         if executor is not None:
             try:
                 executor.shutdown(timeout_sec=1.0)
@@ -156,7 +186,10 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
                 try:
                     closer()
                 except Exception:
+                    # what close() had to finish (a bag's summary, a last block) is lost:
+                    # the exit code says so
                     _log(node, "error while closing:\n" + traceback.format_exc())
+                    code = code or EXIT_ERROR
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():

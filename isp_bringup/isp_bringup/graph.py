@@ -712,6 +712,11 @@ def run_graph(
                 relay.spin(0.05)
             else:
                 time.sleep(0.05)  # polling the processes (the recorder ends the run)
+            # CPU time is readable only while a process lives (poll() reaps it): the
+            # recorder ends the run by exiting, so its figure is its last look here
+            for name, proc in procs.items():
+                if proc.poll() is None:
+                    cpu[name] = cpu_seconds(proc.pid)
             if interrupted["sig"] is not None:
                 message = "interrupted"
                 break
@@ -746,7 +751,8 @@ def run_graph(
                 break
     finally:
         for name, proc in procs.items():
-            cpu[name] = cpu_seconds(proc.pid)
+            if proc.poll() is None:
+                cpu[name] = cpu_seconds(proc.pid)
         for name, proc in procs.items():
             if name not in codes:
                 codes[name] = _stop_node(name, proc)

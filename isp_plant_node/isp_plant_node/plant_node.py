@@ -677,7 +677,9 @@ class PlantNode(IspNode):
                 ("commands_on_time", self.on_time),
                 ("commands_late", self.late),
                 ("deadline_misses", self.missed),
-                ("on_time_share", self.on_time / steps),
+                # of the samples decided (answered on time, or the next one came first);
+                # a share of steps would count sample 0's command as one beyond 100 %
+                ("on_time_share", self.on_time / max(self.on_time + self.missed, 1)),
                 ("base_samples_late", fill.filled if fill is not None else 0),
                 ("base_gaps_resumed", fill.resyncs if fill is not None else 0),
                 (

@@ -384,3 +384,17 @@ def test_missing_commands_counted_once_per_sample(offline: SimResult, tmp_path: 
     np.testing.assert_array_equal(cmd[5], offline.torque_cmd_nm[0, 5])
     with pytest.raises(BagError, match="controller signals has no sample"):
         report.read_bag(bag)
+
+
+def test_a_recording_that_missed_the_start_says_how_to_avoid_it(
+    offline: SimResult, tmp_path: Path
+) -> None:
+    """A recorder started beside a running graph (the nodes by hand, no
+    ros.wait_for_recorder) misses sample 0: the error names the parameter that avoids
+    it; a gap later in the run is named a gap."""
+    start = write_graph_bag(tmp_path / "start", offline, _params(), signals_missing={0, 1})
+    with pytest.raises(BagError, match=r"missed the run's start.*ros\.wait_for_recorder:=true"):
+        report.read_bag(start, hold_gaps=True)
+    gap = write_graph_bag(tmp_path / "gap", offline, _params(), signals_missing={7})
+    with pytest.raises(BagError, match=r"has no sample at t = 0\.007000 s \(a gap\)"):
+        report.read_bag(gap)

@@ -285,9 +285,13 @@ def _on_grid(
                 if missing is not None:
                     missing[what] = missing.get(what, 0) + 1
                 continue
-            raise BagError(
-                f"{path}: {what} has no sample at t = {t * 1e-9:.6f} s (gap or late start)"
-            )
+            if last is None:  # the recording began after the graph: say how to avoid it
+                raise BagError(
+                    f"{path}: {what} has no sample at t = {t * 1e-9:.6f} s (the recording "
+                    "missed the run's start: start the plant and the swing table with "
+                    "-p ros.wait_for_recorder:=true beside isp_record, as isp-graph does)"
+                )
+            raise BagError(f"{path}: {what} has no sample at t = {t * 1e-9:.6f} s (a gap)")
         v = np.asarray(entry[field], dtype=np.float64).reshape(-1)
         if v.shape[0] != width or not np.all(np.isfinite(v)):
             raise BagError(f"{path}: {what} at t = {t * 1e-9:.6f} s has {v.shape[0]} values")

@@ -28,7 +28,10 @@ seconds it prints:
   offline run of the same scenario (``isp-sim``'s ``simulate``, the baseline, 21 s)
   times ``1 + --rate-tolerance``; the plant's overrun slips, and how many of its
   watchdog trips fall within 60 ms of one phase of the wall-clock second (a core taken
-  off the controller once a second; a stall of the whole machine trips nothing).
+  off the controller once a second; a stall of the whole machine trips nothing);
+* real-time throttling: each node's ``rt_throttling`` verdict (its freezes ending at one
+  phase of the wall-clock second, ``isp_ros_common.rt.FreezePhases``); a soak in which
+  any node suspected it does not pass (on 2 cores the graph must leave headroom).
 
 The observer runs at the support priority (ten below the nodes' SCHED_FIFO), as the
 launcher's recorder does (with ``--light`` at normal scheduling, see below; either
@@ -568,6 +571,14 @@ def main(argv: list[str] | None = None) -> int:
             f"  plant watchdog trips {phases.size}: {n_arc} of them within 60 ms of the "
             f"wall-clock second's phase {start:.3f} s"
         )
+    # the blackout of issue 9 item 6: Linux stopping every SCHED_FIFO task for up to
+    # 50 ms once a second when they fill a core (each node's own verdict, sticky)
+    verdicts = {name: diag.get(name, {}).get("rt_throttling", "no report") for _, _, name in NODES}
+    throttled = sorted(n for n, v in verdicts.items() if v.startswith("suspected"))
+    print(
+        "  real-time throttling (the nodes' freezes at one phase of the second): "
+        + ", ".join(f"{n} {v}" for n, v in verdicts.items())
+    )
     try:
         on_time = float(p.get("on_time_share", "nan"))
     except ValueError:
@@ -579,6 +590,7 @@ def main(argv: list[str] | None = None) -> int:
         "memory grew": grew,
         f"commands on time {on_time:.4f} < {args.on_time:g}": late,
         "the gimbal was lost": not held,
+        f"real-time throttling suspected by {', '.join(throttled)}": bool(throttled),
     }
     why = [w for w, b in bad.items() if b]
     print(f"\nsoak {'FAIL' if why else 'ok'}" + (": " + ", ".join(why) if why else ""))

@@ -464,7 +464,11 @@ class ControllerNode(IspNode):
             publish, stale, late = True, False, 0.0
             if not self.lockstep:
                 now = time.monotonic()
-                late = self._arrival.lateness(self.t_s(k), now, STALE_PERIODS * self.dt_s)
+                # sample 0 of a clean start is off the period grid (the plant's clock
+                # starts with its command; docs/INTERFACES.md "Real time")
+                late = self._arrival.lateness(
+                    self.t_s(k), now, STALE_PERIODS * self.dt_s, on_grid=k != 0
+                )
                 stale = late > STALE_PERIODS * self.dt_s
                 if stale and not self._was_stale:
                     self.note_freeze(late)  # the first sample after a freeze

@@ -51,15 +51,22 @@ class ArrivalClock:
         #: before (not inside a backlog burst): nothing newer is waiting behind it.
         self.last_spaced = True
 
-    def lateness(self, stamp_s: float, now_s: float, late_s: float) -> float:
+    def lateness(self, stamp_s: float, now_s: float, late_s: float, on_grid: bool = True) -> float:
         """Lateness of the sample stamped ``stamp_s`` processed at ``now_s`` [s].
 
         ``late_s``: the lateness from which a sample counts as late (for the re-basing).
+        ``on_grid``: False for a sample that may precede the source's period clock (the
+        simulated plant's sample 0: its clock starts when that sample's command arrives,
+        one round trip after it): not judged (0.0), and not the on-time offset, which
+        it would set one round trip early (every later sample then read ~1.2 ms late
+        in a real-time run, measured: 2 ms of stale margin became 0.8).
         """
         d = now_s - stamp_s
         spaced = self._last_now is None or now_s - self._last_now >= 0.5 * self.period_s
         self._last_now = now_s
         self.last_spaced = spaced
+        if not on_grid:
+            return 0.0
         if self._offset is None or d < self._offset:
             self._offset = d
             self._late_run = 0

@@ -35,6 +35,30 @@ def test_on_time_backlog_and_rebase() -> None:
     assert all(x == 0.0 or x < late_s for x in got[5:])  # re-based after 5 of them
 
 
+def test_a_sample_before_the_source_clock_is_not_the_on_time_offset() -> None:
+    """The simulated plant sends sample 0, then starts its period clock when that
+    sample's command arrives: every later sample comes one round trip (here 1.6 ms)
+    later against sample 0. Taken as the on-time offset, sample 0 made every later
+    sample read 1.6 ms late, and 0.5 ms of jitter then made one stale."""
+    late_s = 2 * DT
+    rtt = 1.6e-3
+
+    def run(on_grid_0: bool) -> list[float]:
+        c = ArrivalClock(DT)
+        got = [c.lateness(0.0, 100.0, late_s, on_grid=on_grid_0)]
+        for k in range(1, 200):
+            jitter = 5e-4 if k % 20 == 0 else 1e-4 * (k % 3)
+            got.append(c.lateness(k * DT, 100.0 + rtt + k * DT + jitter, late_s))
+        return got
+
+    anchored = run(True)  # the old rule: sample 0 anchors the clock
+    assert min(anchored[1:]) > 1.5e-3
+    assert sum(x > late_s for x in anchored) == 9  # every jittered sample "stale"
+    fixed = run(False)
+    assert fixed[0] == 0.0
+    assert max(fixed) < 6e-4 and sum(x > late_s for x in fixed) == 0
+
+
 def test_command_echo_gives_the_age_of_the_applied_command() -> None:
     e = CommandEcho(depth=8)
     for k in range(20):

@@ -413,10 +413,14 @@ PLANT_RUNNING = "peers present: running"
 #: 7.3 mrad; with the controller stopped 12 ms of every 14, commands up to 38 periods
 #: old, the damping went beyond its delay margin once: 17.6 mrad).
 SLOW_MAX_ERROR_MRAD = 20.0
-#: Lag fallbacks an injected episode makes at most (it enters, may leave while a burst
-#: catches up, and enter again); beyond this many per episode (23 for 3 in one run on a
-#: machine that fell behind in the unslowed runs too) the machine made its own.
-OWN_FALLBACKS_PER_EPISODE = 3
+#: Lag fallbacks an injected episode makes at most: it enters on a stop, leaves once a
+#: run caught up to within half the limit, and enters again on a later stop of the
+#: same episode (8 stops each). With the true lateness (sample 0 no longer the on-time
+#: offset, sixteenth session) 12-15 for 3 episodes in seven runs here, 6-13 in four
+#: before (the old offset read every sample 1.1 ms late: fewer exits); beyond
+#: this many per episode (23 for 3 in one run on a machine that fell behind in the
+#: unslowed runs too) the machine made its own.
+OWN_FALLBACKS_PER_EPISODE = 5
 
 
 class _SlowController(_Injector):

@@ -187,6 +187,15 @@ def cpu_seconds(pid: int) -> float:
         return float("nan")
 
 
+def _note_cpu(procs: Mapping[str, subprocess.Popen[Any]], cpu: dict[str, float]) -> None:
+    """Each live process's CPU time into ``cpu`` [s]. It is readable only while the
+    process lives (``poll()`` reaps it): the recorder ends the run by exiting, so its
+    figure is the last reading taken before."""
+    for name, proc in procs.items():
+        if proc.poll() is None:
+            cpu[name] = cpu_seconds(proc.pid)
+
+
 # ----------------------------------------------------------------------------- no plant
 class _DriverRelay:
     """``--no-plant``: watch the external driver's gyro and pace the swing table.
@@ -712,11 +721,7 @@ def run_graph(
                 relay.spin(0.05)
             else:
                 time.sleep(0.05)  # polling the processes (the recorder ends the run)
-            # CPU time is readable only while a process lives (poll() reaps it): the
-            # recorder ends the run by exiting, so its figure is its last look here
-            for name, proc in procs.items():
-                if proc.poll() is None:
-                    cpu[name] = cpu_seconds(proc.pid)
+            _note_cpu(procs, cpu)
             if interrupted["sig"] is not None:
                 message = "interrupted"
                 break
@@ -750,9 +755,7 @@ def run_graph(
                 message = f"timed out after {timeout_s:g} s (the bag was not closed)"
                 break
     finally:
-        for name, proc in procs.items():
-            if proc.poll() is None:
-                cpu[name] = cpu_seconds(proc.pid)
+        _note_cpu(procs, cpu)
         for name, proc in procs.items():
             if name not in codes:
                 codes[name] = _stop_node(name, proc)
